@@ -14,8 +14,10 @@ vmapped step, random actions drawn inside the scan, compile timed separately, th
   nominal pose), ``--steps * 5`` physics steps; reported as physics steps/s and as the equivalent
   env steps/s (physics / 5).
 * ``raw_file``: the same for the model exactly as the MJCF file compiles it (sensors on).
-* ``playground``: ``mujoco_playground``'s ``Go1JoystickFlatTerrain`` (``registry.load``,
-  ``jit(scan(vmap(env.step)))``), when the package is importable.
+* ``playground``: ``mujoco_playground``'s ``Go1JoystickFlatTerrain`` (``registry.load`` with
+  ``impl="jax"``, the MJX-JAX backend; playground 0.2.0 defaults to Warp),
+  ``jit(scan(vmap(env.step)))``, when the package is importable (on the device, run
+  ``.pgbase/prep_pg.py`` first: it strips the Go1 XML's visual meshes).
 
 Prints a table and writes everything (device, versions, per-run times) as JSON to ``--out``.
 """
@@ -119,10 +121,13 @@ def bench_raw(batch: int, steps: int, repeats: int, from_file: bool) -> dict[str
             "env_steps_per_s": physics / n_sub}
 
 
-def bench_playground(batch: int, steps: int, repeats: int) -> dict[str, Any]:
+def bench_playground(batch: int, steps: int, repeats: int, impl: str = "jax") -> dict[str, Any]:
+    """Playground's Go1 joystick env on MJX backend `impl` (playground 0.2.0 defaults to Warp, not installed here)."""
     from mujoco_playground import registry
 
-    env = registry.load("Go1JoystickFlatTerrain")
+    env_cfg = registry.get_default_config("Go1JoystickFlatTerrain")
+    env_cfg.impl = impl
+    env = registry.load("Go1JoystickFlatTerrain", config=env_cfg)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
     jax.block_until_ready(state.obs)
     compile_s, times, _ = _timed(_env_rollout(jax.vmap(env.step), env.action_size, steps), (state, jax.random.PRNGKey(2)), repeats)

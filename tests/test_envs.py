@@ -235,3 +235,37 @@ def _check_field_docstrings(cls) -> None:
         assert doc.startswith('"""') and len(doc) > 8, f"{cls.__name__}.{f.name} has no docstring"
         if dataclasses.is_dataclass(f.type) or (isinstance(f.type, str) and f.type.endswith("Config")):
             _check_field_docstrings(type(getattr(cls(), f.name)))
+
+
+def test_corridor_heading_hand_values():
+    # psi_cmd = clip(-gain * y, -max, max): gain 0.5 rad/m, max 0.3 rad
+    got = gait_lib.corridor_heading(jnp.array([0.0, 0.2, -0.4, 1.0, -2.0]), 0.5, 0.3)
+    np.testing.assert_allclose(np.asarray(got), [0.0, -0.1, 0.2, -0.3, 0.3], atol=1e-7)
+    # yaw - command, wrapped to [-pi, pi)
+    err = gait_lib.heading_error(jnp.array([0.1, 3.0, -3.0, 0.0]), jnp.array([-0.1, -0.3, 0.3, 0.0]))
+    np.testing.assert_allclose(np.asarray(err), [0.2, 3.3 - 2 * np.pi, -3.3 + 2 * np.pi, 0.0], atol=1e-6)
+    with pytest.raises(ValueError, match="steering"):
+        envs.make("gait", steering={"gain": -1.0})
+
+
+def test_steering_turns_the_observed_heading_and_the_yaw_reward():
+    """A trunk 0.4 m left of the line, facing +x: it observes the heading error to psi_cmd = -0.2 rad
+    and r_body's yaw term is taken on that error; with gain 0 both see yaw 0."""
+    ref_env = envs.make("gait", randomization={"enabled": False}, steering={"gain": 0.0})
+    env = envs.make("gait", randomization={"enabled": False}, steering={"gain": 0.5, "max_heading": 0.3})
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    data = state.pipeline_state
+    state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[1].set(0.4)))
+    trunk = env.trunk_state(state.pipeline_state)
+    np.testing.assert_allclose(float(env.heading(trunk, state.info["start"])), 0.2, atol=1e-3)  # yaw 0 - (-0.2)
+    np.testing.assert_allclose(float(ref_env.heading(trunk, state.info["start"])), 0.0, atol=1e-3)
+    # the observed (sin, cos) of the heading: index after the joint history and gravity
+    nxt = jax.jit(env.step)(state, jnp.zeros(env.action_size))
+    i = 12 * env.config.history + 3
+    sin_cos = np.asarray(nxt.obs["state"][i : i + 2])
+    yaw = float(env.trunk_state(nxt.pipeline_state)["rpy"][2])
+    np.testing.assert_allclose(sin_cos, [np.sin(yaw + 0.2), np.cos(yaw + 0.2)], atol=2e-3)
+    quantities = {"trunk": env.trunk_state(nxt.pipeline_state), "heading": jnp.asarray(yaw + 0.2)}
+    t = quantities["trunk"]
+    want = np.exp(-3 * float(t["lin_vel"][1]) ** 2) + np.exp(-3 * (float(t["rpy"][0]) ** 2 + (yaw + 0.2) ** 2))
+    np.testing.assert_allclose(float(env._reward_body_posture(quantities)), want, rtol=1e-5)

@@ -64,6 +64,22 @@ class GaitRewardConfig:
 
 
 @dataclasses.dataclass
+class SteeringConfig:
+    """Corridor following: a heading command that turns the robot back towards the corridor's line.
+
+    psi_cmd = clip(-gain * (y - y_start), -max_heading, max_heading). The policy observes its heading
+    relative to psi_cmd (sin, cos) and r_body's yaw term is taken on that error, so holding the
+    command steers back to the line. gain = 0 commands +x (the heading from the start) throughout.
+    On the robot, y comes from odometry or the operator, as for any heading command.
+    """
+
+    gain: float = 0.5
+    """Heading command per metre of lateral offset [rad/m]; 0 switches steering off (docs/env.md: 0.25-1.0 measured)."""
+    max_heading: float = 0.3
+    """Largest |psi_cmd| [rad]."""
+
+
+@dataclasses.dataclass
 class GaitConfig:
     """Configuration of the gait task (one object; embeds in Hydra/OmegaConf structured configs)."""
 
@@ -89,11 +105,18 @@ class GaitConfig:
     """Observation noise."""
     termination: TerminationConfig = dataclasses.field(default_factory=TerminationConfig)
     """Fall and corridor limits."""
+    steering: SteeringConfig = dataclasses.field(default_factory=SteeringConfig)
+    """Heading command that follows the corridor."""
     randomization: RandomizationConfig = dataclasses.field(default_factory=RandomizationConfig)
     """Domain randomization rows (paper Table I)."""
 
     def __post_init__(self) -> None:
         base.check_config_types(self, _WHERE)
+        if self.steering.gain < 0 or not 0 < self.steering.max_heading < np.pi / 2:
+            raise ValueError(
+                f"{_WHERE}.steering: expected gain >= 0 [rad/m] and 0 < max_heading < pi/2 [rad], "
+                f"got gain={self.steering.gain!r}, max_heading={self.steering.max_heading!r}"
+            )
         lo, hi = self.action.scale_range
         if not lo <= 1.0 <= hi or lo < 0:
             raise ValueError(f"{_WHERE}.action.scale_range: expected 0 <= low <= 1 <= high, got {self.action.scale_range!r}")
@@ -123,6 +146,16 @@ def map_action(action: jax.Array, cfg: GaitActionConfig) -> tuple[jax.Array, jax
     offset = offset * jnp.asarray(cfg.offset_max, offset.dtype)
     rate = base.unit_interval_map(action[..., ACTION_RATE], cfg.rate_range, 0.0)
     return scale, offset, rate
+
+
+def corridor_heading(y_offset: jax.Array, gain: float, max_heading: float) -> jax.Array:
+    """Heading command psi_cmd = clip(-gain * y_offset, -max_heading, max_heading) [rad] (SteeringConfig)."""
+    return jnp.clip(-gain * jnp.asarray(y_offset), -max_heading, max_heading)
+
+
+def heading_error(yaw: jax.Array, command: jax.Array) -> jax.Array:
+    """yaw - command wrapped to [-pi, pi) [rad]."""
+    return jnp.mod(jnp.asarray(yaw) - command + jnp.pi, 2.0 * jnp.pi) - jnp.pi
 
 
 def foot_targets(nominal: jax.Array, foot_ref: jax.Array, scale: jax.Array, offset: jax.Array) -> jax.Array:
@@ -193,14 +226,20 @@ class GaitEnv(base.A1Env):
         ref = sample(self.reference, phase)
         return foot_targets(self.nominal_feet, ref["foot"], scale, offset), ref, rate
 
-    def _obs(self, sensed, q_hist, phase, action, trunk, clean, contact, feet_world, priv_params):
+    def heading(self, trunk: dict[str, jax.Array], start: jax.Array) -> jax.Array:
+        """The trunk's yaw relative to the corridor-following heading command [rad] (SteeringConfig)."""
+        st = self.config.steering
+        return heading_error(trunk["rpy"][2], corridor_heading(trunk["pos"][1] - start[1], st.gain, st.max_heading))
+
+    def _obs(self, sensed, q_hist, phase, action, trunk, heading, clean, contact, feet_world, priv_params):
         two_pi_phase = 2.0 * jnp.pi * phase
         state = jnp.concatenate([
             (q_hist - jnp.asarray(c.NOMINAL_JOINTS, jnp.float32)).reshape(-1),
             sensed["gravity"],
-            # IMU heading (yaw from the start, as the A1's IMU reports it): without it the policy
-            # cannot hold the +x corridor (measured: half the episodes left it).
-            jnp.stack([jnp.sin(trunk["rpy"][2]), jnp.cos(trunk["rpy"][2])]),
+            # IMU heading (yaw from the start, as the A1's IMU reports it) relative to the heading
+            # command: without it the policy cannot hold the +x corridor (measured: half the
+            # episodes left it).
+            jnp.stack([jnp.sin(heading), jnp.cos(heading)]),
             sensed["gyro"],
             sensed["feet"].reshape(-1),
             jnp.stack([jnp.sin(two_pi_phase), jnp.cos(two_pi_phase)]),
@@ -243,7 +282,8 @@ class GaitEnv(base.A1Env):
         q_hist = jnp.tile(sensed["q"][None], (cfg.history, 1))
         action = jnp.zeros(ACTION_SIZE)
         priv = randomize.privileged_params(self.sys, self.nominal_sys, episode, cfg.randomization, cfg.sim_dt)
-        obs = self._obs(sensed, q_hist, phase, action, trunk, q0, contact, feet_w, priv)
+        heading = self.heading(trunk, qpos[0:3])
+        obs = self._obs(sensed, q_hist, phase, action, trunk, heading, q0, contact, feet_w, priv)
 
         resettable = {
             "phase": phase,
@@ -308,14 +348,15 @@ class GaitEnv(base.A1Env):
         out = self.out_of_corridor(trunk, info["start"])
         done = fall | out | bad
 
-        quantities = {"trunk": trunk, "ref": ref, "contact": contact, "foot_vel": foot_vel_xz, "fall": fall,
-                      "done": done}
+        heading = self.heading(trunk, info["start"])
+        quantities = {"trunk": trunk, "heading": heading, "ref": ref, "contact": contact, "foot_vel": foot_vel_xz,
+                      "fall": fall, "done": done}
         terms = self._rewards(quantities)
         reward = sum(terms.values()) if terms else jnp.zeros(())
         reward = jnp.where(bad | ~jnp.isfinite(reward), 0.0, reward)
 
         priv = randomize.privileged_params(self.sys, self.nominal_sys, episode, cfg.randomization, cfg.sim_dt)
-        obs = self._obs(sensed, q_hist, phase, action, trunk, q, contact, feet_w, priv)
+        obs = self._obs(sensed, q_hist, phase, action, trunk, heading, q, contact, feet_w, priv)
         obs = jax.tree_util.tree_map(lambda x: jnp.where(bad | ~jnp.isfinite(x), 0.0, x), obs)
 
         stamp_c = rewards.stamp_consistency(ref["contact"], contact)
@@ -355,9 +396,8 @@ class GaitEnv(base.A1Env):
         return rewards.yaw_rate(s["trunk"]["ang_vel"][2])
 
     def _reward_body_posture(self, s: dict[str, Any]) -> jax.Array:
-        """r_body on the world-frame lateral speed, roll and yaw."""
-        rpy = s["trunk"]["rpy"]
-        return rewards.body_posture(s["trunk"]["lin_vel"][1], rpy[0], rpy[2])
+        """r_body on the world-frame lateral speed, roll and the yaw relative to the heading command."""
+        return rewards.body_posture(s["trunk"]["lin_vel"][1], s["trunk"]["rpy"][0], s["heading"])
 
     def _reward_stamp(self, s: dict[str, Any]) -> jax.Array:
         """r_f = sum over feet of r_s^i (reference contact d_i vs robot contact p_i)."""
