@@ -265,6 +265,19 @@ def test_zero_action_targets_follow_the_key_frames(plain):
     # the reference clock: video time 0.1 s after 5 steps at factor 1, after 10 steps at factor 2
     assert np.asarray(metrics["video_time"])[4, 0] == pytest.approx(0.1, abs=1e-5)
     assert np.asarray(metrics["video_time"])[9, 1] == pytest.approx(0.1, abs=1e-5)
+    # the rewards' reference runs on elapsed time (reward.reference_clock='time'), whatever the intervals
+    want = 0.02 * np.arange(1, EPISODE + 1)
+    for j in (0, 1):
+        np.testing.assert_allclose(np.asarray(metrics["reference_time"])[:EPISODE, j], want, atol=1e-5)
+
+
+def test_elapsed_reference_clock_by_hand():
+    times = jnp.array([0.5, 1.0, 3.0])
+    # t_0 + elapsed / time_scale, held at the last key frame
+    assert float(bf.elapsed_video_time(jnp.asarray(0.2), 0.5, times)) == pytest.approx(0.9)
+    assert float(bf.elapsed_video_time(jnp.asarray(2.0), 0.5, times)) == pytest.approx(3.0)
+    with pytest.raises(ValueError, match="reference_clock"):
+        envs.make("backflip", reward={"reference_clock": "video"})
 
 
 def test_randomized_env_finite_and_deterministic(randomized):

@@ -132,6 +132,10 @@ class BackflipRewardConfig:
     """Reference foot speed below which the motion term gives 0 (paper's delta) [m/s]."""
     upright_sigma: float = 0.4
     """Width of the upright bonus exp(-(tilt / sigma)^2) after landing [rad]."""
+    reference_clock: str = "time"
+    """Clock of the reference the rewards and the observation's beta_ref use: 'time' (elapsed time /
+    plan.time_scale, whatever intervals the policy picks) or 'plan' (the policy's key-frame clock:
+    slowing it down holds beta_ref at 0 and pays a robot that never flips; docs/backflip.md)."""
 
 
 @dataclasses.dataclass
@@ -208,6 +212,8 @@ class BackflipConfig:
             raise ValueError(f"{_WHERE}.contact_threshold: expected >= 0 [m], got {self.contact_threshold!r}")
         if self.solver_iterations < 1 or self.solver_ls_iterations < 1:
             raise ValueError(f"{_WHERE}.solver_iterations / solver_ls_iterations: expected >= 1")
+        if self.reward.reference_clock not in ("time", "plan"):
+            raise ValueError(f"{_WHERE}.reward.reference_clock: expected 'time' or 'plan', got {self.reward.reference_clock!r}")
         if self.success.hold_time <= 0:
             raise ValueError(f"{_WHERE}.success.hold_time: expected > 0 s, got {self.success.hold_time!r}")
 
@@ -343,6 +349,11 @@ def video_time(seg: jax.Array, s: jax.Array, video_times: jax.Array) -> jax.Arra
     i = jnp.clip(seg, 1, k - 1)
     t = video_times[i - 1] + jnp.clip(s, 0.0, 1.0) * (video_times[i] - video_times[i - 1])
     return jnp.where(seg >= k, video_times[-1], t)
+
+
+def elapsed_video_time(elapsed: jax.Array, time_scale: float, video_times: jax.Array) -> jax.Array:
+    """Reference clock on elapsed time [s]: t_0 + elapsed / time_scale, held at the last key frame's time."""
+    return jnp.minimum(video_times[0] + elapsed / time_scale, video_times[-1])
 
 
 def pitch_angle(rot: jax.Array) -> jax.Array:
@@ -630,7 +641,7 @@ class BackflipEnv(base.A1Env):
         """Names of the per-step metrics (besides reward/<key>)."""
         return ("pitch_rotation", "max_rotation", "beta_ref", "angle_error", "angle_consistency", "crash", "landed",
                 "landing", "upright_time", "success", "tilt", "roll", "keyframe", "segment_progress", "video_time",
-                "interval_factor", "trunk_height", "x_position", "y_position", "body_clearance", "nonfinite",
+                "reference_time", "interval_factor", "trunk_height", "x_position", "y_position", "body_clearance", "nonfinite",
                 "stamp_consistency", "movement_consistency", "movement_active", "torque_sq")
 
     def step(self, state, action: jax.Array):
@@ -661,7 +672,10 @@ class BackflipEnv(base.A1Env):
         q_from = jnp.where(reached, q_next, carried["q_from"])
         ctrl_buffer = base.push_history(carried["ctrl_buffer"], q_des)
         tau_video = video_time(seg_new, s_new, self._video_times)
-        ref = sample(self.reference, tau_video / self.reference.period)
+        episode_step = jnp.where(fresh, 0, info["episode_step"]) + 1
+        tau_ref = tau_video if cfg.reward.reference_clock == "plan" else elapsed_video_time(
+            episode_step * cfg.ctrl_dt, cfg.plan.time_scale, self._video_times)
+        ref = sample(self.reference, tau_ref / self.reference.period)
 
         # physics
         data = self.physics_step(data0, ctrl_buffer, episode.latency_substeps, episode.force)
@@ -718,6 +732,7 @@ class BackflipEnv(base.A1Env):
             "keyframe": f(seg_new),
             "segment_progress": s_new,
             "video_time": tau_video,
+            "reference_time": tau_ref,
             "interval_factor": factor,
             "trunk_height": trunk["pos"][2],
             "x_position": trunk["pos"][0],
@@ -734,7 +749,7 @@ class BackflipEnv(base.A1Env):
         new_carry = {"seg": seg_new, "s": s_new, "q_from": q_from, "q_hist": q_hist, "feet_prev": feet,
                      "ctrl_buffer": ctrl_buffer, "last_action": action, "beta_cum": beta_cum, "progress": progress}
         new_info = {**info, **new_carry, "rng": rng, "episode": episode, "targets": q_des,
-                    "episode_step": jnp.where(fresh, 0, info["episode_step"]) + 1}
+                    "episode_step": episode_step}
         return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done.astype(jnp.float32),
                              metrics=metrics, info=new_info)
 
