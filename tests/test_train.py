@@ -123,3 +123,26 @@ def test_backflip_smoke_trains_and_evaluates(tmp_path):
     for k in ("success_rate", "mean_max_rotation", "mean_angle_consistency"):
         assert k in results and np.isfinite(results[k]), (k, results.get(k))
     assert (run_dir / "policy_export.npz").exists()
+
+
+def test_two_videos_in_a_process_without_gl(smoke_run, tmp_path):
+    """MuJoCo imported without MUJOCO_GL and no display (GLFW fails): every video of the process goes to
+    a child process with EGL. A second GLFW attempt after a failed one aborted the process (found
+    when experiments/paper_table.py rendered its second run)."""
+    run_dir, _ = smoke_run
+    script = (
+        "import sys; import mujoco\n"
+        "from vian_jax import config, train, video\n"
+        "from vian_jax.reference import load_reference\n"
+        "run = __import__('pathlib').Path(sys.argv[1])\n"
+        "cfg = config.from_yaml(run / 'config.yaml'); ref = load_reference(run / 'reference.npz')\n"
+        "env = train.make_env(cfg, ref)\n"
+        "for name in ('a.mp4', 'b.mp4'):\n"
+        "    assert video.rollout_video(run, cfg=cfg, env=env, reference=ref, out_name=name) is not None, name\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", script, str(run_dir)], capture_output=True, text=True, timeout=900, env=env)
+    assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
+    for name in ("a.mp4", "b.mp4"):
+        assert (run_dir / name).stat().st_size > 10_000, name

@@ -66,6 +66,10 @@ def animal_panel(xy: np.ndarray, width: int, height: int, label: str) -> np.ndar
     return img
 
 
+#: Set when creating a renderer failed in this process; later videos go straight to a child process.
+_NO_GL_HERE = False
+
+
 def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_name: str = "rollout.mp4") -> Path | None:
     """Renders the run's policy for cfg.video_seconds beside the animal clip; returns the mp4 path."""
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -75,11 +79,15 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
     from vian_jax import train as train_lib
     from vian_jax.keypoints import load_keypoints
 
+    global _NO_GL_HERE
     run_dir = Path(run_dir)
     model = _mj_model(env)
     try:
+        if _NO_GL_HERE:  # a second GL attempt after a failed one can abort the process (GLFW)
+            raise RuntimeError("an earlier attempt in this process found no OpenGL context")
         renderer = mujoco.Renderer(model, PANEL, int(PANEL * 4 / 3))
     except Exception as err:  # noqa: BLE001 - no GL in this process: try a fresh one, else say so
+        _NO_GL_HERE = True
         if _in_subprocess_allowed():
             return _render_in_subprocess(run_dir, out_name)
         print(f"[vian_jax] video skipped: no OpenGL context ({type(err).__name__}: {err}); set MUJOCO_GL=egl or osmesa")
