@@ -112,6 +112,20 @@ def test_notebook_config_equals_cli_config(smoke_run):
     assert composed == stored
 
 
+def test_env_overrides_need_no_plus_and_update_reward_weights():
+    """`env.a.b=v` works on the command line (no Hydra `+`), and a reward weight keeps the others."""
+    from vian_jax import envs, train
+
+    cfg = config_lib.compose(["task=backflip", "env.reward.reference_clock=plan", "env.reward.scales.rotation=0.5"])
+    assert cfg.env == {"reward": {"reference_clock": "plan", "scales": {"rotation": 0.5}}}
+    env = train.make_env(cfg, None, randomize=False)
+    scales = env.config.reward.scales
+    defaults = envs.default_config("backflip").reward.scales
+    assert scales == {**defaults, "rotation": 0.5} and env.config.reward.reference_clock == "plan"
+    assert config_lib.env_overrides(["gait=dog", "env.steering.gain=1", "+env.x=1", "ppo.num_envs=8"]) == [
+        "gait=dog", "++env.steering.gain=1", "+env.x=1", "ppo.num_envs=8"]
+
+
 def test_backflip_smoke_trains_and_evaluates(tmp_path):
     run_dir = tmp_path / "flip"
     out = _cli("vian_jax.train", "task=backflip", "preset=smoke", "video=false", f"run_dir={run_dir}").stdout

@@ -189,6 +189,12 @@ def to_object(node) -> TrainConfig:
     return validate(obj)
 
 
+def env_overrides(overrides: list[str] | tuple[str, ...]) -> list[str]:
+    """`env.a.b=v` -> `++env.a.b=v`: `env` is a free dict of environment-config overrides (checked by
+    vian_jax.envs.make, which names unknown fields), so its keys need not exist in the schema."""
+    return [f"++{o}" if o.startswith("env.") else o for o in overrides]
+
+
 def compose(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
     """The notebook's entry: the same config the CLI builds from `overrides` (e.g. ["gait=dog"])."""
     from hydra import compose as hydra_compose
@@ -198,7 +204,7 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
     register()
     GlobalHydra.instance().clear()
     with initialize_config_module(config_module="vian_jax.conf", version_base=None):
-        node = hydra_compose(config_name="config", overrides=list(overrides))
+        node = hydra_compose(config_name="config", overrides=env_overrides(list(overrides)))
     return to_object(node)
 
 

@@ -230,6 +230,7 @@ def main(argv: list[str] | None = None) -> None:
     config_lib.register()
     if argv is not None:
         sys.argv = [sys.argv[0], *argv]
+    sys.argv = [sys.argv[0], *config_lib.env_overrides(sys.argv[1:])]
 
     @hydra.main(version_base=None, config_path="conf", config_name="config")
     def _main(node) -> None:

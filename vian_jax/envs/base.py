@@ -104,7 +104,8 @@ def apply_overrides(cfg: Any, overrides: Mapping[str, Any], where: str) -> Any:
     """A copy of the dataclass ``cfg`` with ``overrides`` applied; nested dataclasses take dicts.
 
     Unknown keys are an error naming ``where`` (e.g. "vian_jax/envs/gait.py GaitConfig").
-    A dict field (reward scales) is replaced as a whole.
+    A dict field (reward scales) is updated key by key, so ``env.reward.scales.rotation=0.5`` on the
+    command line adds one term; a weight of 0 switches a term off.
     """
     names = {f.name: f for f in dataclasses.fields(cfg)}
     changes = {}
@@ -117,7 +118,7 @@ def apply_overrides(cfg: Any, overrides: Mapping[str, Any], where: str) -> Any:
         elif isinstance(value, (list,)) and isinstance(current, tuple):
             value = tuple(value)
         elif isinstance(value, Mapping) and isinstance(current, dict):
-            value = dict(value)
+            value = {**current, **value}
         changes[key] = value
     return dataclasses.replace(cfg, **changes)
 
