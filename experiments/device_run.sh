@@ -11,8 +11,8 @@
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2 min)
 #   bench_x11         experiments/bench_x11.py --no-x13 (~1 min)
 # Every training part writes $OUT/<part>.log and $OUT/run_<part>.tgz (run folder without checkpoints);
-# $OUT/walls.txt has each part's exit status and wall time. The device returns at most 8 files:
-# pick at most 3 training parts per call.
+# $OUT/walls.txt has each part's exit status and wall time. A device call lasts at most 600 s:
+# at most 2 training parts per call, e.g. `horse backflip bench_env`, then `rl_horse rl_dog`.
 set -o pipefail
 cd "$(dirname "$0")/.." || exit 1
 source experiments/device_env.sh || exit 1
