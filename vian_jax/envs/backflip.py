@@ -120,12 +120,14 @@ class BackflipRewardConfig:
     """Reward weights (paper: 2 r_a + r_m + r_s) and parameters of the shaping terms."""
 
     scales: dict[str, float] = dataclasses.field(
-        default_factory=lambda: {"angle": 2.0, "motion": 1.0, "stamp": 1.0, "upright": 1.0, "termination": -20.0,
+        default_factory=lambda: {"angle": 2.0, "motion": 0.25, "stamp": 1.0, "upright": 1.0, "termination": -20.0,
                                  "rotation": 2.0}
     )
     """Weight per term; each key needs a method BackflipEnv._reward_<key>.
 
-    Paper terms: angle (r_a), motion (r_m = sum over feet), stamp (r_s = sum over feet). Shaping
+    Paper terms: angle (r_a), motion (r_m = sum over feet; paper weight 1, here 0.25: its speed-free
+    cosine paid foot motions without a flip in the CPU runs of docs/backflip.md), stamp (r_s = sum
+    over feet). Shaping
     (not in the paper, switch off with weight 0 or by removing the key): upright (after landing),
     termination (1 on a crash), rotation (progress of the turn; without it PPO drifted away from
     flipping in the CPU runs of docs/backflip.md), alive (1 per step), energy (sum of tau^2).
