@@ -650,18 +650,12 @@ class BackflipEnv(base.A1Env):
 
     def step(self, state, action: jax.Array):
         cfg = self.config
-        info = state.info
         data0 = state.pipeline_state
-        # A new episode has begun where the physics time is back at 0 after steps were taken (Brax's
-        # auto-reset puts back the first pipeline state but not the info; base.restart_if_new_episode
-        # reads it the same way): the carried values and the per-episode rows start over.
-        fresh = (data0.time < 0.5 * cfg.sim_dt) & (info["episode_step"] > 0)
-        carried_names = tuple(info["initial"])
-        carried = {k: info[k] for k in carried_names}
-        carried = jax.tree_util.tree_map(lambda first, now: jnp.where(fresh, first, now), info["initial"], carried)
-        rng, k_noise, k_episode = jax.random.split(info["rng"], 3)
-        episode = jax.tree_util.tree_map(
-            lambda new, old: jnp.where(fresh, new, old), self._episode(k_episode), info["episode"])
+        # Brax's auto-reset puts back the first physics state but not the info: where a new episode
+        # has begun, the carried values, the per-episode rows and the step counter start over.
+        carried = info = self.restart_if_new_episode(state)
+        rng, k_noise = jax.random.split(info["rng"])
+        episode = info["episode"]
 
         action = jnp.clip(jnp.where(jnp.isfinite(action), action, 0.0), -1.0, 1.0)
         offsets, factor = map_action(action, cfg.action)
@@ -676,7 +670,7 @@ class BackflipEnv(base.A1Env):
         q_from = jnp.where(reached, q_next, carried["q_from"])
         ctrl_buffer = base.push_history(carried["ctrl_buffer"], q_des)
         tau_video = video_time(seg_new, s_new, self._video_times)
-        episode_step = jnp.where(fresh, 0, info["episode_step"]) + 1
+        episode_step = info["episode_step"] + 1
         tau_ref = tau_video if cfg.reward.reference_clock == "plan" else elapsed_video_time(
             episode_step * cfg.ctrl_dt, cfg.plan.time_scale, self._video_times)
         ref = sample(self.reference, tau_ref / self.reference.period)

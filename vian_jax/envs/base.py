@@ -287,7 +287,7 @@ class A1Env(brax_base.Env):
         Brax's ``AutoResetWrapper`` restores a cached first ``pipeline_state`` and ``obs`` when an
         episode ends (fall or time limit) but keeps ``info``. An episode has restarted when the
         physics time is 0 while ``info["episode_step"] > 0``; then the resettable entries
-        (``info["initial"]``: phase, histories, target buffer, last action) go back to their start
+        (``info["initial"]``: phase, histories, target buffer, last action; arrays or pytrees) go back to their start
         values, the per-episode randomization (latency, external force) is drawn anew from the
         rng in ``info``, and the step counter restarts.
         """
@@ -299,7 +299,7 @@ class A1Env(brax_base.Env):
         initial = info["initial"]
         return {
             **info,
-            **{k: pick(initial[k], info[k]) for k in initial},
+            **{k: jax.tree_util.tree_map(pick, initial[k], info[k]) for k in initial},
             "episode": jax.tree_util.tree_map(pick, fresh, info["episode"]),
             "episode_step": jnp.where(restart, 0, info["episode_step"]),
             "rng": rng,
