@@ -74,8 +74,6 @@ def main() -> None:
 
 def evaluate_runs(run_dirs: list[Path], overrides: list[str]) -> tuple[dict, list[tuple[str, str]]]:
     """Evaluates each run folder again (its config.yaml plus `overrides`); one table row per folder."""
-    from omegaconf import OmegaConf
-
     from vian_jax import config as config_lib
     from vian_jax import evaluate
 
@@ -83,10 +81,7 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str]) -> tuple[dict, lis
     for run_dir in run_dirs:
         if not (run_dir / "config.yaml").is_file():
             raise FileNotFoundError(f"paper_table.py --from-runs: {run_dir}/config.yaml not found (not a run folder)")
-        cfg = config_lib.from_yaml(run_dir / "config.yaml")
-        if overrides:
-            merged = OmegaConf.merge(OmegaConf.structured(cfg), OmegaConf.from_dotlist(list(overrides)))
-            cfg = OmegaConf.to_object(merged)
+        cfg = config_lib.from_yaml(run_dir / "config.yaml", overrides)
         gait = {"horse_walk": "horse", "dog_trot": "dog"}.get(cfg.clip, cfg.clip)
         key = (cfg.variant, gait)
         if key not in PAPER:

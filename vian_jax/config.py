@@ -212,9 +212,9 @@ def to_yaml(cfg: TrainConfig) -> str:
     return OmegaConf.to_yaml(OmegaConf.structured(cfg))
 
 
-def from_yaml(path: str | Path) -> TrainConfig:
-    """Loads a run folder's stored `config.yaml`; unknown keys are an error."""
-    node = OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path))
+def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
+    """Loads a run folder's stored `config.yaml`, with `key=value` overrides on top; unknown keys are an error."""
+    node = OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path), OmegaConf.from_dotlist(list(overrides)))
     return to_object(node)
 
 
