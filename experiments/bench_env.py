@@ -69,10 +69,33 @@ def _env_rollout(step: Callable, action_size: int, steps: int) -> Callable:
     return jax.jit(run)
 
 
-def bench_gait(batch: int, steps: int, repeats: int, randomized: bool) -> dict[str, Any]:
+def parse_env_overrides(items: list[str]) -> dict[str, Any]:
+    """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.envs.make("gait", **...)``."""
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"bench_env.py --env {item!r}: expected KEY=VALUE, e.g. sim_dt=0.005")
+        node = out
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = yaml.safe_load(value)
+    return out
+
+
+def _gait_env(randomized: bool, overrides: dict[str, Any]):
     from vian_jax import envs
 
-    env = envs.make("gait", randomization={"enabled": randomized})
+    over = dict(overrides)
+    over["randomization"] = {**over.get("randomization", {}), "enabled": randomized}
+    return envs.make("gait", **over)
+
+
+def bench_gait(batch: int, steps: int, repeats: int, randomized: bool, overrides: dict[str, Any]) -> dict[str, Any]:
+    env = _gait_env(randomized, overrides)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     if randomized:
         from brax.envs.wrappers.training import DomainRandomizationVmapWrapper
@@ -88,17 +111,18 @@ def bench_gait(batch: int, steps: int, repeats: int, randomized: bool) -> dict[s
     return {"compile_s": compile_s, "times_s": times, "median_s": med, "env_steps_per_s": batch * steps / med}
 
 
-def bench_raw(batch: int, steps: int, repeats: int, from_file: bool) -> dict[str, Any]:
+def bench_raw(batch: int, steps: int, repeats: int, from_file: bool, overrides: dict[str, Any]) -> dict[str, Any]:
     from mujoco import mjx
 
-    from vian_jax import envs
     from vian_jax.robot import constants as c
     from vian_jax.robot.model import load_model
 
-    env = envs.make("gait", randomization={"enabled": False})
+    env = _gait_env(False, overrides)
     n_sub = env.n_substeps
     if from_file:
-        model = mjx.put_model(load_model(env.config.scene))
+        mj = load_model(env.config.scene)
+        mj.opt.timestep = env.config.sim_dt  # the file's solver settings, the env's physics step
+        model = mjx.put_model(mj)
     else:
         model = env.sys
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
@@ -118,7 +142,7 @@ def bench_raw(batch: int, steps: int, repeats: int, from_file: bool) -> dict[str
     med = statistics.median(times)
     physics = batch * steps * n_sub / med
     return {"compile_s": compile_s, "times_s": times, "median_s": med, "physics_steps_per_s": physics,
-            "env_steps_per_s": physics / n_sub}
+            "env_steps_per_s": physics / n_sub, "substeps": n_sub, "sim_dt": float(model.opt.timestep)}
 
 
 def bench_playground(batch: int, steps: int, repeats: int, impl: str = "jax") -> dict[str, Any]:
@@ -152,8 +176,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=100, help="control steps per timed scan")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per row (median reported)")
     parser.add_argument("--rows", nargs="+", default=list(ROWS), choices=ROWS, help="which rows to run")
-    parser.add_argument("--out", type=Path, default=None, help="JSON output path")
+    parser.add_argument("--env", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="GaitConfig overrides for our rows, e.g. --env sim_dt=0.005 (4 physics steps per control step)")
+    parser.add_argument("--out", type=Path, default=None, help="JSON output path (rewritten after every row)")
     args = parser.parse_args(argv)
+    overrides = parse_env_overrides(args.env)
 
     import mujoco
 
@@ -166,30 +193,31 @@ def main(argv: list[str] | None = None) -> int:
         rows.remove("playground")
     dev = jax.devices()[0]
     meta = {"device": f"{dev.platform}:{dev.device_kind}", "jax": jax.__version__, "mujoco": mujoco.__version__,
-            "steps": args.steps, "repeats": args.repeats, "batches": args.batches}
+            "steps": args.steps, "repeats": args.repeats, "batches": args.batches, "env_overrides": args.env}
     print(f"[bench_env] {meta}", flush=True)
     results: list[dict[str, Any]] = []
     for batch in args.batches:
         for row in rows:
             t0 = time.perf_counter()
             if row == "gait":
-                r = bench_gait(batch, args.steps, args.repeats, randomized=False)
+                r = bench_gait(batch, args.steps, args.repeats, randomized=False, overrides=overrides)
             elif row == "gait_dr":
-                r = bench_gait(batch, args.steps, args.repeats, randomized=True)
+                r = bench_gait(batch, args.steps, args.repeats, randomized=True, overrides=overrides)
             elif row == "raw":
-                r = bench_raw(batch, args.steps, args.repeats, from_file=False)
+                r = bench_raw(batch, args.steps, args.repeats, from_file=False, overrides=overrides)
             elif row == "raw_file":
-                r = bench_raw(batch, args.steps, args.repeats, from_file=True)
+                r = bench_raw(batch, args.steps, args.repeats, from_file=True, overrides=overrides)
             else:
                 r = bench_playground(batch, args.steps, args.repeats)
             r.update(row=row, batch=batch, wall_s=time.perf_counter() - t0)
             results.append(r)
             print(f"[bench_env] {row:>10} B={batch:>6}: {r['env_steps_per_s']:>12,.0f} env steps/s "
                   f"(compile {r['compile_s']:.1f} s, median {r['median_s']:.3f} s)", flush=True)
+            _write(args.out, meta, results)  # a run cut by a time limit keeps its finished rows
 
     by = {(r["row"], r["batch"]): r for r in results}
     head = f"{'batch':>7} " + " ".join(f"{row:>12}" for row in rows)
-    extra = "  gait/raw  gait_dr/raw" + ("  gait/playground" if "playground" in rows else "")
+    extra = "  gait/raw  gait_dr/raw" + ("  gait/playground  gait_dr/playground" if "playground" in rows else "")
     print("\nenv steps/s (raw rows: physics steps/s / substeps)")
     print(head + extra)
     for batch in args.batches:
@@ -198,14 +226,20 @@ def main(argv: list[str] | None = None) -> int:
             raw = by[("raw", batch)]["env_steps_per_s"]
             for row in ("gait", "gait_dr"):
                 line += f"  {by[(row, batch)]['env_steps_per_s'] / raw:>8.2f}" if row in rows else "       -"
-        if "playground" in rows and "gait" in rows:
-            line += f"  {by[('gait', batch)]['env_steps_per_s'] / by[('playground', batch)]['env_steps_per_s']:>15.2f}"
+        if "playground" in rows:
+            pg = by[("playground", batch)]["env_steps_per_s"]
+            for row, width in (("gait", 15), ("gait_dr", 18)):
+                line += f"  {by[(row, batch)]['env_steps_per_s'] / pg:>{width}.2f}" if row in rows else "  " + "-".rjust(width)
         print(line)
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"meta": meta, "results": results}, indent=2))
         print(f"[bench_env] wrote {args.out}", flush=True)
     return 0
+
+
+def _write(out: Path | None, meta: dict[str, Any], results: list[dict[str, Any]]) -> None:
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({"meta": meta, "results": results}, indent=2))
 
 
 if __name__ == "__main__":

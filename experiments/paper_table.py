@@ -87,7 +87,9 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str]) -> tuple[dict, lis
         if key not in PAPER:
             raise ValueError(f"paper_table.py --from-runs: {run_dir} is variant={cfg.variant} clip={cfg.clip}: no paper row")
         t0 = time.perf_counter()
-        res = evaluate.evaluate(run_dir, cfg=cfg)
+        # never over the run's own eval.json: eval_paper_table.json, or eval_<overrides>.json
+        out = evaluate.results_path(run_dir, overrides) if overrides else run_dir / "eval_paper_table.json"
+        res = evaluate.evaluate(run_dir, cfg=cfg, out=out, overrides=overrides)
         res["wall_s"] = time.perf_counter() - t0
         res["run_dir"] = str(run_dir)
         results[f"{cfg.variant}:{gait}"] = res

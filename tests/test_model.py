@@ -250,10 +250,12 @@ def test_full_scene_collides_body_shapes_with_the_floor_only():
 # --- standing --------------------------------------------------------------------------------------
 
 
-def test_stands_in_mujoco_flat_and_full():
+@pytest.mark.parametrize("sim_dt", [c.SIM_DT, 0.005])  # 0.005: the 4-substep option of docs/PERF.md, session 3
+def test_stands_in_mujoco_flat_and_full(sim_dt):
     for variant in ("flat", "full"):
         m = load_model(variant)
-        d = _stand_mujoco(m)
+        m.opt.timestep = sim_dt
+        d = _stand_mujoco(m, n_steps=int(round(STAND_STEPS * c.SIM_DT / sim_dt)))
         _assert_stood(d.qpos, d.site_xpos[_sites(m), 2])
         touching = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in d.contact.geom[: d.ncon].ravel()}
         assert touching == {c.FLOOR_GEOM, *c.FEET_GEOMS}, (variant, touching)

@@ -94,6 +94,17 @@ def test_x11_variant_evaluates_open_loop(tmp_path):
     assert all(np.isfinite(results[k]) for k in EVAL_KEYS)
     again = _cli("vian_jax.evaluate", str(run_dir)).stdout
     assert "x11" in again
+    own = (run_dir / "eval.json").read_text()
+    changed = _cli("vian_jax.evaluate", str(run_dir), "eval.num_trials=3", "eval.seed=5").stdout
+    out = run_dir / "eval_eval.num-trials-3_eval.seed-5.json"
+    assert str(out) in changed
+    res = json.loads(out.read_text())
+    assert res["num_trials"] == 3 and res["protocol"]["seed"] == 5
+    assert res["overrides"] == ["eval.num_trials=3", "eval.seed=5"]
+    assert (run_dir / "eval.json").read_text() == own  # the run's own evaluation is kept
+    bad = subprocess.run([sys.executable, "-m", "vian_jax.evaluate", str(run_dir), "seed5"], capture_output=True,
+                         text=True, timeout=300, env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert bad.returncode != 0 and "expected key=value" in bad.stderr
 
 
 def test_existing_run_dir_is_not_overwritten(smoke_run):
@@ -167,9 +178,11 @@ def test_paper_table_from_existing_runs(smoke_run, tmp_path):
     out = tmp_path / "table.md"
     script = Path(__file__).resolve().parents[1] / "experiments" / "paper_table.py"
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    own = (run_dir / "eval.json").read_text()
     proc = subprocess.run([sys.executable, str(script), "--out", str(out), "--from-runs", str(run_dir)],
                           capture_output=True, text=True, timeout=900, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (run_dir / "eval.json").read_text() == own and (run_dir / "eval_paper_table.json").is_file()
     text = out.read_text()
     results = json.loads(out.with_suffix(".json").read_text())["vian:horse"]
     assert f"| VIAN(horse) | {results['success_rate']:.2f} (0.75) |" in text

@@ -141,11 +141,12 @@ def evaluate_backflip(env, policy: Callable, *, num_trials: int = 20, seed: int 
     }
 
 
-def evaluate_run(run_dir: str | Path, *, cfg=None, env=None, reference=None, num_trials: int | None = None) -> dict[str, Any]:
+def evaluate_run(run_dir: str | Path, *, cfg=None, env=None, reference=None, num_trials: int | None = None,
+                 out: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
     """Evaluates the backflip run in ``run_dir`` (as vian_jax.evaluate.evaluate does for gaits).
 
     Uses cfg.eval.num_trials (or ``num_trials``), cfg.eval.seed, cfg.eval.randomize and the run's
-    trained policy (zero policy for variant x11); writes run_dir/eval.json and returns its content.
+    trained policy (zero policy for variant x11); writes ``out`` (default run_dir/eval.json) and returns its content.
     """
     from vian_jax import config as config_lib
     from vian_jax import evaluate as eval_lib
@@ -164,7 +165,9 @@ def evaluate_run(run_dir: str | Path, *, cfg=None, env=None, reference=None, num
     results = evaluate_backflip(eval_env, policy, num_trials=num_trials or ev.num_trials, seed=ev.seed)
     results = {"task": cfg.task, "clip": cfg.clip, "variant": cfg.variant, **results}
     results["protocol"]["deterministic"] = ev.deterministic
-    (run_dir / "eval.json").write_text(json.dumps(results, indent=2, default=_json_default))
+    if overrides:
+        results["overrides"] = list(overrides)
+    Path(out or run_dir / "eval.json").write_text(json.dumps(results, indent=2, default=_json_default))
     return results
 
 

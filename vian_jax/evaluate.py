@@ -11,6 +11,13 @@ Per trial (definitions in docs/method.md):
   mean cosine between the reference's and the robot's body-frame foot velocity.
 Results go to RUN_DIR/eval.json and a printed table. For gait tasks; the backflip task reports its
 own measures (see vian_jax.envs.backflip).
+
+    python -m vian_jax.evaluate RUN_DIR                       # the run's own configuration -> eval.json
+    python -m vian_jax.evaluate RUN_DIR env.sim_dt=0.005 eval.seed=99   # overrides -> eval_<overrides>.json
+
+Overrides (the training CLI's ``key=value``) change the run's stored configuration for this
+evaluation only; their results go to a file of their own (or ``--out``), so eval.json, the run's
+own evaluation, is never overwritten by a changed one.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import re
 from pathlib import Path
 
 import jax
@@ -138,8 +146,20 @@ def summarize(trials: list[dict]) -> dict:
     }
 
 
-def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, reference=None, num_trials: int | None = None) -> dict:
-    """Evaluates the run in `run_dir`, writes eval.json there and returns its content."""
+def results_path(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Path:
+    """Where an evaluation of `run_dir` goes: eval.json, or eval_<overrides>.json when it has overrides."""
+    if not overrides:
+        return Path(run_dir) / "eval.json"
+    slug = "_".join(re.sub(r"[^A-Za-z0-9.=-]+", "-", o).replace("=", "-") for o in overrides)
+    return Path(run_dir) / f"eval_{slug}.json"
+
+
+def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, reference=None, num_trials: int | None = None,
+             out: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> dict:
+    """Evaluates the run in `run_dir`, writes the results to `out` (default RUN_DIR/eval.json) and returns them.
+
+    `overrides` are only recorded (under "overrides"): the caller applies them to `cfg`.
+    """
     from vian_jax import train as train_lib
     from vian_jax.reference import load_reference
 
@@ -148,7 +168,8 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
     if cfg.task == "backflip":
         from vian_jax import backflip_eval
 
-        return backflip_eval.evaluate_run(run_dir, cfg=cfg, env=env, reference=reference, num_trials=num_trials)
+        return backflip_eval.evaluate_run(run_dir, cfg=cfg, env=env, reference=reference, num_trials=num_trials, out=out,
+                                          overrides=overrides)
     ev = cfg.eval
     if reference is None:
         reference = load_reference(run_dir / "reference.npz")
@@ -168,7 +189,9 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
         **summarize(trials),
         "trials": trials,
     }
-    (run_dir / "eval.json").write_text(json.dumps(results, indent=2))
+    if overrides:
+        results["overrides"] = list(overrides)
+    Path(out or run_dir / "eval.json").write_text(json.dumps(results, indent=2))
     return results
 
 
@@ -202,12 +225,21 @@ def main(argv: list[str] | None = None) -> None:
     ensure_brax_compat()
     parser = argparse.ArgumentParser(prog="python -m vian_jax.evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("run_dir", help="a run folder written by python -m vian_jax.train")
+    parser.add_argument("overrides", nargs="*", help="key=value changes to the run's configuration, e.g. env.sim_dt=0.005 eval.seed=99")
     parser.add_argument("--trials", type=int, default=None, help="number of trials (default: the run's eval.num_trials)")
+    parser.add_argument("--out", default=None, help="results file (default RUN_DIR/eval.json, or RUN_DIR/eval_<overrides>.json with overrides)")
     args = parser.parse_args(argv)
     run_dir = Path(args.run_dir)
     if not (run_dir / "config.yaml").exists():
         parser.error(f"{run_dir}: no config.yaml (not a vian_jax run folder)")
-    print(format_table(evaluate(run_dir, num_trials=args.trials)))
+    for o in args.overrides:
+        if "=" not in o:
+            parser.error(f"override {o!r}: expected key=value (e.g. env.sim_dt=0.005)")
+    cfg = config_lib.from_yaml(run_dir / "config.yaml", args.overrides)
+    out = Path(args.out) if args.out else results_path(run_dir, args.overrides)
+    results = evaluate(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=args.overrides)
+    print(format_table(results))
+    print(f"[vian_jax] results: {out}")
 
 
 if __name__ == "__main__":

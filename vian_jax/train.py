@@ -125,7 +125,8 @@ class RunLogger:
         print(
             f"[vian_jax] epoch {report.epoch:>3}  steps {_fmt_num(report.env_steps)}/{_fmt_num(report.total_env_steps)}"
             f" ({pct:4.1f}%)  {_fmt_num(report.steps_per_second)} steps/s  episode reward {reward:8.2f}"
-            f"  len {m.get('episode/length', float('nan')):6.1f}  ETA {_fmt_time(report.eta_seconds)}",
+            f"  len {m.get('episode/length', float('nan')):6.1f}  reward/step {m.get('rollout/reward_per_step', float('nan')):6.3f}"
+            f"  ETA {_fmt_time(report.eta_seconds)}",
             flush=True,
         )
         for k, v in m.items():
@@ -211,6 +212,7 @@ def run(cfg: TrainConfig) -> Path:
         return run_dir
     results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference)
     print(eval_lib.format_table(results), flush=True)
+    print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
     if cfg.video:
         from vian_jax import video
 
