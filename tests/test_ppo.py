@@ -100,6 +100,30 @@ class NaNRewardAfter(Wrapper):
         return state.replace(reward=jnp.where(t > self.after, jnp.nan, state.reward))
 
 
+class ConstantReward(Wrapper):
+    """Reward `value` on every step."""
+
+    def __init__(self, env, value: float):
+        super().__init__(env)
+        self.value = value
+
+    def step(self, state, action):
+        state = self.env.step(state, action)
+        return state.replace(reward=jnp.full_like(state.reward, self.value))
+
+
+def test_reward_per_step_counts_every_transition():
+    # 20-step episodes (no termination in "fast"): every ended episode has 20 steps; the mean over
+    # transitions also counts the steps of episodes still running at the epoch's end.
+    env = ConstantReward(envs.get_environment("fast"), 0.5)
+    reports = []
+    ppo.train(env, tiny(num_timesteps=2 * 64 * 8, num_epochs=2), seed=0, on_epoch=reports.append)
+    for r in reports:
+        assert r.metrics["rollout/reward_per_step"] == pytest.approx(0.5)
+        assert r.metrics["episode/sum_reward"] == pytest.approx(20 * 0.5)  # ended episodes only
+        assert r.metrics["episode/length"] == pytest.approx(20)
+
+
 def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
     env = NaNRewardAfter(envs.get_environment("fast"), after=40)
     with pytest.raises(ppo.TrainingDivergedError, match="non-finite parameters.*last good checkpoint") as err:
