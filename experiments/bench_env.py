@@ -71,19 +71,13 @@ def _env_rollout(step: Callable, action_size: int, steps: int) -> Callable:
 
 def parse_env_overrides(items: list[str]) -> dict[str, Any]:
     """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.envs.make("gait", **...)``."""
-    import yaml
+    from omegaconf import OmegaConf
 
-    out: dict[str, Any] = {}
     for item in items:
-        key, sep, value = item.partition("=")
+        key, sep, _ = item.partition("=")
         if not sep or not key:
             raise SystemExit(f"bench_env.py --env {item!r}: expected KEY=VALUE, e.g. sim_dt=0.005")
-        node = out
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = yaml.safe_load(value)
-    return out
+    return OmegaConf.to_container(OmegaConf.from_dotlist(list(items)))
 
 
 def _gait_env(randomized: bool, overrides: dict[str, Any]):

@@ -38,6 +38,14 @@ train_part() {  # train_part NAME OVERRIDES...
     tar -C /tmp/runs -czf "$OUT/run_$name.tgz" --exclude=checkpoints "$name"
 }
 
+bench_env_part() {  # bench_env_part NAME BENCH_ARGS...: experiments/bench_env.py at 8192 and 16384 envs
+    local name=$1
+    shift
+    python3 .pgbase/prep_pg.py >/dev/null 2>&1  # Playground's Go1 XML without the visual meshes
+    timed "$name" 240 python3 experiments/bench_env.py --batches 8192 16384 --steps 50 --repeats 3 "$@" \
+        --out "$OUT/$name.json"
+}
+
 # bench_* parts go first, in the order given: they are short, and as the last part bench_env was
 # cut by the call's limit (session 3)
 bench=() rest=()
@@ -52,14 +60,8 @@ for part in "${bench[@]}" "${rest[@]}"; do
             python3 .pgbase/prep_pg.py >/dev/null 2>&1
             PYTHONPATH=$PYTHONPATH:$PWD/.pgbase IMPL=jax timed playground_ppo 420 \
                 python3 .pgbase/pg_go1.py Go1JoystickFlatTerrain 20000000 ;;
-        bench_env)
-            python3 .pgbase/prep_pg.py >/dev/null 2>&1
-            timed bench_env 240 python3 experiments/bench_env.py --batches 8192 16384 --steps 50 --repeats 3 \
-                --out "$OUT/bench_env.json" ;;
-        bench_env_5ms)
-            python3 .pgbase/prep_pg.py >/dev/null 2>&1
-            timed bench_env_5ms 240 python3 experiments/bench_env.py --batches 8192 16384 --steps 50 --repeats 3 \
-                --rows gait gait_dr raw playground --env sim_dt=0.005 --out "$OUT/bench_env_5ms.json" ;;
+        bench_env) bench_env_part bench_env ;;
+        bench_env_5ms) bench_env_part bench_env_5ms --rows gait gait_dr raw playground --env sim_dt=0.005 ;;
         bench_x11) timed bench_x11 150 python3 experiments/bench_x11.py --no-x13 --out "$OUT/bench_x11_gpu.json" ;;
         *) echo "device_run.sh: unknown part '$part' (see the header)" >&2; exit 2 ;;
     esac

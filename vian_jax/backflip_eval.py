@@ -167,7 +167,7 @@ def evaluate_run(run_dir: str | Path, *, cfg=None, env=None, reference=None, num
     results["protocol"]["deterministic"] = ev.deterministic
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or run_dir / "eval.json").write_text(json.dumps(results, indent=2, default=_json_default))
+    Path(out or eval_lib.results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
     return results
 
 

@@ -191,7 +191,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
     }
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or run_dir / "eval.json").write_text(json.dumps(results, indent=2))
+    Path(out or results_path(run_dir)).write_text(json.dumps(results, indent=2))
     return results
 
 

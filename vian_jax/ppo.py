@@ -273,7 +273,6 @@ def train(
         episode["count"] = jnp.sum(done)
         # every transition of the batch, not only the episodes that ended in it (see "reward per step" in docs/training.md)
         episode["_reward_sum"] = jnp.sum(data.reward)
-        episode["_transitions"] = jnp.asarray(data.reward.size, jnp.float32)
 
         normalizer_params = running_statistics.update(ts.normalizer_params, data.observation, pmap_axis_name=AXIS)
         (opt_state, params, _), loss_metrics = jax.lax.scan(
@@ -348,7 +347,7 @@ def train(
         metrics = {f"loss/{k}": float(v) for k, v in loss_metrics.items()}
         count = float(episode.pop("count"))
         metrics["episode/count"] = count
-        metrics["rollout/reward_per_step"] = float(episode.pop("_reward_sum")) / max(float(episode.pop("_transitions")), 1.0)
+        metrics["rollout/reward_per_step"] = float(episode.pop("_reward_sum")) / lay.env_steps_per_epoch
         if count > 0:
             length = float(episode["length"])
             for k, v in episode.items():
