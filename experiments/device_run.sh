@@ -7,10 +7,12 @@
 #   horse, dog        python -m vian_jax.train gait=<g>                   (~3.5 min each on an H100)
 #   rl_horse, rl_dog  the same with variant=rl (paper table's RL rows)
 #   backflip          python -m vian_jax.train task=backflip               (~3.5 min)
-#   horse_5ms         gait=horse with env.sim_dt=0.005 (4 physics steps per control step)
+#   <part>_5ms        any training part with env.sim_dt=0.005 (4 physics steps per control step)
+#   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
 #   playground_ppo    Playground's Go1 Brax PPO, 20 M steps (the throughput anchor, ~5 min)
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2.5 min; bench_* parts always run first)
 #   bench_env_5ms     the same with --env sim_dt=0.005 (4 physics steps per control step)
+#   bench_env_small   bench_env's gait, gait_dr, raw and playground rows at 1024 and 4096 envs
 #   bench_x11         experiments/bench_x11.py --no-x13 (~1 min)
 # Every training part writes $OUT/<part>.log and $OUT/run_<part>.tgz (run folder without checkpoints);
 # $OUT/walls.txt has each part's exit status and wall time. A device call lasts at most 600 s:
@@ -38,7 +40,7 @@ train_part() {  # train_part NAME OVERRIDES...
     tar -C /tmp/runs -czf "$OUT/run_$name.tgz" --exclude=checkpoints "$name"
 }
 
-bench_env_part() {  # bench_env_part NAME BENCH_ARGS...: experiments/bench_env.py at 8192 and 16384 envs
+bench_env_part() {  # bench_env_part NAME BENCH_ARGS...: experiments/bench_env.py (--batches 8192 16384 unless given)
     local name=$1
     shift
     python3 .pgbase/prep_pg.py >/dev/null 2>&1  # Playground's Go1 XML without the visual meshes
@@ -46,24 +48,45 @@ bench_env_part() {  # bench_env_part NAME BENCH_ARGS...: experiments/bench_env.p
         --out "$OUT/$name.json"
 }
 
+train_overrides() {  # train_overrides PART: the python -m vian_jax.train overrides of a training part
+    local part=$1 extra=()
+    while true; do
+        case $part in
+            *_5ms) extra+=(env.sim_dt=0.005); part=${part%_5ms} ;;
+            *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
+            *) break ;;
+        esac
+    done
+    case $part in
+        horse | dog) echo gait="$part" "${extra[@]}" ;;
+        rl_horse | rl_dog) echo gait="${part#rl_}" variant=rl "${extra[@]}" ;;
+        backflip) echo task=backflip "${extra[@]}" ;;
+        *) return 1 ;;
+    esac
+}
+
 # bench_* parts go first, in the order given: they are short, and as the last part bench_env was
 # cut by the call's limit (session 3)
 bench=() rest=()
-for part in "$@"; do if [[ $part == bench_* ]]; then bench+=("$part"); else rest+=("$part"); fi; done
+for part in "$@"; do
+    case $part in
+        bench_env | bench_env_5ms | bench_env_small | bench_x11) bench+=("$part") ;;
+        playground_ppo) rest+=("$part") ;;
+        *) train_overrides "$part" >/dev/null || { echo "device_run.sh: unknown part '$part' (see the header)" >&2; exit 2; }
+           rest+=("$part") ;;
+    esac
+done
 for part in "${bench[@]}" "${rest[@]}"; do
     case $part in
-        horse | dog) train_part "$part" gait="$part" ;;
-        rl_horse | rl_dog) train_part "$part" gait="${part#rl_}" variant=rl ;;
-        backflip) train_part backflip task=backflip ;;
-        horse_5ms) train_part horse_5ms gait=horse env.sim_dt=0.005 ;;
         playground_ppo)
             python3 .pgbase/prep_pg.py >/dev/null 2>&1
             PYTHONPATH=$PYTHONPATH:$PWD/.pgbase IMPL=jax timed playground_ppo 420 \
                 python3 .pgbase/pg_go1.py Go1JoystickFlatTerrain 20000000 ;;
         bench_env) bench_env_part bench_env ;;
         bench_env_5ms) bench_env_part bench_env_5ms --rows gait gait_dr raw playground --env sim_dt=0.005 ;;
+        bench_env_small) bench_env_part bench_env_small --rows gait gait_dr raw playground --batches 1024 4096 ;;
         bench_x11) timed bench_x11 150 python3 experiments/bench_x11.py --no-x13 --out "$OUT/bench_x11_gpu.json" ;;
-        *) echo "device_run.sh: unknown part '$part' (see the header)" >&2; exit 2 ;;
+        *) read -ra ovr <<<"$(train_overrides "$part")"; train_part "$part" "${ovr[@]}" ;;
     esac
 done
 ls -la "$OUT"
