@@ -4,14 +4,16 @@
 #
 # PART (run in the order given; each one is cut at its own time limit so one stuck part cannot
 # take the call's 600 s):
-#   horse, dog        python -m vian_jax.train gait=<g>                   (~3.5 min each on an H100)
+#   horse, dog        python -m vian_jax.train gait=<g>                   (~3.3 min each on an H100)
 #   rl_horse, rl_dog  the same with variant=rl (paper table's RL rows)
-#   backflip          python -m vian_jax.train task=backflip               (~3.5 min)
-#   <part>_5ms        any training part with env.sim_dt=0.005 (4 physics steps per control step)
+#   backflip          python -m vian_jax.train task=backflip               (~3.3 min)
+#   <part>_5ms        any training part with env.sim_dt=0.005 (the default since session 4)
+#   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, sessions 1-3)
 #   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
 #   playground_ppo    Playground's Go1 Brax PPO, 20 M steps (the throughput anchor, ~5 min)
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2.5 min; bench_* parts always run first)
-#   bench_env_5ms     the same with --env sim_dt=0.005 (4 physics steps per control step)
+#   bench_env_5ms     the same with --env sim_dt=0.005 (the default since session 4), rows gait gait_dr raw playground
+#   bench_env_4ms     the same with --env sim_dt=0.004 (5 physics steps per control step)
 #   bench_env_small   bench_env's gait, gait_dr, raw and playground rows at 1024 and 4096 envs
 #   bench_x11         experiments/bench_x11.py --no-x13 (~1 min)
 # Every training part writes $OUT/<part>.log and $OUT/run_<part>.tgz (run folder without checkpoints);
@@ -53,6 +55,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
     while true; do
         case $part in
             *_5ms) extra+=(env.sim_dt=0.005); part=${part%_5ms} ;;
+            *_4ms) extra+=(env.sim_dt=0.004); part=${part%_4ms} ;;
             *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
             *) break ;;
         esac
@@ -70,7 +73,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
 bench=() rest=()
 for part in "$@"; do
     case $part in
-        bench_env | bench_env_5ms | bench_env_small | bench_x11) bench+=("$part") ;;
+        bench_env | bench_env_5ms | bench_env_4ms | bench_env_small | bench_x11) bench+=("$part") ;;
         playground_ppo) rest+=("$part") ;;
         *) train_overrides "$part" >/dev/null || { echo "device_run.sh: unknown part '$part' (see the header)" >&2; exit 2; }
            rest+=("$part") ;;
@@ -84,6 +87,7 @@ for part in "${bench[@]}" "${rest[@]}"; do
                 python3 .pgbase/pg_go1.py Go1JoystickFlatTerrain 20000000 ;;
         bench_env) bench_env_part bench_env ;;
         bench_env_5ms) bench_env_part bench_env_5ms --rows gait gait_dr raw playground --env sim_dt=0.005 ;;
+        bench_env_4ms) bench_env_part bench_env_4ms --rows gait gait_dr raw playground --env sim_dt=0.004 ;;
         bench_env_small) bench_env_part bench_env_small --rows gait gait_dr raw playground --batches 1024 4096 ;;
         bench_x11) timed bench_x11 150 python3 experiments/bench_x11.py --no-x13 --out "$OUT/bench_x11_gpu.json" ;;
         *) read -ra ovr <<<"$(train_overrides "$part")"; train_part "$part" "${ovr[@]}" ;;

@@ -250,7 +250,7 @@ def test_full_scene_collides_body_shapes_with_the_floor_only():
 # --- standing --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("sim_dt", [c.SIM_DT, 0.005])  # 0.005: the 4-substep option of docs/PERF.md, session 3
+@pytest.mark.parametrize("sim_dt", [c.SIM_DT, 0.004])  # 0.004 (5 substeps): the default of sessions 1-3, still an option
 def test_stands_in_mujoco_flat_and_full(sim_dt):
     for variant in ("flat", "full"):
         m = load_model(variant)

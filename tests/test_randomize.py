@@ -165,7 +165,7 @@ def test_latency_lags():
 
 
 # --------------------------------------------------------------------------------------------
-# Physics: one compiled control step (5 MJX substeps), vmapped over models, states, targets,
+# Physics: one compiled control step (env.n_substeps MJX substeps), vmapped over models, states, targets,
 # delays and forces; each batch entry changes one thing against the nominal entry.
 
 
@@ -173,6 +173,7 @@ def test_latency_lags():
 def physics():
     env = GaitEnv(GaitConfig())
     assert env.ctrl_buffer_len == 3
+    n = env.n_substeps
     mx = env.sys
     fields = ("body_mass", "body_inertia", "body_ipos", "actuator_gainprm", "actuator_biasprm",
               "actuator_forcerange", "geom_friction", "dof_damping", "dof_frictionloss")
@@ -205,8 +206,8 @@ def physics():
         "grippy": (variant("lateral_friction", (1.25, 1.25)), 1.0, hold, 0, (0, 0, 0)),
         "push_fwd": (nominal, 0.0, hold, 0, (3, 0, 0)),
         "push_back": (nominal, 0.0, hold, 0, (-3, 0, 0)),
-        "delay5": (nominal, 0.0, newer, 5, (0, 0, 0)),
-        "delay3": (nominal, 0.0, newer, 3, (0, 0, 0)),
+        "delay_full": (nominal, 0.0, newer, n, (0, 0, 0)),  # one whole control step
+        "delay_part": (nominal, 0.0, newer, n - 2, (0, 0, 0)),
         "old_only": (nominal, 0.0, hold, 0, (0, 0, 0)),
         "no_delay": (nominal, 0.0, newer, 0, (0, 0, 0)),
     }
@@ -280,15 +281,15 @@ def test_external_force_moves_trunk(physics):
 def test_latency_delays_targets(physics):
     idx, first, _ = physics
     qpos = np.asarray(first.qpos)
-    # 5 substeps of delay = exactly one control step: the previous target is held all step.
-    np.testing.assert_array_equal(qpos[idx["delay5"]], qpos[idx["old_only"]])
-    assert np.abs(qpos[idx["delay5"]] - qpos[idx["no_delay"]]).max() > 1e-4
-    # 3 substeps: the new target arrives at substep 3, the motion lies between the two.
-    d3 = qpos[idx["delay3"], 8]
+    # n_substeps of delay = exactly one control step: the previous target is held all step.
+    np.testing.assert_array_equal(qpos[idx["delay_full"]], qpos[idx["old_only"]])
+    assert np.abs(qpos[idx["delay_full"]] - qpos[idx["no_delay"]]).max() > 1e-4
+    # n - 2 substeps: the new target arrives at substep n - 2, the motion lies between the two.
+    d3 = qpos[idx["delay_part"], 8]
     assert qpos[idx["old_only"], 8] < d3 < qpos[idx["no_delay"], 8] or qpos[idx["old_only"], 8] > d3 > qpos[idx["no_delay"], 8]
     ctrl = np.asarray(first.ctrl)
-    np.testing.assert_allclose(ctrl[idx["delay3"]], ctrl[idx["no_delay"]])  # last substep applies the new one
-    np.testing.assert_allclose(ctrl[idx["delay5"]], ctrl[idx["old_only"]])
+    np.testing.assert_allclose(ctrl[idx["delay_part"]], ctrl[idx["no_delay"]])  # last substep applies the new one
+    np.testing.assert_allclose(ctrl[idx["delay_full"]], ctrl[idx["old_only"]])
 
 
 # --------------------------------------------------------------------------------------------

@@ -58,7 +58,7 @@ class RandomizationConfig:
     latency: bool = True
     """Delay the applied joint targets (per episode, in physics substeps)."""
     latency_range: tuple[float, float] = (0.0, 0.04)
-    """Latency range [s]; rounded to a whole number of physics steps (4 ms)."""
+    """Latency range [s]; rounded to a whole number of physics steps (``sim_dt``, 5 ms by default)."""
     lateral_friction: bool = True
     """Set the sliding friction of every geom (floor, steps, feet) to one value per environment."""
     lateral_friction_range: tuple[float, float] = (0.5, 1.25)

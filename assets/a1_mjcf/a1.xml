@@ -1,12 +1,12 @@
 <!--
   Unitree A1 for MJX (vian_jax): feet-only contacts, primitive geoms only.
   The robot's body shapes are visual only (group 2, contype = conaffinity = 0); the four foot spheres
-  (conaffinity 1) are its only collision geoms. Physics: 4 ms step, control every 5 steps (50 Hz),
+  (conaffinity 1) are its only collision geoms. Physics: 5 ms step, control every 4 steps (50 Hz),
   one solver iteration with 5 line-search iterations, Euler damping off (see docs/model.md for the
   standing measurements behind these settings).
 -->
 <mujoco model="a1">
-  <option timestep="0.004" iterations="1" ls_iterations="5">
+  <option timestep="0.005" iterations="1" ls_iterations="5">
     <flag eulerdamp="disable"/>
   </option>
 

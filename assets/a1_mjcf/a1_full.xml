@@ -3,11 +3,11 @@
   Same tree, inertias, joints, actuators and sensors as a1.xml (both include a1_body.xml); here the
   trunk box, hip cylinders and thigh/calf capsules also collide with the ground (conaffinity 1,
   contype 0: they touch floor-like geoms of contype 1 but never each other), and the solver runs
-  MuJoCo's default iteration counts. Same 4 ms step and Euler-damping setting as the MJX model so
+  MuJoCo's default iteration counts. Same 5 ms step and Euler-damping setting as the MJX model so
   the two integrate the same dynamics.
 -->
 <mujoco model="a1_full">
-  <option timestep="0.004">
+  <option timestep="0.005">
     <flag eulerdamp="disable"/>
   </option>
 
