@@ -30,10 +30,10 @@ def test_bench_env_writes_rows_with_the_overridden_physics_step(tmp_path):
     bench = _load()
     out = tmp_path / "bench.json"
     assert bench.main(["--batches", "2", "--steps", "2", "--repeats", "1", "--rows", "gait", "raw",
-                       "--env", "sim_dt=0.005", "--out", str(out)]) == 0
+                       "--env", "sim_dt=0.004", "--out", str(out)]) == 0  # the default is 0.005
     data = json.loads(out.read_text())
-    assert data["meta"]["env_overrides"] == ["sim_dt=0.005"]
+    assert data["meta"]["env_overrides"] == ["sim_dt=0.004"]
     rows = {r["row"]: r for r in data["results"]}
     assert set(rows) == {"gait", "raw"}
-    assert rows["raw"]["substeps"] == 4 and rows["raw"]["sim_dt"] == pytest.approx(0.005)
+    assert rows["raw"]["substeps"] == 5 and rows["raw"]["sim_dt"] == pytest.approx(0.004)
     assert all(r["env_steps_per_s"] > 0 for r in rows.values())

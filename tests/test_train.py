@@ -117,10 +117,44 @@ def test_existing_run_dir_is_not_overwritten(smoke_run):
 
 
 def test_notebook_config_equals_cli_config(smoke_run):
+    from vian_jax import train
+
     run_dir, _ = smoke_run
     stored = config_lib.from_yaml(run_dir / "config.yaml")
     composed = config_lib.compose(["gait=horse", "preset=smoke", f"run_dir={run_dir}"])
-    assert composed == stored
+    assert config_lib.replace(composed, env=train.resolved_env(composed)) == stored
+
+
+def test_config_yaml_records_the_full_env_config(tmp_path):
+    """A run keeps its physics step, rewards and ranges when a later version changes a default."""
+    import warnings
+
+    import yaml
+
+    from vian_jax import envs, train
+    from vian_jax.envs import base
+
+    overrides = {"sim_dt": 0.004, "reward": {"scales": {"motion": 2.0}}}
+    cfg = config_lib.compose(["gait=horse", "env.sim_dt=0.004", "env.reward.scales.motion=2", f"run_dir={tmp_path / 'run'}"])
+    cfg, run_dir = train._prepare_run_dir(cfg)
+    stored = yaml.safe_load((run_dir / "config.yaml").read_text())["env"]
+    assert stored["sim_dt"] == 0.004 and stored["ctrl_dt"] == 0.02
+    assert stored["reward"]["scales"]["motion"] == 2.0 and stored["reward"]["scales"]["stamp"] == 1.0
+    assert stored["randomization"]["latency_range"] == [0.0, 0.04] and stored["steering"]["gain"] == 0.5
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a full record raises no warning
+        loaded = config_lib.from_yaml(run_dir / "config.yaml")
+    expected = base.apply_overrides(envs.default_config("gait"), overrides, "test")
+    assert base.apply_overrides(envs.default_config("gait"), loaded.env, "test") == expected
+    assert train.make_env(loaded, None, randomize=False).n_substeps == 5
+
+
+def test_run_folder_without_the_full_env_config_warns(tmp_path):
+    path = tmp_path / "config.yaml"
+    path.write_text(config_lib.to_yaml(config_lib.compose(["gait=horse", "env.steering.gain=1"])))  # as before session 4
+    with pytest.warns(UserWarning, match=r"config.yaml: field 'env' records only the overrides \{'steering': \{'gain': 1\}\}.*env.sim_dt=0.004"):
+        loaded = config_lib.from_yaml(path)
+    assert loaded.env == {"steering": {"gain": 1}}
 
 
 def test_env_overrides_need_no_plus_and_update_reward_weights():

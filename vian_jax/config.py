@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -213,8 +214,23 @@ def to_yaml(cfg: TrainConfig) -> str:
 
 
 def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """Loads a run folder's stored `config.yaml`, with `key=value` overrides on top; unknown keys are an error."""
-    node = OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path), OmegaConf.from_dotlist(list(overrides)))
+    """Loads a run folder's stored `config.yaml`, with `key=value` overrides on top; unknown keys are an error.
+
+    Run folders written before session 4 (2026-12-12) record only the `env` overrides, not the
+    environment's full configuration; their env takes this version's defaults, and a warning says so.
+    """
+    stored = OmegaConf.load(path)
+    if "sim_dt" not in (stored.get("env") or {}):
+        from vian_jax.robot import constants
+
+        warnings.warn(
+            f"{path}: field 'env' records only the overrides {OmegaConf.to_container(stored.get('env') or {})}, not the "
+            f"environment's full configuration (a run folder from before session 4); its environment takes this version's "
+            f"defaults, e.g. the physics step sim_dt={constants.SIM_DT} s. Runs made before then trained at 0.004 s: "
+            "pass env.sim_dt=0.004 to evaluate or resume them as trained.",
+            stacklevel=2,
+        )
+    node = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored, OmegaConf.from_dotlist(list(overrides)))
     return to_object(node)
 
 

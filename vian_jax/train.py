@@ -83,6 +83,24 @@ def _merge(base: dict, extra: dict) -> dict:
     return out
 
 
+def resolved_env(cfg: TrainConfig) -> dict:
+    """Every field of the task's environment config, with the run's `env` overrides applied.
+
+    Plain YAML values (tuples become lists); `cfg.randomize` is not applied (it stays its own
+    switch). A new run's config.yaml records this instead of the overrides alone, so that the run
+    keeps its physics step, rewards and ranges when a later version changes a default.
+    """
+    from omegaconf import OmegaConf
+
+    from vian_jax import envs
+    from vian_jax.envs import base
+
+    env_cfg = envs.default_config(cfg.task)
+    if cfg.env:
+        env_cfg = base.apply_overrides(env_cfg, dict(cfg.env), f"env ({cfg.task} task)")
+    return OmegaConf.to_container(OmegaConf.structured(env_cfg))
+
+
 def make_env(cfg: TrainConfig, reference, randomize: bool | None = None, **extra):
     """The task's environment with the run's overrides; `randomize` (default cfg.randomize) switches every DR row."""
     from vian_jax import envs
@@ -156,7 +174,7 @@ def _prepare_run_dir(cfg: TrainConfig) -> tuple[TrainConfig, Path]:
     if run_dir.exists() and any(p.name != ".hydra" for p in run_dir.iterdir()):
         raise FileExistsError(f"run_dir={str(run_dir)!r} exists and is not empty; choose another or pass resume={run_dir}")
     run_dir.mkdir(parents=True, exist_ok=True)
-    cfg = config_lib.replace(cfg, run_dir=str(run_dir))
+    cfg = config_lib.replace(cfg, run_dir=str(run_dir), env=resolved_env(cfg))
     (run_dir / "config.yaml").write_text(config_lib.to_yaml(cfg))
     return cfg, run_dir
 
