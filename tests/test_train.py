@@ -149,12 +149,19 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
     assert train.make_env(loaded, None, randomize=False).n_substeps == 5
 
 
-def test_run_folder_without_the_full_env_config_warns(tmp_path):
+@pytest.mark.parametrize("overrides, env", [([], {}), (["env.steering.gain=1"], {"steering": {"gain": 1}})])
+def test_run_folder_without_the_full_env_config_warns(tmp_path, overrides, env):
+    import warnings
+
     path = tmp_path / "config.yaml"
-    path.write_text(config_lib.to_yaml(config_lib.compose(["gait=horse", "env.steering.gain=1"])))  # as before session 4
-    with pytest.warns(UserWarning, match=r"config.yaml: field 'env' records only the overrides \{'steering': \{'gain': 1\}\}.*env.sim_dt=0.004"):
+    path.write_text(config_lib.to_yaml(config_lib.compose(["gait=horse", *overrides])))  # as before session 4
+    shown = str(env).replace("{", r"\{").replace("}", r"\}")
+    with pytest.warns(UserWarning, match=rf"config.yaml: field 'env' records only the overrides {shown}, .*env.sim_dt=0.004"):
         loaded = config_lib.from_yaml(path)
-    assert loaded.env == {"steering": {"gain": 1}}
+    assert loaded.env == env
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the physics step given: nothing to warn about
+        assert config_lib.from_yaml(path, ["env.sim_dt=0.004"]).env == {**env, "sim_dt": 0.004}
 
 
 def test_env_overrides_need_no_plus_and_update_reward_weights():

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 VARIANTS = ("vian", "rl", "x11")
 TASKS = ("gait", "backflip")
@@ -217,17 +217,20 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
     """Loads a run folder's stored `config.yaml`, with `key=value` overrides on top; unknown keys are an error.
 
     Run folders written before session 4 (2026-12-12) record only the `env` overrides, not the
-    environment's full configuration; their env takes this version's defaults, and a warning says so.
+    environment's full configuration; their env takes this version's defaults, and a warning says so
+    (unless `overrides` set `env.sim_dt`, the default that changed then).
     """
     stored = OmegaConf.load(path)
-    if "sim_dt" not in (stored.get("env") or {}):
+    env = stored.get("env")
+    env = OmegaConf.to_container(env) if isinstance(env, DictConfig) else {}
+    if "sim_dt" not in env and not any(o.startswith("env.sim_dt=") for o in overrides):
         from vian_jax.robot import constants
 
         warnings.warn(
-            f"{path}: field 'env' records only the overrides {OmegaConf.to_container(stored.get('env') or {})}, not the "
+            f"{path}: field 'env' records only the overrides {env}, not the "
             f"environment's full configuration (a run folder from before session 4); its environment takes this version's "
             f"defaults, e.g. the physics step sim_dt={constants.SIM_DT} s. Runs made before then trained at 0.004 s: "
-            "pass env.sim_dt=0.004 to evaluate or resume them as trained.",
+            "pass env.sim_dt=0.004 to evaluate one as trained; to resume one, add 'sim_dt: 0.004' under 'env:' in that file.",
             stacklevel=2,
         )
     node = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored, OmegaConf.from_dotlist(list(overrides)))
