@@ -173,8 +173,9 @@ def _prepare_run_dir(cfg: TrainConfig) -> tuple[TrainConfig, Path]:
     run_dir = Path(cfg.run_dir or config_lib.default_run_dir(cfg))
     if run_dir.exists() and any(p.name != ".hydra" for p in run_dir.iterdir()):
         raise FileExistsError(f"run_dir={str(run_dir)!r} exists and is not empty; choose another or pass resume={run_dir}")
+    env = resolved_env(cfg)  # an unknown env field is refused before the folder exists
     run_dir.mkdir(parents=True, exist_ok=True)
-    cfg = config_lib.replace(cfg, run_dir=str(run_dir), env=resolved_env(cfg))
+    cfg = config_lib.replace(cfg, run_dir=str(run_dir), env=env)
     (run_dir / "config.yaml").write_text(config_lib.to_yaml(cfg))
     return cfg, run_dir
 
@@ -264,8 +265,9 @@ def main(argv: list[str] | None = None) -> None:
         except Exception as err:  # noqa: BLE001 - a clear message, non-zero exit
             from vian_jax.ppo import TrainingDivergedError
 
-            if isinstance(err, (TrainingDivergedError, FileExistsError, FileNotFoundError, ValueError)):
-                print(f"[vian_jax] error: {err}", file=sys.stderr, flush=True)
+            if isinstance(err, (TrainingDivergedError, FileExistsError, FileNotFoundError, ValueError, KeyError)):
+                message = err.args[0] if isinstance(err, KeyError) and err.args else err  # KeyError's str() quotes it
+                print(f"[vian_jax] error: {message}", file=sys.stderr, flush=True)
                 sys.exit(1)
             raise
 
