@@ -88,7 +88,8 @@ def resolved_env(cfg: TrainConfig) -> dict:
 
     Plain YAML values (tuples become lists); `cfg.randomize` is not applied (it stays its own
     switch). A new run's config.yaml records this instead of the overrides alone, so that the run
-    keeps its physics step, rewards and ranges when a later version changes a default.
+    keeps its physics step, rewards and ranges when a later version changes a default. An unknown
+    field is a ValueError naming it (the CLI prints it as one error line).
     """
     from omegaconf import OmegaConf
 
@@ -97,7 +98,10 @@ def resolved_env(cfg: TrainConfig) -> dict:
 
     env_cfg = envs.default_config(cfg.task)
     if cfg.env:
-        env_cfg = base.apply_overrides(env_cfg, dict(cfg.env), f"env ({cfg.task} task)")
+        try:
+            env_cfg = base.apply_overrides(env_cfg, dict(cfg.env), f"env ({cfg.task} task)")
+        except KeyError as err:  # apply_overrides' KeyError: a bad input, not a bug
+            raise ValueError(err.args[0]) from None
     return OmegaConf.to_container(OmegaConf.structured(env_cfg))
 
 
@@ -265,9 +269,8 @@ def main(argv: list[str] | None = None) -> None:
         except Exception as err:  # noqa: BLE001 - a clear message, non-zero exit
             from vian_jax.ppo import TrainingDivergedError
 
-            if isinstance(err, (TrainingDivergedError, FileExistsError, FileNotFoundError, ValueError, KeyError)):
-                message = err.args[0] if isinstance(err, KeyError) and err.args else err  # KeyError's str() quotes it
-                print(f"[vian_jax] error: {message}", file=sys.stderr, flush=True)
+            if isinstance(err, (TrainingDivergedError, FileExistsError, FileNotFoundError, ValueError)):
+                print(f"[vian_jax] error: {err}", file=sys.stderr, flush=True)
                 sys.exit(1)
             raise
 
