@@ -54,11 +54,14 @@ class Reference:
     beta: Any
     """(n,) body pitch angle of the animal, head over rump [rad] (positive: head up)."""
     period: Any
-    """() duration of the grid: one gait cycle (periodic) or the whole clip (aperiodic) [s]."""
+    """() duration of the grid: one gait cycle (periodic), K cycles (time-indexed) or the clip (aperiodic) [s]."""
     keyframes: Any
     """(k,) int sample indices of key frames (aperiodic clips); empty for gaits."""
     periodic: bool = flax.struct.field(pytree_node=False, default=True)
     """True for gaits (grid = one cycle, wraps), False for aperiodic motions (grid = clip)."""
+    cycles: int = flax.struct.field(pytree_node=False, default=1)
+    """Gait cycles the grid spans: 1 for a phase-indexed (folded) cycle; K for a time-indexed
+    reference (:func:`time_reference`), the clip's own K cycles one after another, looped."""
     meta: tuple = flax.struct.field(pytree_node=False, default=())
     """Source metadata as sorted (key, value) string pairs: file, mapping, parameters."""
 
@@ -72,8 +75,17 @@ class Reference:
         return self.period / (self.n if self.periodic else max(self.n - 1, 1))
 
 
+def gait_phase(ref: Reference, phase):
+    """Gait phase in [0, 1) at grid position ``phase``: ``phase`` mod 1 for a one-cycle reference,
+    (K ``phase``) mod 1 for a time-indexed one of K cycles (each cycle starts at FR's touch-down)."""
+    return jnp.mod(phase * ref.cycles, 1.0)
+
+
 def sample(ref: Reference, phase) -> dict:
     """Reference values at `phase` (periodic: wraps at 1; aperiodic: clipped to [0, 1]).
+
+    `phase` is the position on the whole grid: for a time-indexed reference (``ref.cycles`` = K)
+    it runs once over the K cycles, i.e. it is the clip time over the grid's duration ``ref.period``.
 
     Linear interpolation between grid samples for the continuous fields; the contact indicator is
     taken from the nearest sample so that it stays in {0, 1}. Works under jit and vmap.
@@ -237,6 +249,76 @@ def fold_cycles(
     mean = (vals * w).sum(axis=0) / cnt
     var = (((vals - mean[None]) ** 2) * w).sum(axis=0) / np.maximum(cnt - 1, 1)
     return mean, np.sqrt(var), count
+
+
+def whole_cycles(T: int, period_frames: float, t0: float = 0.0) -> int:
+    """Number K of whole cycles of ``period_frames`` that fit in frames [t0, T - 1] of a T-frame clip."""
+    return int(math.floor((T - 1 - t0) / period_frames + 1e-9))
+
+
+def unfold_cycles(y: np.ndarray, period_frames: float, n: int, *, t0: float, cycles: int) -> np.ndarray:
+    """The clip's series ``y`` (T, ...) on ``n`` samples per cycle over ``cycles`` whole cycles, in time order.
+
+    Sample k n + j is y at time t0 + (k + j / n) * period_frames (cycle k, phase j / n), read from the
+    same cubic spline through the frames as :func:`fold_cycles`, whose mean over k (cycles wholly
+    inside the clip) is the fold. Returns (cycles * n, ...). The cycles must lie inside [0, T - 1].
+    """
+    y = np.asarray(y, dtype=np.float64)
+    T = y.shape[0]
+    if cycles < 1 or t0 < 0 or t0 + cycles * period_frames > T - 1 + 1e-6:
+        raise ValueError(
+            f"unfold_cycles: {cycles} cycles of {period_frames:g} frames from frame {t0:g} do not fit in "
+            f"{T} frames; expected t0 >= 0 and t0 + cycles * period_frames <= {T - 1}"
+        )
+    spline = scipy.interpolate.CubicSpline(np.arange(T, dtype=np.float64), y, axis=0)
+    times = t0 + np.arange(cycles * n, dtype=np.float64) / n * period_frames
+    return spline(np.minimum(times, T - 1))
+
+
+def time_reference(ref: Reference, details: ReferenceDetails) -> Reference:
+    """The time-indexed reference (``reference.index=time``): the clip's own gait cycles one after another.
+
+    ``ref`` and ``details``: a one-cycle reference and its details from :func:`build_reference`
+    (``return_details=True``). The same scaled pattern f_i(t) that the fold averages (X-11 seasonal S,
+    or raw minus its mean without X-11) is sampled by :func:`unfold_cycles` at the fold's times
+    (phase 0 at FR's touch-down t0, ``ref.n`` samples per cycle) over the K = :func:`whole_cycles`
+    cycles inside the clip, instead of averaged over them. Then, over the K cycles, as for the fold:
+    x zero-mean, heights shifted to minimum 0, contact d_i by :func:`contact_from_height` (one
+    threshold line per foot), velocity by :func:`foot_velocity` (periodic: the grid wraps from the
+    end of cycle K to the start of cycle 1, both at FR's touch-down), beta minus its mean. The result
+    has K n samples, ``cycles = K`` and ``period`` = K cycles [s]; the frames before t0 and after the
+    K-th cycle (less than two cycles) are left out.
+    """
+    meta = dict(ref.meta)
+    if not ref.periodic or ref.cycles != 1 or details.phase is None:
+        raise ValueError(
+            "time_reference: expected a one-cycle gait reference and its details from "
+            f"build_reference(..., return_details=True), got periodic={ref.periodic}, cycles={ref.cycles}"
+        )
+    source = meta.get("source", details.source)
+    p, t0, fps = float(meta["period_frames"]), float(meta["phase0_frame"]), float(meta["fps"])
+    n = ref.n
+    K = whole_cycles(details.scaled.shape[0], p, t0)
+    if K < 1:
+        raise ReferenceBuildError(f"{source}: no whole cycle of {p:g} frames after frame {t0:g}; expected at least one")
+    f = unfold_cycles(details.scaled, p, n, t0=t0, cycles=K)
+    f[..., 0] -= f[..., 0].mean(axis=0)
+    f[..., 1] -= f[..., 1].min(axis=0)
+    d, _ = contact_from_height(f[..., 1], float(meta.get("gamma", DEFAULT_GAMMA)))
+    beta = unfold_cycles(details.beta, p, n, t0=t0, cycles=K)
+    period_s = K * p / fps
+    meta.update(index="time", cycles=str(K), time_frames=f"{t0:.6g}..{t0 + K * p:.6g}")
+    return Reference(
+        foot=_f32(f),
+        contact=_f32(d),
+        foot_vel=_f32(foot_velocity(f, period_s / (K * n), periodic=True)),
+        beta=_f32(beta - beta.mean()),
+        period=jnp.asarray(period_s, jnp.float32),
+        keyframes=jnp.zeros((0,), jnp.int32),
+        periodic=True,
+        cycles=K,
+        meta=_meta(meta),
+    )
 
 
 def stance_onsets(contact: np.ndarray, z: np.ndarray, line: np.ndarray) -> np.ndarray:
@@ -760,6 +842,7 @@ def save_reference(ref: Reference, path: str | Path) -> Path:
         period=np.asarray(ref.period, dtype=np.float32),
         keyframes=np.asarray(ref.keyframes, dtype=np.int32),
         periodic=np.asarray(bool(ref.periodic)),
+        cycles=np.asarray(int(ref.cycles), dtype=np.int64),
         meta=meta,
     )
     return path
@@ -817,6 +900,14 @@ def load_reference(path: str | Path) -> Reference:
     meta = need("meta", "(k, 2) string pairs")
     if meta.ndim != 2 or meta.shape[1] != 2 or meta.dtype.kind != "U":
         raise ReferenceFileError(f"{path}: field 'meta' is {meta.dtype}{meta.shape}; expected (k, 2) strings")
+    # files written before time-indexed references existed have no 'cycles': one cycle
+    cycles = data.get("cycles", np.asarray(1, dtype=np.int64))
+    if (cycles.shape != () or not np.issubdtype(cycles.dtype, np.integer) or int(cycles) < 1 or n % int(cycles)
+            or (int(cycles) > 1 and not bool(periodic))):
+        raise ReferenceFileError(
+            f"{path}: field 'cycles' is {cycles.dtype}{cycles.shape} = {cycles.tolist()}; expected an integer >= 1 "
+            f"dividing n = {n} (1 for aperiodic references)"
+        )
     for name in ("foot", "foot_vel", "beta"):
         if not np.all(np.isfinite(data[name])):
             raise ReferenceFileError(f"{path}: field {name!r} has NaN/inf; expected finite values")
@@ -828,6 +919,7 @@ def load_reference(path: str | Path) -> Reference:
         period=jnp.asarray(period, jnp.float32),
         keyframes=jnp.asarray(keys, jnp.int32),
         periodic=bool(periodic),
+        cycles=int(cycles),
         meta=tuple(sorted((str(a), str(b)) for a, b in meta)),
     )
 
