@@ -17,7 +17,9 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-VARIANTS = ("vian", "rl", "x11")
+VARIANTS = ("vian", "rl", "rl_folded", "x11")
+#: How the env indexes the reference: one folded cycle by phase, or the clip's own cycles by time.
+INDEXES = ("cycle", "time")
 TASKS = ("gait", "backflip")
 
 
@@ -88,6 +90,16 @@ class EvalConfig:
 
 
 @dataclass
+class ReferenceConfig:
+    """How the run's gait reference is indexed (vian_jax.reference.time_reference, docs/reference.md)."""
+
+    index: Optional[str] = None
+    """cycle: the clip's cycles folded into one mean cycle, sampled by phase; time: the clip's own
+    cycles one after another, looped, sampled by clip time. None: the variant's own (rl: time;
+    vian, x11, rl_folded: cycle). Run folders from before this field existed load as cycle."""
+
+
+@dataclass
 class DistributedConfig:
     """Several hosts through JAX's own runtime (`jax.distributed.initialize`); off by default."""
 
@@ -114,7 +126,10 @@ class TrainConfig:
     fps: Optional[float] = None
     """Frame rate of a user's clip, when the file has no sidecar [Hz]."""
     variant: str = "vian"
-    """Ablation: vian (X-11 reference + RL), rl (raw reference + RL), x11 (X-11 open loop, no RL)."""
+    """Ablation: vian (X-11 reference + RL), rl (raw reference in time + RL, the paper's baseline),
+    rl_folded (raw reference folded into one cycle + RL), x11 (X-11 open loop, no RL)."""
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    """Indexing of the gait reference (cycle or time)."""
     seed: int = 0
     """Training seed."""
     randomize: bool = True
@@ -169,6 +184,12 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ValueError(f"task={cfg.task!r}: expected one of {TASKS}")
     if cfg.variant not in VARIANTS:
         raise ValueError(f"variant={cfg.variant!r}: expected one of {VARIANTS}")
+    if cfg.reference.index not in (None, *INDEXES):
+        raise ValueError(f"reference.index={cfg.reference.index!r}: expected one of {INDEXES} (or null: the variant's own)")
+    if cfg.variant == "rl_folded" and cfg.reference.index == "time":
+        raise ValueError("variant=rl_folded reference.index=time: the raw reference in time is variant=rl")
+    if cfg.task != "gait" and cfg.reference.index == "time":
+        raise ValueError(f"reference.index=time: only gaits have cycles to play in time, got task={cfg.task!r}")
     p = cfg.ppo
     if p.num_envs % (p.batch_size * p.num_minibatches) and (p.batch_size * p.num_minibatches) % p.num_envs:
         raise ValueError(
@@ -182,12 +203,26 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     return cfg
 
 
+def uses_x11(cfg: TrainConfig) -> bool:
+    """Whether the run's reference pattern is X-11's seasonal (vian, x11) or the raw series (rl, rl_folded)."""
+    return cfg.variant not in ("rl", "rl_folded")
+
+
+def reference_index(cfg: TrainConfig) -> str:
+    """The run's reference indexing: `reference.index`, or where that is None the variant's own
+    (time for rl, the paper's baseline on the unprocessed trajectories; cycle otherwise and for backflips)."""
+    if cfg.reference.index is not None:
+        return cfg.reference.index
+    return "time" if cfg.variant == "rl" and cfg.task == "gait" else "cycle"
+
+
 def to_object(node) -> TrainConfig:
-    """An OmegaConf node (from Hydra) to a validated `TrainConfig`."""
+    """An OmegaConf node (from Hydra) to a validated `TrainConfig`, its reference index resolved."""
     obj = OmegaConf.to_object(node)
     if not isinstance(obj, TrainConfig):
         obj = TrainConfig(**obj)
-    return validate(obj)
+    obj = validate(obj)
+    return dataclasses.replace(obj, reference=ReferenceConfig(index=reference_index(obj)))
 
 
 def env_overrides(overrides: list[str] | tuple[str, ...]) -> list[str]:
@@ -233,6 +268,8 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
             "pass env.sim_dt=0.004 to evaluate one as trained; to resume one, add 'sim_dt: 0.004' under 'env:' in that file.",
             stacklevel=2,
         )
+    if "reference" not in stored:  # a run folder from before reference.index: folded cycles
+        stored.reference = {"index": "cycle"}
     node = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored, OmegaConf.from_dotlist(list(overrides)))
     return to_object(node)
 

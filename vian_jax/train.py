@@ -45,7 +45,9 @@ def _fmt_num(x: float) -> str:
 
 
 def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
-    """The run's reference from its clip: X-11 (variant vian/x11) or raw (variant rl); aperiodic for backflip."""
+    """The run's reference from its clip: X-11 (variant vian/x11) or raw (variant rl/rl_folded); aperiodic for
+    backflip. With `reference.index=time` (variant rl's default) the clip's own cycles in time
+    (`reference.time_reference`); the figures show the folded cycle and the clip's series either way."""
     from vian_jax import reference as ref_lib
     from vian_jax.keypoints import body_frame, load_keypoints
 
@@ -55,11 +57,13 @@ def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
     if cfg.task == "backflip":
         ref, details = ref_lib.build_aperiodic_reference(track, return_details=True)
     else:
-        ref, details = ref_lib.build_reference(track, use_x11=cfg.variant != "rl", return_details=True)
+        ref, details = ref_lib.build_reference(track, use_x11=config_lib.uses_x11(cfg), return_details=True)
     if figures_dir is not None:
         from vian_jax import plots
 
         plots.reference_figures(ref, details, figures_dir)
+    if cfg.task == "gait" and config_lib.reference_index(cfg) == "time":
+        ref = ref_lib.time_reference(ref, details)
     return ref
 
 

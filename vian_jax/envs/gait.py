@@ -9,6 +9,12 @@ b_i = (b_x, b_y, b_z), and one phase-rate change Delta T. The foot target in the
 by inverse kinematics and tracked by the model's position actuators (kp 100 N m/rad, joint damping
 as kd, torque limit 33.5 N m). The phase advances by ctrl_dt / period * (1 + Delta T) per step.
 The zero action gives A = 1, b = 0, Delta T = 0: the reference played as it is.
+
+The phase is the position on the reference's grid, wrapping at 1: one folded gait cycle
+(``reference.index=cycle``) or, for a time-indexed reference (``Reference.cycles`` = K, see
+vian_jax.reference.time_reference), the clip's K cycles, so that the phase is the clip time over
+K periods and Delta T changes the clip's playing speed. The policy observes the gait phase
+(vian_jax.reference.gait_phase) in both cases.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from vian_jax import randomize, rewards
 from vian_jax.envs import base
 from vian_jax.envs.base import NoiseConfig, TerminationConfig
 from vian_jax.randomize import RandomizationConfig
-from vian_jax.reference import Reference, sample, sine_reference
+from vian_jax.reference import Reference, gait_phase, sample, sine_reference
 from vian_jax.robot import constants as c
 from vian_jax.robot import kinematics
 
@@ -96,7 +102,8 @@ class GaitConfig:
     contact_threshold: float = 0.0
     """A foot touches when its clearance (or contact distance) is below this [m]; 0 = touching."""
     init_phase: float = 0.0
-    """Reference phase at the start of every episode [-] (the start pose follows it)."""
+    """Reference phase at the start of every episode [-] (the start pose follows it); a fraction of the
+    whole grid, i.e. of the K cycles of a time-indexed reference."""
     action: GaitActionConfig = dataclasses.field(default_factory=GaitActionConfig)
     """Action bounds."""
     reward: GaitRewardConfig = dataclasses.field(default_factory=GaitRewardConfig)
@@ -232,7 +239,8 @@ class GaitEnv(base.A1Env):
         return heading_error(trunk["rpy"][2], corridor_heading(trunk["pos"][1] - start[1], st.gain, st.max_heading))
 
     def _obs(self, sensed, q_hist, phase, action, trunk, heading, clean, contact, feet_world, priv_params):
-        two_pi_phase = 2.0 * jnp.pi * phase
+        # the gait phase (paper: sin, cos), also for a time-indexed reference of K cycles
+        two_pi_phase = 2.0 * jnp.pi * gait_phase(self.reference, phase)
         state = jnp.concatenate([
             (q_hist - jnp.asarray(c.NOMINAL_JOINTS, jnp.float32)).reshape(-1),
             sensed["gravity"],
