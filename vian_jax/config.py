@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,8 +179,12 @@ def register() -> None:
         OmegaConf.register_new_resolver("vian_run_dir", _run_dir_resolver, use_cache=True)
 
 
-def validate(cfg: TrainConfig) -> TrainConfig:
-    """Checks values Hydra's types cannot; returns cfg."""
+def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
+    """Checks values Hydra's types cannot (counts, ranges, divisibility); returns cfg.
+
+    `check_paths` also checks the files a start needs: the clip (a new run) or the run folder and
+    its config.yaml (`resume=`). Each error is a ValueError naming the field and what was expected.
+    """
     if cfg.task not in TASKS:
         raise ValueError(f"task={cfg.task!r}: expected one of {TASKS}")
     if cfg.variant not in VARIANTS:
@@ -190,17 +195,81 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ValueError("variant=rl_folded reference.index=time: the raw reference in time is variant=rl")
     if cfg.task != "gait" and cfg.reference.index == "time":
         raise ValueError(f"reference.index=time: only gaits have cycles to play in time, got task={cfg.task!r}")
+    _check_numbers(cfg)
     p = cfg.ppo
-    if p.num_envs % (p.batch_size * p.num_minibatches) and (p.batch_size * p.num_minibatches) % p.num_envs:
-        raise ValueError(
-            f"ppo.batch_size*ppo.num_minibatches={p.batch_size * p.num_minibatches} and ppo.num_envs={p.num_envs}:"
-            " one must divide the other"
-        )
     if p.policy_distribution not in ("tanh_normal", "normal"):
         raise ValueError(f"ppo.policy_distribution={p.policy_distribution!r}: expected tanh_normal or normal")
-    if p.num_epochs < 1:
-        raise ValueError(f"ppo.num_epochs={p.num_epochs}: expected >= 1")
+    if check_paths:
+        _check_paths(cfg)
     return cfg
+
+
+#: Fields that must be > 0, and those that must be >= 0.
+_POSITIVE = (
+    "ppo.num_timesteps", "ppo.num_envs", "ppo.episode_length", "ppo.unroll_length", "ppo.batch_size",
+    "ppo.num_minibatches", "ppo.num_updates_per_batch", "ppo.num_epochs", "ppo.learning_rate",
+    "ppo.clipping_epsilon", "ppo.reward_scaling", "ppo.max_grad_norm", "ppo.init_noise_std",
+    "eval.num_trials", "eval.distance", "eval.time_limit", "eval.corridor", "video_seconds",
+)
+_NON_NEGATIVE = ("ppo.entropy_cost",)
+
+
+def _field(cfg: TrainConfig, name: str):
+    value = cfg
+    for part in name.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _check_numbers(cfg: TrainConfig) -> None:
+    """Positive counts, ranges and PPO's batch divisibility (see `vian_jax.ppo.layout`)."""
+    for name in _POSITIVE:
+        if not _field(cfg, name) > 0:
+            raise ValueError(f"{name}={_field(cfg, name)}: expected a number > 0")
+    for name in _NON_NEGATIVE:
+        if not _field(cfg, name) >= 0:
+            raise ValueError(f"{name}={_field(cfg, name)}: expected a number >= 0")
+    if cfg.fps is not None and not cfg.fps > 0:
+        raise ValueError(f"fps={cfg.fps}: expected a frame rate > 0 [Hz] (or leave it unset)")
+    p = cfg.ppo
+    if not 0 < p.discounting <= 1:
+        raise ValueError(f"ppo.discounting={p.discounting}: expected gamma in (0, 1]")
+    if not 0 <= p.gae_lambda <= 1:
+        raise ValueError(f"ppo.gae_lambda={p.gae_lambda}: expected lambda in [0, 1]")
+    for name in ("policy_hidden", "value_hidden"):
+        sizes = list(getattr(p, name))
+        if not sizes or any(n < 1 for n in sizes):
+            raise ValueError(f"ppo.{name}={sizes}: expected one or more layer sizes >= 1")
+    rollouts = p.batch_size * p.num_minibatches
+    if rollouts % p.num_envs:
+        near = sorted((d for d in range(1, rollouts + 1) if rollouts % d == 0), key=lambda d: abs(d - p.num_envs))[:3]
+        raise ValueError(
+            f"ppo.batch_size*ppo.num_minibatches={p.batch_size}*{p.num_minibatches}={rollouts} must be a multiple of"
+            f" ppo.num_envs={p.num_envs}: e.g. ppo.num_envs={' or '.join(map(str, sorted(near)))}, or ppo.batch_size"
+            f" a multiple of {p.num_envs // math.gcd(p.num_envs, p.num_minibatches)}"
+        )
+    minimum = p.num_epochs * rollouts * p.unroll_length
+    if p.num_timesteps < minimum:
+        raise ValueError(
+            f"ppo.num_timesteps={p.num_timesteps} is less than one training step per epoch: ppo.num_epochs={p.num_epochs}"
+            f" x {rollouts * p.unroll_length} env steps (ppo.batch_size*ppo.num_minibatches*ppo.unroll_length);"
+            f" expected >= {minimum}, or fewer ppo.num_epochs"
+        )
+
+
+def _check_paths(cfg: TrainConfig) -> None:
+    """The clip of a new run, or the folder and config.yaml of `resume=`."""
+    if cfg.resume:
+        folder = Path(cfg.resume)
+        if not folder.is_dir():
+            raise ValueError(f"resume={cfg.resume!r}: no such folder")
+        if not (folder / "config.yaml").is_file():
+            raise ValueError(f"resume={cfg.resume!r}: {folder / 'config.yaml'} not found (not a vian_jax run folder)")
+        return
+    from vian_jax import examples
+
+    if cfg.clip not in examples.NAMES and not Path(cfg.clip).expanduser().is_file():
+        raise ValueError(f"clip={cfg.clip!r}: no such file, and not a built-in clip (built-in: {', '.join(examples.NAMES)})")
 
 
 def uses_x11(cfg: TrainConfig) -> bool:
