@@ -105,6 +105,8 @@ class Corruption:
     crossing_px: float = 10.0
     """A far-side foot within this many pixels (in x) of its near-side partner is occluded."""
     n_swaps: int = 3
+    max_swap: int = 2
+    """Longest left/right swap [frames] (`load_keypoints` undoes swaps of up to 2 frames)."""
     seed: int = 0
 
 
@@ -532,7 +534,7 @@ def corrupt(clean_px: np.ndarray, world: np.ndarray, c: Corruption) -> tuple[np.
     while len(swaps) < c.n_swaps and tries < 1000:
         tries += 1
         pair = (2, 3) if rng.random() < 0.5 else (4, 5)
-        length = int(rng.integers(1, 3))
+        length = int(rng.integers(1, c.max_swap + 1))
         a = int(rng.integers(2, n - length - 2))
         sep = np.abs(clean_px[a : a + length, pair[0]] - clean_px[a : a + length, pair[1]]).max(axis=-1)
         if sep.min() < 20.0:
@@ -564,7 +566,8 @@ def corrupt(clean_px: np.ndarray, world: np.ndarray, c: Corruption) -> tuple[np.
 # Clips
 
 
-def _gait_truth(p: GaitParams, n: int) -> dict:
+def gait_truth(p: GaitParams, n: int) -> dict:
+    """Ground truth of a generated gait clip of `n` frames (the sidecar's "truth", see `example_truth`)."""
     order = sorted(range(4), key=lambda i: p.phase_offsets[i])
     return {
         "kind": "gait",
@@ -595,7 +598,7 @@ def simulate(name: str) -> Clip:
     if name in GAITS:
         p = GAITS[name]
         world, contact, beta = gait_kinematics(p)
-        truth = _gait_truth(p, world.shape[0])
+        truth = gait_truth(p, world.shape[0])
         cam, corr, facing, fps = p.camera, p.corruption, p.facing, p.fps
         animal = p.animal
     elif name == BACKFLIP.name:

@@ -76,14 +76,23 @@ def sagittal(markers: np.ndarray, head_marker: int = HEAD) -> np.ndarray:
     pelvis (lateral relative to the pelvis of each frame, so that the feet's depth is their
     distance from the midline).
     """
+    g = ground_frame(markers, head_marker)
+    g[..., 1] -= g[:, 1:2, 1]
+    return g
+
+
+def ground_frame(markers: np.ndarray, head_marker: int = HEAD) -> np.ndarray:
+    """(T, 6, 3) positions in ROLES order as (forward, lateral-left, up) [m] in a fixed frame.
+
+    forward along `heading`, up = Y, lateral-left = up x forward, relative to the first frame's
+    pelvis on the floor: a turning dog's path curves in this frame.
+    """
     h = heading(markers)
     up = np.array([0.0, 1.0, 0.0])
     left = np.cross(up, h)
     idx = [head_marker, PELVIS] + [TOE_MARKERS[f] for f in FEET]
     p = markers[:, idx] - markers[0, PELVIS] * np.array([1.0, 0.0, 1.0])
-    fwd = p @ h
-    lat = (markers[:, idx] - markers[:, PELVIS : PELVIS + 1]) @ left
-    return np.stack([fwd, lat, p[..., 1]], axis=-1)
+    return np.stack([p @ h, p @ left, p[..., 1]], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -217,7 +226,9 @@ def mocap_truth(
     Phase offsets: touchdown of each foot after FR's, in cycles (circular mean).
 
     Returns a dict: period_s, period_frames, period_autocorr_s, stride_frequency_hz, speed_m_s,
-    duty_factor, phase_offsets, footfall_order (starting at FR), n_cycles, frames.
+    duty_factor, phase_offsets, footfall_order (starting at FR), n_cycles, stride_cv (std / mean of
+    every foot's touchdown-to-touchdown intervals: the stride-to-stride variation),
+    touchdown_frames (per foot, relative to the first frame used), frames.
     """
     markers = np.asarray(markers, dtype=np.float64)
     a, b = frames if frames is not None else (0, markers.shape[0])
@@ -261,6 +272,7 @@ def mocap_truth(
         offsets[f] = float((ang / (2 * np.pi)) % 1.0) if ph else float("nan")
     offsets["FR"] = 0.0
     order = sorted(FEET, key=lambda f: offsets[f])
+    steps = np.concatenate([np.diff(touchdowns[f]) for f in FEET if len(touchdowns[f]) >= 2])
     return {
         "period_s": period_frames / fps,
         "period_frames": period_frames,
@@ -271,5 +283,7 @@ def mocap_truth(
         "phase_offsets": offsets,
         "footfall_order": order,
         "n_cycles": len(m) / period_frames,
+        "stride_cv": float(steps.std() / steps.mean()),
+        "touchdown_frames": {f: touchdowns[f].astype(int).tolist() for f in FEET},
         "frames": [a, b],
     }

@@ -10,7 +10,7 @@ needs PyTables: ``pip install "vian_jax[h5]"``):
   points, an index of image paths in one column (``labeled-data/video/img001.png``) or in three
   (``labeled-data, video, img001.png``).
 
-`write_dlc_csv` writes the first two layouts, plus an optional JSON sidecar (fps, image size and any
+`write_dlc_csv` writes the first two layouts, `write_labelled_csv` the third, plus an optional JSON sidecar (fps, image size and any
 metadata) that `load_keypoints` reads.
 """
 
@@ -380,6 +380,11 @@ def write_dlc_csv(
                     lv = lik[t, a, k]
                     row.append(fl.format(lv) if np.isfinite(lv) else "")
             w.writerow(row)
+    _write_sidecar(path, fps, image_size, meta)
+    return path
+
+
+def _write_sidecar(path: Path, fps: float | None, image_size: tuple[int, int] | None, meta: dict | None) -> None:
     side: dict = {}
     if fps is not None:
         side["fps"] = float(fps)
@@ -389,6 +394,43 @@ def write_dlc_csv(
         side.update(meta)
     if side:
         sidecar_path(path).write_text(json.dumps(side, indent=1, sort_keys=False) + "\n")
+
+
+def write_labelled_csv(
+    path: str | Path,
+    xy: np.ndarray,
+    bodyparts: Sequence[str],
+    images: Sequence[str],
+    scorer: str = "labeller",
+    *,
+    fps: float | None = None,
+    image_size: tuple[int, int] | None = None,
+    meta: dict | None = None,
+    decimals: int = 2,
+) -> Path:
+    """Write labelled data as DeepLabCut's ``CollectedData_<scorer>.csv`` (coords x, y; one index column).
+
+    `xy` (N, K, 2) image pixels (x right, y down), NaN = not labelled (an empty cell); `images` the
+    N image paths (``labeled-data/<video>/img00012.png``); sidecar as in `write_dlc_csv`.
+    """
+    path = Path(path)
+    xy = np.asarray(xy, dtype=np.float64)
+    bodyparts = [str(b) for b in bodyparts]
+    if xy.ndim != 3 or xy.shape[1:] != (len(bodyparts), 2) or len(images) != xy.shape[0]:
+        raise ValueError(
+            f"write_labelled_csv({path}): xy has shape {xy.shape} and {len(images)} image names; "
+            f"expected (N, {len(bodyparts)}, 2) and N names"
+        )
+    fx = f"{{:.{decimals}f}}"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["scorer"] + [scorer] * (2 * len(bodyparts)))
+        w.writerow(["bodyparts"] + [bp for bp in bodyparts for _ in range(2)])
+        w.writerow(["coords"] + ["x", "y"] * len(bodyparts))
+        for name, pts in zip(images, xy):
+            w.writerow([str(name)] + [fx.format(v) if np.isfinite(v) else "" for v in pts.ravel()])
+    _write_sidecar(path, fps, image_size, meta)
     return path
 
 
