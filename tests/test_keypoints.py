@@ -203,7 +203,7 @@ def test_h5_matches_csv(tmp_path):
 
 def test_h5_without_pytables_names_the_extra(tmp_path, monkeypatch):
     h5 = tmp_path / "c.h5"
-    h5.write_bytes(b"not really hdf5")
+    h5.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\x00" * 100)  # the HDF5 signature, so PyTables is asked
     monkeypatch.setitem(sys.modules, "tables", None)  # import tables -> ImportError
     with pytest.raises(KeypointsError, match=r'pip install "vian_jax\[h5\]"') as e:
         load_keypoints(h5, fps=30)
@@ -455,3 +455,156 @@ def test_video_errors(tmp_path):
     bad.write_bytes(b"\x00" * 100)
     with pytest.raises(KeypointsError, match="bad.mp4"):
         video_info(bad)
+
+
+# ---------------------------------------------------------------------------------------------- #
+# Frame numbers from the file, strict parsing, bad paths (issue: any DeepLabCut file a user brings)
+
+
+def _labelled_rows(xy, frames, style):
+    """DeepLabCut labelled-data CSV lines for `xy[frames]` in one of its three index styles."""
+    n_idx = 3 if style == "three" else 1
+    pad = "," * n_idx
+    rows = [
+        "scorer" + pad + ",".join(["Ann"] * 12),
+        "bodyparts" + pad + ",".join(p for p in VIAN_PARTS for _ in range(2)),
+        "coords" + pad + ",".join(["x", "y"] * 6),
+    ]
+    for t in frames:
+        name = {"one": f"labeled-data/walk/img{t:04d}.png", "three": f"labeled-data,walk,img{t:03d}.png",
+                "horse10": f"labeled-data/BrownHorseintoshadow/{t:04d}.png"}[style]
+        rows.append(name + "," + ",".join(f"{v:.3f}" for v in xy[t].ravel()))
+    return rows
+
+
+@pytest.mark.parametrize("style", ["one", "three", "horse10"])
+def test_labelled_data_rows_sit_at_their_image_numbers(tmp_path, style):
+    first = 231 if style == "horse10" else 0  # Horse-10's numbers start mid-video
+    xy = np.concatenate([np.zeros((first, 6, 2)), walker(60)])  # frame f of the video is xy[f]
+    frames = [first + t for t in range(60) if t % 5 != 3 and t not in (20, 21)]  # images not labelled
+    path = tmp_path / "CollectedData_Ann.csv"
+    path.write_text("\n".join(_labelled_rows(xy, frames, style)) + "\n")
+    kp = load_keypoints(path, fps=10, image_height=480)
+    span = frames[-1] - frames[0] + 1
+    assert kp.n_frames == span and kp.first_frame == frames[0]
+    k = np.asarray(frames) - frames[0]
+    np.testing.assert_allclose(kp.xy[k, 0, 0], xy[frames, 0, 0], atol=1e-3)  # each row at its frame
+    gaps = np.setdiff1d(np.arange(span), k)
+    assert gaps.size == span - len(frames) and (kp.likelihood[gaps] == 0).all() and kp.interpolated[gaps].all()
+    np.testing.assert_allclose(kp.t[k[-1]], (frames[-1] - frames[0]) / 10)
+    assert f"{len(frames)} of {span} frames labelled" in kp.summary()
+
+
+def test_video_analysis_file_keeps_its_frame_index(tmp_path):
+    path = write_dlc_csv(tmp_path / "v.csv", walker(), np.full((40, 6), 0.9), VIAN_PARTS, fps=30)
+    lines = path.read_text().splitlines()
+    body = [line for i, line in enumerate(lines[3:]) if i != 5]  # frame 5 not in the file
+    body = [f"{100 + int(line.split(',')[0])}," + line.split(",", 1)[1] for line in body]  # numbered from 100
+    path.write_text("\n".join(lines[:3] + body) + "\n")
+    kp = load_keypoints(path, image_height=480)
+    assert kp.first_frame == 100 and kp.n_frames == 40
+    assert kp.likelihood[5].max() == 0 and kp.interpolated[5].all()
+    np.testing.assert_allclose(kp.xy[6, 2, 0], walker()[6, 2, 0], atol=1e-3)
+    assert "39 of 40 frames in the file" in kp.summary()
+
+
+@pytest.mark.parametrize("swap, match", [((5, 4), r"line 8 .*frame 104.* after line 7 .*frame 105"),
+                                         ((5, 5), r"line 8 .*frame 105.* after line 7 .*frame 105")])
+def test_frame_numbers_not_increasing_are_an_error(tmp_path, swap, match):
+    path = write_dlc_csv(tmp_path / "v.csv", walker(), np.full((40, 6), 0.9), VIAN_PARTS, fps=30)
+    lines = path.read_text().splitlines()
+    body = [f"{100 + int(line.split(',')[0])}," + line.split(",", 1)[1] for line in lines[3:]]
+    for i, f in zip((3, 4), swap):  # lines 7 and 8 of the file
+        body[i] = f"{100 + f}," + body[i].split(",", 1)[1]
+    path.write_text("\n".join(lines[:3] + body) + "\n")
+    with pytest.raises(KeypointsError, match=r"v\.csv: frame numbers must increase.*" + match):
+        load_keypoints(path)
+
+
+def _damaged(tmp_path, edit):
+    """The walker as a video-analysis CSV with `edit(cells)` applied to file line 11 (frame 7)."""
+    path = write_dlc_csv(tmp_path / "c.csv", walker(), np.full((40, 6), 0.9), VIAN_PARTS, fps=30)
+    lines = path.read_text().splitlines()
+    cells = lines[10].split(",")
+    lines[10] = ",".join(edit(cells))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "edit, n",
+    [(lambda c: c[:5] + c[6:], 18), (lambda c: c + ["0.5"], 20), (lambda c: c[:-1], 18)],
+    ids=["cell missing in the middle", "row too long", "row too short"],
+)
+def test_row_with_wrong_cell_count_is_an_error_naming_the_line(tmp_path, edit, n):
+    path = _damaged(tmp_path, edit)
+    with pytest.raises(KeypointsError, match=rf"c\.csv: line 11 has {n} cells, the header 19.*skip_bad_rows"):
+        load_keypoints(path)
+
+
+def test_skip_bad_rows_turns_the_row_into_a_gap_and_reports_it(tmp_path):
+    path = _damaged(tmp_path, lambda c: c[:5] + c[6:])
+    with pytest.warns(KeypointsWarning, match=r"c\.csv: skipped 1 row.*line 11"):
+        kp = load_keypoints(path, skip_bad_rows=True)
+    assert kp.n_frames == 40 and kp.skipped_lines == (11,)
+    assert kp.likelihood[7].max() == 0 and kp.interpolated[7].all()
+    np.testing.assert_allclose(kp.xy[8, 3, 0], walker()[8, 3, 0], atol=1e-3)  # no row shifted
+    assert "skipped rows (cell count): line 11" in kp.summary()
+
+
+def test_duplicate_body_part_columns_are_an_error(tmp_path):
+    path = write_dlc_csv(tmp_path / "c.csv", walker(), np.full((40, 6), 0.9), VIAN_PARTS, fps=30)
+    lines = path.read_text().splitlines()
+    lines[1] = lines[1].replace("rump", "head")
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(KeypointsError, match=r"c\.csv: columns 2 and 5 are both \('head', 'x'\)"):
+        load_keypoints(path)
+
+
+def test_bad_paths_are_one_line_errors(tmp_path):
+    (tmp_path / "x.csv").mkdir()
+    with pytest.raises(KeypointsError, match=r"x\.csv: is a directory; expected a DeepLabCut \.csv or \.h5 file"):
+        load_keypoints(tmp_path / "x.csv", fps=30)
+    fake = tmp_path / "fake.h5"
+    fake.write_text("scorer,DLC\nbodyparts,head\ncoords,x\n0,1\n")
+    with pytest.raises(KeypointsError, match=r"fake\.h5: not an HDF5 file \(it starts with 'scorer,DLC"):
+        load_keypoints(fake, fps=30)
+    for name in ("empty.csv", "empty.h5"):
+        (tmp_path / name).write_bytes(b"")
+        with pytest.raises(KeypointsError, match=rf"{name}: the file is empty"):
+            load_keypoints(tmp_path / name, fps=30)
+
+
+def test_fps_and_period_bounds_name_where_the_fps_came_from(tmp_path):
+    path, _ = write_walker(tmp_path / "c.csv")
+    with pytest.raises(KeypointsError, match=r"c\.csv: fps 1e-09 \(the fps argument\) is outside 1 to 1000 Hz"):
+        load_keypoints(path, fps=1e-9)
+    (tmp_path / "c.json").write_text(json.dumps({"fps": 5000}))
+    with pytest.raises(KeypointsError, match=r"fps 5000 \(from .*c\.json\) is outside 1 to 1000 Hz"):
+        load_keypoints(path)
+    kp = load_keypoints(path, fps=2)
+    kp.check_gait_period(1.0)
+    with pytest.raises(KeypointsError, match=r"c\.csv: a gait period of 30 s .*at 2 fps \(the fps argument\).*0\.05 to 5 s"):
+        kp.check_gait_period(30.0)
+
+
+def test_mapping_guess_from_the_files_own_names(tmp_path):
+    parts = ["poll", "croup", "RF_hoof_tip", "LF_hoof_tip", "RH_hoof_tip", "LH_hoof_tip"]
+    path, _ = write_walker(tmp_path / "c.csv", parts, extra=["withers", "LF_fetlock", "RH_hock"])
+    with pytest.raises(KeypointsError) as e:
+        load_keypoints(path)
+    msg = str(e.value)
+    assert "mapping.head=poll mapping.rump=croup mapping.FR=RF_hoof_tip mapping.FL=LF_hoof_tip " \
+           "mapping.RR=RH_hoof_tip mapping.RL=LH_hoof_tip" in msg
+    assert "--mapping head=poll,rump=croup,FR=RF_hoof_tip,FL=LF_hoof_tip,RR=RH_hoof_tip,RL=LH_hoof_tip" in msg
+    # Horse-10-like and SuperAnimal-like spellings; a role with no candidate is left as '?'.
+    from vian_jax.keypoints import guess_mapping
+
+    assert guess_mapping(["Nose", "Offfrontfoot", "Nearfrontfoot", "Offhindfoot", "Nearhindfoot", "Ischium"]) == {
+        "head": "Nose", "rump": "Ischium", "FR": "Offfrontfoot", "FL": "Nearfrontfoot", "RR": "Offhindfoot",
+        "RL": "Nearhindfoot"}
+    assert guess_mapping(["head", "tail_base", "front_right_paw", "front_left_paw", "back_right_paw",
+                          "back_left_paw", "back_middle"]) == {
+        "head": "head", "rump": "tail_base", "FR": "front_right_paw", "FL": "front_left_paw",
+        "RR": "back_right_paw", "RL": "back_left_paw"}
+    assert guess_mapping(["snout", "near_fore_hoof", "tail_end"]) == {"head": "snout", "FL": "near_fore_hoof"}

@@ -26,10 +26,18 @@ from vian_jax.keypoints.clean import (
     interpolate_gaps,
     mask_non_finite,
 )
-from vian_jax.keypoints.core import FOOT_PAIRS, Keypoints, load_keypoints
+from vian_jax.keypoints.core import FOOT_PAIRS, FPS_RANGE, GAIT_PERIOD_RANGE_S, Keypoints, load_keypoints
 from vian_jax.keypoints.dlc import DEFAULT_SCORER, DlcTable, read_dlc, read_sidecar, sidecar_path, write_dlc_csv
 from vian_jax.keypoints.errors import KeypointsError, KeypointsWarning
-from vian_jax.keypoints.mapping import BUILTIN_MAPPINGS, FEET, ROLES, resolve_mapping
+from vian_jax.keypoints.mapping import (
+    BUILTIN_MAPPINGS,
+    FEET,
+    ROLES,
+    guess_mapping,
+    mapping_overrides,
+    parse_mapping,
+    resolve_mapping,
+)
 from vian_jax.keypoints.video import draw_keypoints, video_info, write_overlay
 
 __all__ = [
@@ -39,6 +47,8 @@ __all__ = [
     "DlcTable",
     "FEET",
     "FOOT_PAIRS",
+    "FPS_RANGE",
+    "GAIT_PERIOD_RANGE_S",
     "Gap",
     "Keypoints",
     "KeypointsError",
@@ -53,9 +63,12 @@ __all__ = [
     "facing_direction",
     "fix_pair_swaps",
     "flip_y",
+    "guess_mapping",
     "interpolate_gaps",
     "load_keypoints",
+    "mapping_overrides",
     "mask_non_finite",
+    "parse_mapping",
     "read_dlc",
     "read_sidecar",
     "resolve_mapping",

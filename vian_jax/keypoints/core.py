@@ -18,13 +18,16 @@ from vian_jax.keypoints.clean import (
     interpolate_gaps,
     mask_non_finite,
 )
-from vian_jax.keypoints.dlc import choose_individual, read_dlc, read_sidecar
+from vian_jax.keypoints.dlc import DlcTable, choose_individual, read_dlc, read_sidecar
 from vian_jax.keypoints.errors import KeypointsError, KeypointsWarning
 from vian_jax.keypoints.mapping import ROLES, resolve_mapping
 
 #: Left/right pairs (indices into ROLES) whose labels pose estimators swap: fore and hind feet.
 FOOT_PAIRS: tuple[tuple[int, int], ...] = ((2, 3), (4, 5))
-
+#: Frame rates accepted [Hz]: outside, the fps is surely a typo (or milliseconds per frame).
+FPS_RANGE: tuple[float, float] = (1.0, 1000.0)
+#: Plausible gait (stride) periods of animals [s]: a mouse's fast trot ~0.1 s, an elephant's walk ~2 s.
+GAIT_PERIOD_RANGE_S: tuple[float, float] = (0.05, 5.0)
 
 
 def longest_true_run(mask: np.ndarray) -> tuple[int, int]:
@@ -74,7 +77,18 @@ class Keypoints:
     likelihood_cutoff: float = 0.6
     max_gap: int = 0
     index: tuple[str, ...] = field(default=(), repr=False)
-    """The file's row labels (frame numbers or image paths)."""
+    """The file's row labels (frame numbers or image paths), one per row read."""
+    first_frame: int = 0
+    """Frame number (in the video) of sample 0: the file's first frame index or image number."""
+    in_file: np.ndarray | None = field(default=None, repr=False)
+    """(T,) bool: frames with a row in the file; the others (unlabelled images, frames the file
+    skips or rows left out by ``skip_bad_rows``) are gaps. None: every frame."""
+    labelled: bool = False
+    """True for labelled data (CollectedData_*: x, y only)."""
+    skipped_lines: tuple[int, ...] = ()
+    """Lines of the file left out for a wrong cell count (``skip_bad_rows``)."""
+    fps_source: str = "the fps argument"
+    """Where the fps came from (the argument or the sidecar file), for messages."""
 
     @property
     def n_frames(self) -> int:
@@ -82,8 +96,19 @@ class Keypoints:
 
     @property
     def t(self) -> np.ndarray:
-        """(T,) time of each frame [s]."""
+        """(T,) time of each frame since frame `first_frame` [s]."""
         return np.arange(self.n_frames) / self.fps
+
+    def check_gait_period(self, period_s: float) -> None:
+        """Raises KeypointsError if a gait period of `period_s` seconds is implausible for an animal
+        (outside GAIT_PERIOD_RANGE_S), naming the fps and where it came from."""
+        lo, hi = GAIT_PERIOD_RANGE_S
+        if not lo <= float(period_s) <= hi:
+            raise KeypointsError(
+                f"{self.source}: a gait period of {float(period_s):g} s ({float(period_s) * self.fps:.4g} frames) "
+                f"at {self.fps:g} fps ({self.fps_source}) is implausible: animals' stride periods are {lo:g} "
+                f"to {hi:g} s; check the fps (or the period given)"
+            )
 
     @property
     def missing_fraction(self) -> dict[str, float]:
@@ -102,13 +127,22 @@ class Keypoints:
     def summary(self) -> str:
         """A few lines on what was read and what cleaning did."""
         mf = self.missing_fraction
+        n_in = self.n_frames if self.in_file is None else int(self.in_file.sum())
+        span = f"frames {self.first_frame}..{self.first_frame + self.n_frames - 1}"
+        if self.labelled:
+            span += f": {n_in} of {self.n_frames} frames labelled"
+        elif n_in < self.n_frames:
+            span += f": {n_in} of {self.n_frames} frames in the file"
         lines = [
-            f"{self.source}: {self.n_frames} frames at {self.fps:g} fps"
+            f"{self.source}: {self.n_frames} frames ({span}) at {self.fps:g} fps"
             + (f", individual {self.individual}" if self.individual else "")
             + f", mapping {self.mapping_name}",
             "  missing after cleaning: " + ", ".join(f"{r} {mf[r]:.1%}" for r in ROLES),
-            f"  interpolated points: {int(self.interpolated.sum())} (gaps <= {self.max_gap} frames)",
+            f"  interpolated points: {int(self.interpolated.sum())} (gaps <= {self.max_gap} frames); "
+            f"likelihood cutoff {self.likelihood_cutoff:g}",
         ]
+        if self.skipped_lines:
+            lines.append("  skipped rows (cell count): line " + ", ".join(map(str, self.skipped_lines)))
         if self.gaps:
             lines.append("  unfilled gaps: " + ", ".join(f"{g.role}[{g.start}:{g.stop}]" for g in self.gaps))
         if self.swaps:
@@ -131,11 +165,17 @@ def load_keypoints(
     fix_swaps: bool = True,
     min_frames: int = 10,
     max_missing: float = 0.5,
+    skip_bad_rows: bool = False,
+    source_software: str | None = None,
 ) -> Keypoints:
     """Read a DeepLabCut file (CSV or H5; single-animal, multi-animal or labelled data) and clean it.
 
+    Rows sit at their frame numbers (the index of a video-analysis file, the number ending a
+    labelled image's name); frames between them that the file lacks are gaps (NaN, likelihood 0),
+    filled like any gap up to `max_gap`, so that time stays right.
+
     Args:
-        path: the .csv or .h5 file.
+        path: the .csv or .h5 file (or, with `source_software`, any file `movement` reads).
         mapping: body parts -> roles: a built-in mapping's name ("vian", "superanimal_quadruped",
             "horse10"), a dict role -> body part (or list of alternates), or None to detect the
             built-in mapping that fits (see `vian_jax.keypoints.mapping`).
@@ -150,13 +190,19 @@ def load_keypoints(
             (`fix_pair_swaps`, at most 2 frames, threshold a tenth of the body length).
         min_frames: fewer frames than this is an error.
         max_missing: a role missing in more than this fraction of frames after cleaning is an error.
+        skip_bad_rows: leave out CSV rows whose cell count differs from the header (their frames
+            become gaps, and a warning lists their lines); default: such a row is an error.
+        source_software: read through the `movement` package (``pip install "vian_jax[formats]"``),
+            e.g. "SLEAP", "LightningPose", "DeepLabCut"; default: .slp / .nwb files go there,
+            DeepLabCut .csv / .h5 are read here (`read_dlc`).
 
     Raises:
-        KeypointsError: the message names the file and the problem (unknown format, missing body
-            part, unknown individual, no fps, too few frames, a role missing in most frames).
+        KeypointsError: the message names the file and the problem (unknown format, a row of the
+            wrong length, frame numbers out of order, duplicated columns, missing body part,
+            unknown individual, no or implausible fps, too few frames, a role missing in most frames).
     """
     path = Path(path)
-    table = read_dlc(path)
+    table = read_table(path, skip_bad_rows=skip_bad_rows, source_software=source_software)
     src = str(path)
     ind = choose_individual(table, individual)
     name, chosen = resolve_mapping(mapping, table.bodyparts(ind), src)
@@ -168,13 +214,18 @@ def load_keypoints(
             raise KeypointsError(
                 f"{src}: frame rate unknown ({where}); pass fps=... (DeepLabCut CSV/H5 files do not store it)"
             )
-        fps = side["fps"]
+        fps, fps_source = side["fps"], f"from {side_path}"
+    else:
+        fps_source = "the fps argument"
     try:
         fps = float(fps)
     except (TypeError, ValueError):
-        raise KeypointsError(f"{src}: fps must be a number, got {fps!r}") from None
-    if not np.isfinite(fps) or fps <= 0:
-        raise KeypointsError(f"{src}: fps must be positive, got {fps}")
+        raise KeypointsError(f"{src}: fps must be a number, got {fps!r} ({fps_source})") from None
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise KeypointsError(
+            f"{src}: fps {fps:g} ({fps_source}) is outside {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} Hz; "
+            "expected the video's frame rate in frames per second"
+        )
     image_size = None
     if "image_size" in side:
         try:
@@ -186,11 +237,10 @@ def load_keypoints(
             ) from None
 
     series = [table.series(ind, chosen[r]) for r in ROLES]
-    xy_raw = np.stack([s[0] for s in series], axis=1)
-    lik = np.stack([s[1] for s in series], axis=1)
-    T = xy_raw.shape[0]
-    if T < min_frames:
-        raise KeypointsError(f"{src}: too few frames: {T} (expected at least {min_frames})")
+    xy_raw, lik, in_file = _on_frame_grid(
+        table, np.stack([s[0] for s in series], axis=1), np.stack([s[1] for s in series], axis=1),
+        min_frames=min_frames, max_gap=max_gap, max_missing=max_missing,
+    )
 
     xy = mask_non_finite(apply_likelihood_cutoff(xy_raw, lik, likelihood_cutoff))
     if image_height is None:
@@ -229,6 +279,11 @@ def load_keypoints(
         likelihood_cutoff=float(likelihood_cutoff),
         max_gap=int(max_gap),
         index=table.index,
+        first_frame=int(table.frames[0]),
+        in_file=in_file,
+        labelled=table.labelled,
+        skipped_lines=table.skipped_lines,
+        fps_source=fps_source,
     )
     bad = {r: f for r, f in kp.missing_fraction.items() if f > max_missing}
     if bad:
@@ -238,6 +293,13 @@ def load_keypoints(
             f"{max_gap} frames filled); expected at most {max_missing:.0%}. Check the mapping, or "
             "lower likelihood_cutoff"
         )
+    if table.skipped_lines:
+        warnings.warn(
+            f"{src}: skipped {len(table.skipped_lines)} row(s) whose cell count differs from the header "
+            f"(skip_bad_rows), at line {', '.join(map(str, table.skipped_lines))}; their frames are gaps",
+            KeypointsWarning,
+            stacklevel=2,
+        )
     if gaps:
         warnings.warn(
             f"{src}: {len(gaps)} gap(s) left unfilled (longer than {max_gap} frames or at the clip's "
@@ -246,3 +308,45 @@ def load_keypoints(
             stacklevel=2,
         )
     return kp
+
+
+def read_table(path: Path, *, skip_bad_rows: bool = False, source_software: str | None = None) -> DlcTable:
+    """The file's table: DeepLabCut files by `read_dlc`, other tools' files through `movement`."""
+    from vian_jax.keypoints import movement_io
+
+    software = source_software or movement_io.SOFTWARE_BY_SUFFIX.get(path.suffix.lower())
+    if software is None:
+        return read_dlc(path, skip_bad_rows=skip_bad_rows)
+    return movement_io.read_with_movement(path, software)
+
+
+def _on_frame_grid(
+    table: DlcTable, xy: np.ndarray, lik: np.ndarray, *, min_frames: int, max_gap: int, max_missing: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows (N, 6, 2) / (N, 6) placed at their frame numbers on the span first..last frame.
+
+    Returns (xy (T, 6, 2) NaN where the file has no row, likelihood (T, 6) 0 there, (T,) bool
+    in_file). A span that could not be mostly present even after filling gaps of `max_gap` frames
+    is an error before any large array is made.
+    """
+    src, frames = table.source, table.frames
+    if frames.size == 0:
+        raise KeypointsError(f"{src}: no data rows below the header")
+    first, last = int(frames[0]), int(frames[-1])
+    span, n = last - first + 1, int(frames.size)
+    if span < min_frames:
+        raise KeypointsError(f"{src}: too few frames: {span} (expected at least {min_frames})")
+    reachable = n * (max_gap + 1)
+    if max_missing < 1 and reachable < (1 - max_missing) * span:
+        what = "labelled" if table.labelled else "in the file"
+        raise KeypointsError(
+            f"{src}: only {n} of the {span} frames {first}..{last} are {what}; with gaps up to {max_gap} "
+            f"frames filled at most {reachable} can be present, expected at least {1 - max_missing:.0%}: a "
+            "gait needs (nearly) consecutive frames (label every frame of a short stretch, or analyse the video)"
+        )
+    pos = frames - first
+    xy_out = np.full((span, *xy.shape[1:]), np.nan)
+    lik_out = np.zeros((span, *lik.shape[1:]))
+    in_file = np.zeros(span, dtype=bool)
+    xy_out[pos], lik_out[pos], in_file[pos] = xy, lik, True
+    return xy_out, lik_out, in_file

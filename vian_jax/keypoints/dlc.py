@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,8 @@ _COORDS = ("x", "y", "likelihood")
 _HEADER_LEVELS = ("scorer", "individuals", "bodyparts", "coords")
 #: Individual name maDLC uses for "unique" body parts that belong to no animal.
 _UNIQUE_INDIVIDUAL = "single"
+#: The HDF5 format signature; it sits at byte 0 or, after a user block, at 512, 1024, 2048, ...
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,12 @@ class DlcTable:
     """Row labels: frame numbers or image paths, as strings."""
     labelled: bool
     """True for labelled data (x, y only, no likelihood column)."""
+    frames: np.ndarray
+    """(T,) int frame number of each row: the index itself, or the integer ending an image name."""
+    row_lines: tuple[int, ...]
+    """Where each row is in the file: its line (CSV) or its 1-based row (HDF5), for messages."""
+    skipped_lines: tuple[int, ...] = ()
+    """CSV lines skipped for a wrong cell count (``skip_bad_rows``)."""
 
     @property
     def individuals(self) -> tuple[str, ...]:
@@ -92,14 +101,28 @@ class DlcTable:
         return xy, lik
 
 
-def read_dlc(path: str | Path) -> DlcTable:
-    """Read a DeepLabCut CSV or HDF5 file (any of the three layouts in the module docstring)."""
+def check_file(path: str | Path) -> Path:
+    """`path` as a Path if it is a non-empty file; else a one-line KeypointsError saying what it is."""
     path = Path(path)
     if not path.exists():
         raise KeypointsError(f"{path}: no such file")
+    if path.is_dir():
+        raise KeypointsError(f"{path}: is a directory; expected a DeepLabCut .csv or .h5 file")
+    if path.stat().st_size == 0:
+        raise KeypointsError(f"{path}: the file is empty; expected a DeepLabCut .csv or .h5 file")
+    return path
+
+
+def read_dlc(path: str | Path, *, skip_bad_rows: bool = False) -> DlcTable:
+    """Read a DeepLabCut CSV or HDF5 file (any of the three layouts in the module docstring).
+
+    A CSV data row whose cell count differs from the header's is an error naming its line, or,
+    with ``skip_bad_rows``, left out (its frame becomes a gap) and listed in ``skipped_lines``.
+    """
+    path = check_file(path)
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        return _read_csv(path)
+        return _read_csv(path, skip_bad_rows)
     if suffix in (".h5", ".hdf5", ".hdf"):
         return _read_h5(path)
     raise KeypointsError(
@@ -120,13 +143,15 @@ def _parse_float(cell: str, path: Path, row: int, col: int) -> float:
         ) from None
 
 
-def _read_csv(path: Path) -> DlcTable:
+def _read_csv(path: Path, skip_bad_rows: bool = False) -> DlcTable:
     try:
         with path.open(newline="", encoding="utf-8-sig") as f:
-            rows = [r for r in csv.reader(f)]
+            reader = csv.reader(f)
+            numbered = [(reader.line_num, r) for r in reader]
     except UnicodeDecodeError:
         raise KeypointsError(f"{path}: not a text CSV file (expected DeepLabCut output)") from None
-    rows = [r for r in rows if any(c.strip() for c in r)]
+    numbered = [(n, r) for n, r in numbered if any(c.strip() for c in r)]
+    rows = [r for _, r in numbered]
     if not rows or rows[0][0].strip().lower() != "scorer":
         first = rows[0][:3] if rows else []
         raise KeypointsError(
@@ -161,12 +186,23 @@ def _read_csv(path: Path) -> DlcTable:
         raise KeypointsError(
             f"{path}: the 'coords' header row names no x / y / likelihood columns"
         )
-    data_rows = rows[n_header:]
+    data = numbered[n_header:]
     # pandas writes a row of index names when the index is named: labels but no values.
-    if data_rows and all(c.strip() == "" for c in data_rows[0][n_index:]) and any(
-        not _is_number(c) for c in data_rows[0][:n_index] if c.strip()
+    if data and all(c.strip() == "" for c in data[0][1][n_index:]) and any(
+        not _is_number(c) for c in data[0][1][:n_index] if c.strip()
     ):
-        data_rows = data_rows[1:]
+        data = data[1:]
+    bad = [(n, len(r)) for n, r in data if len(r) != width]
+    if bad and not skip_bad_rows:
+        n, k = bad[0]
+        more = f" (and {len(bad) - 1} more rows: lines {_line_list([b[0] for b in bad[1:]])})" if len(bad) > 1 else ""
+        raise KeypointsError(
+            f"{path}: line {n} has {k} cells, the header {width}{more}; a cell missing or added would shift "
+            "the rest of the row into the wrong columns. Repair the file, or pass skip_bad_rows=true to "
+            "leave such rows out (their frames become gaps)"
+        )
+    skipped = tuple(n for n, _ in bad)
+    data = [(n, r) for n, r in data if len(r) == width]
     columns: list[tuple[str | None, str, str]] = []
     for j in range(n_index, width):
         coord = coords_row[j]
@@ -177,22 +213,89 @@ def _read_csv(path: Path) -> DlcTable:
         bp = levels["bodyparts"][j].strip()
         ind = levels["individuals"][j].strip() if "individuals" in levels else None
         columns.append((ind, bp, coord))
-    values = np.full((len(data_rows), len(columns)), np.nan)
+    _check_unique_columns(columns, path, first=n_index + 1)
+    values = np.full((len(data), len(columns)), np.nan)
     index: list[str] = []
-    for i, r in enumerate(data_rows):
+    for i, (n, r) in enumerate(data):
         index.append("/".join(c.strip() for c in r[:n_index] if c.strip()))
-        for j in range(n_index, min(len(r), width)):
-            values[i, j - n_index] = _parse_float(r[j], path, n_header + i, j)
+        for j in range(n_index, width):
+            values[i, j - n_index] = _parse_float(r[j], path, n - 1, j)
     scorers = [c.strip() for c in levels["scorer"][n_index:] if c.strip()]
-    labelled = not any(c == "likelihood" for _, _, c in columns)
+    lines = tuple(n for n, _ in data)
     return DlcTable(
         source=str(path),
         scorer=scorers[0] if scorers else "",
         columns=tuple(columns),
         values=values,
         index=tuple(index),
-        labelled=labelled,
+        labelled=not any(c == "likelihood" for _, _, c in columns),
+        frames=frame_numbers(index, lines, path, "line"),
+        row_lines=lines,
+        skipped_lines=skipped,
     )
+
+
+def _line_list(lines: Sequence[int], most: int = 10) -> str:
+    """'3, 7, 9' (at most `most` numbers, then '...')."""
+    return ", ".join(str(n) for n in lines[:most]) + (", ..." if len(lines) > most else "")
+
+
+def _check_unique_columns(columns: Sequence[tuple[str | None, str, str]], path: Path, first: int) -> None:
+    """Two columns for the same (individual, body part, coord) are an error (1-based file columns)."""
+    seen: dict[tuple[str | None, str, str], int] = {}
+    for j, key in enumerate(columns):
+        if key in seen:
+            name = key[1:] if key[0] is None else key
+            raise KeypointsError(
+                f"{path}: columns {seen[key] + first} and {j + first} are both {name}; expected each "
+                "body part's x, y (and likelihood) once per individual"
+            )
+        seen[key] = j
+
+
+def frame_number(label: str) -> int | None:
+    """The frame number a row label stands for: an integer index (``"12"``), or the integer ending
+    an image name (``labeled-data/v/img0123.png`` -> 123, Horse-10's ``.../0231.png`` -> 231);
+    None when there is none."""
+    label = label.strip()
+    if label.isdigit():
+        return int(label)
+    m = re.search(r"(\d+)$", Path(label.replace("\\", "/")).stem)
+    return int(m.group(1)) if m else None
+
+
+def frame_numbers(index: Sequence[str], where: Sequence[int], path: Path, unit: str) -> np.ndarray:
+    """(T,) frame numbers of a table's rows, checked: readable, from one video, strictly increasing.
+
+    `where` locates each row in the file (its `unit`: "line" or "row") for the messages.
+    """
+    frames = []
+    for label, n in zip(index, where):
+        f = frame_number(label)
+        if f is None:
+            raise KeypointsError(
+                f"{path}: {unit} {n}: cannot read a frame number from the row label {label!r}; expected "
+                "an integer frame index or an image name ending in its number (img0123.png)"
+            )
+        frames.append(f)
+    folders = (lab.replace("\\", "/").rpartition("/")[0] for lab in index)
+    videos = sorted({f for f in folders if f})
+    if len(videos) > 1:
+        raise KeypointsError(
+            f"{path}: the rows come from {len(videos)} videos ({', '.join(videos[:4])}"
+            f"{', ...' if len(videos) > 4 else ''}); one clip is one video: use that video's "
+            "labeled-data/<video>/CollectedData_<scorer>.csv"
+        )
+    out = np.asarray(frames, dtype=np.int64)
+    back = np.flatnonzero(np.diff(out) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise KeypointsError(
+            f"{path}: frame numbers must increase from row to row: {unit} {where[i]} ({index[i]!r}, frame "
+            f"{out[i]}) comes after {unit} {where[i - 1]} ({index[i - 1]!r}, frame {out[i - 1]})"
+            + (f"; {back.size - 1} more such rows" if back.size > 1 else "")
+        )
+    return out
 
 
 def _is_number(cell: str) -> bool:
@@ -203,7 +306,25 @@ def _is_number(cell: str) -> bool:
     return True
 
 
+def _hdf5_signature_at(path: Path) -> bool:
+    """True if the file starts with the HDF5 signature (at byte 0, 512, 1024, ...)."""
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        offset = 0
+        while offset + len(_HDF5_SIGNATURE) <= size:
+            f.seek(offset)
+            if f.read(len(_HDF5_SIGNATURE)) == _HDF5_SIGNATURE:
+                return True
+            offset = 512 if offset == 0 else 2 * offset
+    return False
+
+
 def _read_h5(path: Path) -> DlcTable:
+    if not _hdf5_signature_at(path):
+        with path.open("rb") as f:
+            head = f.read(24).decode("utf-8", "replace")
+        hint = "; it looks like a CSV: rename it to .csv" if head.lower().startswith("scorer") else ""
+        raise KeypointsError(f"{path}: not an HDF5 file (it starts with {head!r}){hint}")
     try:
         import pandas as pd
         import tables  # noqa: F401  (pandas.read_hdf needs PyTables)
@@ -216,7 +337,10 @@ def _read_h5(path: Path) -> DlcTable:
         with pd.HDFStore(path, mode="r") as store:
             keys = store.keys()
             if not keys:
-                raise KeypointsError(f"{path}: the HDF5 file holds no table")
+                raise KeypointsError(
+                    f"{path}: the HDF5 file holds no pandas table (DeepLabCut writes one, "
+                    "'df_with_missing'); for a SLEAP analysis file pass source_software=SLEAP"
+                )
             key = "/df_with_missing" if "/df_with_missing" in keys else keys[0]
             if len(keys) > 1 and key != "/df_with_missing":
                 raise KeypointsError(
@@ -226,8 +350,9 @@ def _read_h5(path: Path) -> DlcTable:
             df = store[key]
     except KeypointsError:
         raise
-    except Exception as e:  # PyTables raises many types for files that are not HDF5
-        raise KeypointsError(f"{path}: cannot read as a DeepLabCut HDF5 file: {e}") from None
+    except Exception as e:  # PyTables raises many types for damaged HDF5 files
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise KeypointsError(f"{path}: cannot read as a DeepLabCut HDF5 file: {first}") from None
     cols = df.columns
     nlev = getattr(cols, "nlevels", 1)
     if nlev not in (3, 4):
@@ -248,18 +373,21 @@ def _read_h5(path: Path) -> DlcTable:
                 f"{path}: column {tup} has coords {coord!r}; expected one of {list(_COORDS)}"
             )
         columns.append((ind, str(bp), str(coord)))
+    _check_unique_columns(columns, path, first=1)
     values = df.to_numpy(dtype=np.float64, na_value=np.nan)
     index = tuple(
         "/".join(str(p) for p in i) if isinstance(i, tuple) else str(i) for i in df.index
     )
-    labelled = not any(c == "likelihood" for _, _, c in columns)
+    rows = tuple(range(1, len(index) + 1))
     return DlcTable(
         source=str(path),
         scorer=str(cols[0][0]) if len(cols) else "",
         columns=tuple(columns),
         values=values,
         index=index,
-        labelled=labelled,
+        labelled=not any(c == "likelihood" for _, _, c in columns),
+        frames=frame_numbers(index, rows, path, "row"),
+        row_lines=rows,
     )
 
 
