@@ -152,7 +152,7 @@ class RunLogger:
             f"[vian_jax] epoch {report.epoch:>3}  steps {_fmt_num(report.env_steps)}/{_fmt_num(report.total_env_steps)}"
             f" ({pct:4.1f}%)  {_fmt_num(report.steps_per_second)} steps/s  episode reward {reward:8.2f}"
             f"  len {m.get('episode/length', float('nan')):6.1f}  reward/step {m.get('rollout/reward_per_step', float('nan')):6.3f}"
-            f"  ETA {_fmt_time(report.eta_seconds)}",
+            f"  training ETA {'<1s' if 0 < report.eta_seconds < 1 else _fmt_time(report.eta_seconds)}",
             flush=True,
         )
         for k, v in m.items():
@@ -254,11 +254,17 @@ def main(argv: list[str] | None = None) -> None:
 
     import hydra
 
+    from vian_jax import cli
+
     # Rollout videos render headless; MuJoCo picks its OpenGL backend when first imported.
     os.environ.setdefault("MUJOCO_GL", "egl")
+    cli.quiet_third_party()
     config_lib.register()
     if argv is not None:
         sys.argv = [sys.argv[0], *argv]
+    if "--help" in sys.argv[1:] or "-h" in sys.argv[1:]:  # our fields and their docstrings, not Hydra's page
+        print(cli.train_help([a for a in sys.argv[1:] if a not in ("--help", "-h")]))
+        return
     sys.argv = [sys.argv[0], *config_lib.env_overrides(sys.argv[1:])]
 
     @hydra.main(version_base=None, config_path="conf", config_name="config")
@@ -270,6 +276,8 @@ def main(argv: list[str] | None = None) -> None:
             cfg = config_lib.replace(cfg, run_dir=HydraConfig.get().runtime.output_dir)
         try:
             run(cfg)
+            if HydraConfig.get().runtime.choices.get("preset") == "smoke":
+                print(cli.smoke_note(cfg), flush=True)
         except Exception as err:  # noqa: BLE001 - a clear message, non-zero exit
             from vian_jax.ppo import TrainingDivergedError
 

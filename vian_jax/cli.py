@@ -1,0 +1,180 @@
+"""What the command-line entry points share: quiet third-party start-up lines and the `--help` page.
+
+:func:`quiet_third_party` silences what the libraries under us print on every run and that says
+nothing about it (PyOpenGL's missing accelerator, MJX's optional Warp backend, MJX's device
+choice, JAX's TPU probe); warnings and errors of every library, and all of our own lines, still
+show. :func:`train_help` is `python -m vian_jax.train --help`: every configuration field with its
+composed value and the docstring that the dataclass carries under it, the env's fields included.
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import dataclasses
+import importlib.resources
+import inspect
+import io
+import logging
+import sys
+import textwrap
+import typing
+from typing import Any
+
+#: Loggers whose INFO lines we drop (their warnings still show): PyOpenGL's "No OpenGL_accelerate
+#: module loaded" and JAX's "Unable to initialize backend 'tpu'".
+QUIET_LOGGERS: tuple[str, ...] = ("OpenGL.acceleratesupport", "jax._src.xla_bridge")
+#: Lines that `import mujoco.mjx` prints where the optional Warp backend is not installed.
+WARP_LINES: tuple[str, ...] = ("Failed to import warp:", "Failed to import mujoco_warp:")
+
+
+class _MjxInfoFilter(logging.Filter):
+    """Drops the INFO lines that MJX logs on the root logger ("Using JAX default device: cpu:0.",
+    once per model put on the device); its warnings pass."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from_mjx = "/mujoco/mjx/" in record.pathname.replace("\\", "/")
+        return not (from_mjx and record.levelno < logging.WARNING)
+
+
+def quiet_third_party() -> None:
+    """Silences the third-party start-up lines named above; idempotent, call it first in an entry point.
+
+    Imports ``mujoco.mjx`` once with its standard output captured and prints back every captured
+    line except :data:`WARP_LINES`, so that the later imports find it loaded.
+    """
+    for name in QUIET_LOGGERS:
+        logger = logging.getLogger(name)
+        if logger.level < logging.WARNING:
+            logger.setLevel(logging.WARNING)
+    root = logging.getLogger()
+    if not any(isinstance(f, _MjxInfoFilter) for f in root.filters):
+        root.addFilter(_MjxInfoFilter())
+    if "mujoco.mjx" in sys.modules:
+        return
+    captured = io.StringIO()
+    with contextlib.redirect_stdout(captured):
+        import mujoco.mjx  # noqa: F401  (loaded here so that its Warp probe prints into `captured`)
+    for line in captured.getvalue().splitlines():
+        if not line.startswith(WARP_LINES):
+            print(line)
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of the dataclass ``cls`` (the string right after the
+    field's annotation), whitespace collapsed; fields without one are absent."""
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    docs = {}
+    for node, after in zip(body, body[1:]):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(after, ast.Expr)
+            and isinstance(after.value, ast.Constant)
+            and isinstance(after.value.value, str)
+        ):
+            docs[node.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def field_rows(cls: type, values: dict[str, Any], prefix: str = "") -> list[tuple[str, Any, str]]:
+    """(dotted key, value, docstring) of every field of the dataclass ``cls``, nested dataclasses
+    expanded into their own fields (a row with value ``dataclasses.MISSING`` heads each);
+    ``values`` is the plain nested dict of one instance."""
+    docs = field_docs(cls)
+    hints = typing.get_type_hints(cls)
+    rows: list[tuple[str, Any, str]] = []
+    for f in dataclasses.fields(cls):
+        key = prefix + f.name
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            rows.append((key, dataclasses.MISSING, docs.get(f.name, "")))
+            rows += field_rows(kind, values[f.name], key + ".")
+        else:
+            rows.append((key, values[f.name], docs.get(f.name, "")))
+    return rows
+
+
+def _value_text(value: Any) -> str:
+    """A value as the command line writes it (``null``, ``true``, ``[1, 2]``)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_value_text(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_value_text(v)}" for k, v in value.items()) + "}"
+    return str(value)
+
+
+def _format_rows(rows: list[tuple[str, Any, str]], width: int = 100) -> list[str]:
+    lines = []
+    for key, value, doc in rows:
+        if value is dataclasses.MISSING:
+            lines.append(f"  {key}.*   {doc}")
+            continue
+        lines.append(f"  {key}={_value_text(value)}")
+        lines += textwrap.wrap(doc, width, initial_indent=" " * 6, subsequent_indent=" " * 6)
+    return lines
+
+
+def config_groups() -> dict[str, list[str]]:
+    """The config groups of ``vian_jax/conf/`` and their options (``gait``: ``dog``, ``horse``, ...)."""
+    root = importlib.resources.files("vian_jax.conf")
+    return {
+        group.name: sorted(p.name.removesuffix(".yaml") for p in group.iterdir() if p.name.endswith(".yaml"))
+        for group in sorted(root.iterdir(), key=lambda p: p.name)
+        if group.is_dir() and any(p.name.endswith(".yaml") for p in group.iterdir())
+    }
+
+
+def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
+    """The page of `python -m vian_jax.train [overrides] --help`: groups, then every field of the
+    run's configuration and of its task's environment, each with its value as composed from
+    ``overrides`` and its docstring."""
+    from vian_jax import config as config_lib
+    from vian_jax import envs
+    from vian_jax import train
+
+    cfg = config_lib.compose(list(overrides))
+    values = dataclasses.asdict(cfg)
+    env_values = train.resolved_env(cfg)
+    rows = [row for row in field_rows(config_lib.TrainConfig, values) if row[0] != "env"]
+    env_cls = type(envs.default_config(cfg.task))
+    shown = " ".join(overrides) or "none"
+    others = [t for t in envs.NAMES if t != cfg.task]
+    lines = [
+        "usage: python -m vian_jax.train [KEY=VALUE ...]       (-m KEY=A,B ... for a sweep)",
+        "",
+        "Trains a policy on a clip, evaluates and exports it, renders a rollout video (README.md). Values",
+        f"below are those composed from the overrides given ({shown}).",
+        "",
+        "Config groups (vian_jax/conf/), GROUP=OPTION:",
+        *(f"  {group}: {', '.join(options)}" for group, options in config_groups().items()),
+        "",
+        f"Run fields ({config_lib.TrainConfig.__module__}.{config_lib.TrainConfig.__name__}):",
+        *_format_rows(rows),
+        "",
+        f"Environment fields of task={cfg.task} ({env_cls.__module__}.{env_cls.__name__}), as env.KEY=VALUE:",
+        *_format_rows(field_rows(env_cls, env_values, "env.")),
+        "",
+        *(f"task={t} --help lists the {t} environment's fields." for t in others),
+        "Hydra's own options: --hydra-help.",
+    ]
+    return "\n".join(lines)
+
+
+def smoke_note(cfg: Any) -> str:
+    """What a run of preset=smoke has shown, and what it cannot (printed at its end)."""
+    e = cfg.eval
+    note = (
+        f"[vian_jax] preset=smoke: every stage ran end to end (reference, compile, {cfg.ppo.num_timesteps} PPO steps,"
+        f" export, evaluation over {e.num_trials} trials, video). It cannot train a policy, so success 0.00 is expected"
+    )
+    if cfg.task == "gait":
+        note += (
+            f": a trial of {e.time_limit:g} s cannot cover the task's {e.distance:g} m (that would take"
+            f" {e.distance / e.time_limit:g} m/s)"
+        )
+    return note + ". Without the preset a run trains tens of millions of steps (a GPU job) and evaluates 20 randomized trials."
