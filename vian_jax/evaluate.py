@@ -220,8 +220,10 @@ def format_table(results: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from vian_jax import cli
     from vian_jax._compat import ensure_brax_compat
 
+    cli.quiet_third_party()
     ensure_brax_compat()
     parser = argparse.ArgumentParser(prog="python -m vian_jax.evaluate", description=__doc__.split("\n")[0])
     parser.add_argument("run_dir", help="a run folder written by python -m vian_jax.train")

@@ -157,11 +157,13 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
 
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from vian_jax import cli
     from vian_jax import config as config_lib
     from vian_jax import train as train_lib
     from vian_jax._compat import ensure_brax_compat
     from vian_jax.reference import load_reference
 
+    cli.quiet_third_party()
     ensure_brax_compat()
     parser = argparse.ArgumentParser(prog="python -m vian_jax.video")
     parser.add_argument("run_dir")
