@@ -235,8 +235,8 @@ def test_paper_table_from_existing_runs(smoke_run, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (run_dir / "eval.json").read_text() == own and (run_dir / "eval_paper_table.json").is_file()
     text = out.read_text()
-    results = json.loads(out.with_suffix(".json").read_text())["vian:horse"]
-    assert f"| VIAN(horse) | {results['success_rate']:.2f} (0.75) |" in text
+    results = json.loads(out.with_suffix(".json").read_text())["vian:horse:cycle"][0]
+    assert f"| VIAN(horse) | cycle | 1 | {results['success_rate']:.2f} (0.75) |" in text
     assert results["num_trials"] == config_lib.from_yaml(run_dir / "config.yaml").eval.num_trials
     bad = subprocess.run([sys.executable, str(script), "--from-runs", str(tmp_path)], capture_output=True, text=True,
                          timeout=300, env=env)
