@@ -21,6 +21,7 @@ from brax.training.acme import running_statistics, specs
 from brax.training.agents.ppo import networks as ppo_networks
 
 from vian_jax import ppo
+from vian_jax.deploy import DEPLOY_FILE, DEPLOY_VERSION
 from vian_jax.config import TrainConfig
 
 EXPORT_VERSION = 1
@@ -149,3 +150,149 @@ class NumpyPolicy:
         if self.meta.get("distribution", "tanh_normal") == "tanh_normal":
             return np.tanh(x[..., : self.action_size])
         return np.clip(x[..., : self.action_size], -1.0, 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# ONNX policy and the deployed controller's file set (vian_jax.deploy; docs/deploy.md).
+
+ONNX_FILE = "policy.onnx"
+#: onnxruntime's names of the graph's input and output.
+ONNX_INPUT, ONNX_OUTPUT = "observation", "action"
+
+
+def onnx_policy_fn(params: tuple, env, cfg: TrainConfig):
+    """The deterministic JAX policy as a function of the robot's observation ('state') alone.
+
+    It is Brax's own inference function (normalizer, MLP, distribution mode), with zeros for the
+    critic's observation (the policy network never reads it) and the action clipped to [-1, 1]
+    (what the environment applies).
+    """
+    policy = make_jax_policy(params, env, cfg, deterministic=True)
+    sizes = obs_size_of(env)
+    key = jax.random.PRNGKey(0)  # unused by the deterministic policy
+
+    def fn(state: jax.Array) -> jax.Array:
+        if isinstance(sizes, dict):
+            obs = {k: state if k == "state" else jnp.zeros(state.shape[:-1] + tuple(s), state.dtype) for k, s in sizes.items()}
+        else:
+            obs = state
+        return jnp.clip(policy(obs, key)[0], -1.0, 1.0)
+
+    return fn
+
+
+def export_onnx_policy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> Path:
+    """Converts the policy (:func:`onnx_policy_fn`) with jax2onnx and writes RUN_DIR/policy.onnx.
+
+    The graph takes ``observation`` (batch, state size) float32 and returns ``action`` (batch,
+    action size) in [-1, 1]; the observation normalizer is part of it.
+    """
+    import logging
+
+    import onnx
+    from jax2onnx import to_onnx
+
+    # jax2onnx imports all its plugins; those for other libraries (dm_pix) warn on this JAX version
+    logging.getLogger("jax2onnx.plugins.plugin_system").setLevel(logging.ERROR)
+    sizes = obs_size_of(env)
+    n = (sizes["state"] if isinstance(sizes, dict) else sizes)[0]
+    model = to_onnx(onnx_policy_fn(params, env, cfg), [("batch", n)], model_name="vian_jax_policy")
+    graph = model.graph
+    rename = {graph.input[0].name: ONNX_INPUT, graph.output[0].name: ONNX_OUTPUT}
+    for node in graph.node:
+        node.input[:] = [rename.get(x, x) for x in node.input]
+        node.output[:] = [rename.get(x, x) for x in node.output]
+    graph.input[0].name, graph.output[0].name = ONNX_INPUT, ONNX_OUTPUT
+    onnx.checker.check_model(model)
+    path = Path(run_dir) / ONNX_FILE
+    onnx.save(model, str(path))
+    return path
+
+
+def deploy_spec(env, cfg: TrainConfig) -> dict:
+    """What vian_jax.deploy.Controller needs besides policy.onnx, for a gait run (JSON-ready).
+
+    The observation layout and action mapping of vian_jax/envs/gait.py, the reference foot
+    trajectory, the leg geometry for the inverse kinematics, the joint-target range and the PD
+    gains of the model's position actuators (kp; kd = the joint damping; torque limit).
+    """
+    import mujoco
+
+    from vian_jax.robot import constants as c
+    from vian_jax.robot import kinematics
+
+    if cfg.task != "gait":
+        raise ValueError(f"deploy_spec: task {cfg.task!r}: the deployed controller covers the gait task only")
+    m, ecfg, ref = env.mj_model, env.config, env.reference
+    dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
+    return {
+        "format_version": DEPLOY_VERSION,
+        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
+        "onnx": {"file": ONNX_FILE, "input": ONNX_INPUT, "output": ONNX_OUTPUT,
+                 "normalization": "inside the graph (Brax running statistics)"},
+        "observation_size": int(env.state_size),
+        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "sin_cos_heading_error",
+                               "gyro_trunk", "feet_fk_trunk", "sin_cos_2pi_phase", "last_action"],
+        "action_size": int(env.action_size),
+        "control_dt_s": float(ecfg.ctrl_dt),
+        "history": int(ecfg.history),
+        "init_phase": float(ecfg.init_phase),
+        "action": {"scale_range": list(ecfg.action.scale_range), "offset_max": list(ecfg.action.offset_max),
+                   "rate_range": list(ecfg.action.rate_range)},
+        "steering": {"gain": float(ecfg.steering.gain), "max_heading": float(ecfg.steering.max_heading)},
+        "reference": {"foot": np.asarray(ref.foot).tolist(), "period_s": float(ref.period), "periodic": bool(ref.periodic),
+                      "cycles": int(getattr(ref, "cycles", 1))},
+        "foot_order": list(c.LEG_NAMES),
+        "joint_names": list(c.JOINT_NAMES),
+        "nominal_joints": np.asarray(c.NOMINAL_JOINTS).tolist(),
+        "nominal_feet": np.asarray(env.nominal_feet).tolist(),
+        "legs": kinematics.GEOMETRY.to_json(),
+        "joint_target_range": np.asarray(m.actuator_ctrlrange).tolist(),
+        "kp": np.asarray(m.actuator_gainprm[:, 0]).tolist(),
+        "kd": np.asarray(m.dof_damping[dofs]).tolist(),
+        "torque_limit": np.asarray(m.actuator_forcerange[:, 1]).tolist(),
+        "mujoco_version": mujoco.__version__,
+    }
+
+
+def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> list[Path]:
+    """Writes RUN_DIR/policy.onnx and, for gait runs, RUN_DIR/policy_deploy.json (the controller's
+    file set); returns the paths written."""
+    run_dir = Path(run_dir)
+    paths = [export_onnx_policy(run_dir, params, env, cfg)]
+    if cfg.task == "gait":
+        paths.append(run_dir / DEPLOY_FILE)
+        paths[-1].write_text(json.dumps(deploy_spec(env, cfg), indent=1))
+    return paths
+
+
+def export_run(run_dir: str | Path) -> list[Path]:
+    """The deploy file set of a finished run folder, from its policy/ parameters."""
+    from vian_jax import config as config_lib
+    from vian_jax import train
+    from vian_jax.reference import load_reference
+
+    run_dir = Path(run_dir)
+    cfg = config_lib.from_yaml(run_dir / "config.yaml")
+    env = train.make_env(cfg, load_reference(run_dir / "reference.npz"))
+    return export_deploy(run_dir, load_params(run_dir / "policy", env, cfg), env, cfg)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m vian_jax.export RUN_DIR`: writes policy.onnx and policy_deploy.json into the run folder."""
+    import argparse
+
+    from vian_jax._compat import ensure_brax_compat
+
+    ensure_brax_compat()
+    parser = argparse.ArgumentParser(prog="python -m vian_jax.export", description=main.__doc__.split(":")[1].strip())
+    parser.add_argument("run_dir", help="a run folder written by python -m vian_jax.train")
+    args = parser.parse_args(argv)
+    if not (Path(args.run_dir) / "config.yaml").exists():
+        parser.error(f"{args.run_dir}: no config.yaml (not a vian_jax run folder)")
+    for path in export_run(args.run_dir):
+        print(f"[vian_jax] wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

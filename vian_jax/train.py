@@ -6,7 +6,8 @@ Hydra override syntax: `gait=dog`, `clip=path/to/file.csv mapping=superanimal_qu
 
 A run folder holds: config.yaml (the resolved configuration), reference.npz and its figures,
 tb/ (TensorBoard), metrics.jsonl, checkpoints/ (orbax, optimizer state included), policy/ (final
-parameters), policy_export.npz + policy_export.json (NumPy-only policy for the robot), eval.json,
+parameters), policy_export.npz + policy_export.json (NumPy-only policy for the robot), policy.onnx +
+policy_deploy.json (the deployed controller's file set, vian_jax.deploy), eval.json,
 training.png and rollout.mp4.
 """
 
@@ -230,6 +231,11 @@ def run(cfg: TrainConfig) -> Path:
             logger.close()
         export.save_params(run_dir / "policy", result.params, env)
         export.export_numpy_policy(run_dir, result.params, env, cfg)
+        try:
+            export.export_deploy(run_dir, result.params, env, cfg)
+        except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
+            print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
+                  flush=True)
         from vian_jax import training_plots
 
         training_plots.training_curves(run_dir / "metrics.jsonl", run_dir / "training.png")
