@@ -5,11 +5,18 @@
 # PART (run in the order given; each one is cut at its own time limit so one stuck part cannot
 # take the call's 600 s):
 #   horse, dog        python -m vian_jax.train gait=<g>                   (~3.3 min each on an H100)
-#   rl_horse, rl_dog  the same with variant=rl (paper table's RL rows)
+#   <kind>_<clip>     Table II's learned rows (docs/paper_table.md): kind vian (= the bare clip name),
+#                     vian_time (reference.index=time), rl or rl_time (variant=rl: the raw trajectories
+#                     in time, the paper's baseline), rl_folded (variant=rl_folded: the raw reference
+#                     folded into one cycle, what rl_<clip> trained before reference.index existed);
+#                     clip horse, dog, or the real-motion clips pace, trotreal (real_clips/dog_pace.csv,
+#                     real_clips/dog_trot_real.csv from experiments/mocap_clips.py --out real_clips;
+#                     carry real_clips)
 #   backflip          python -m vian_jax.train task=backflip               (~3.3 min)
 #   <part>_5ms        any training part with env.sim_dt=0.005 (the default since session 4)
 #   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, sessions 1-3)
 #   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
+#   <part>_s<N>       any training part with seed=N (N = 0..9)
 #   playground_ppo    Playground's Go1 Brax PPO, 20 M steps (the throughput anchor, ~5 min)
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2.5 min; bench_* parts always run first)
 #   bench_env_5ms     the same with --env sim_dt=0.005 (the default since session 4), rows gait gait_dr raw playground
@@ -19,6 +26,8 @@
 # Every training part writes $OUT/<part>.log and $OUT/run_<part>.tgz (run folder without checkpoints);
 # $OUT/walls.txt has each part's exit status and wall time. A device call lasts at most 600 s:
 # at most 2 training parts per call, e.g. `horse backflip bench_env`, then `rl_horse rl_dog`.
+# GPUS=N (a host of N GPUs): training parts run N at a time, one per GPU (CUDA_VISIBLE_DEVICES),
+# so at most 2 N training parts per call.
 set -o pipefail
 cd "$(dirname "$0")/.." || exit 1
 source experiments/device_env.sh || exit 1
@@ -57,20 +66,32 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
             *_5ms) extra+=(env.sim_dt=0.005); part=${part%_5ms} ;;
             *_4ms) extra+=(env.sim_dt=0.004); part=${part%_4ms} ;;
             *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
+            *_s[0-9]) extra+=(seed="${part##*_s}"); part=${part%_s[0-9]} ;;
             *) break ;;
         esac
     done
-    case $part in
-        horse | dog) echo gait="$part" "${extra[@]}" ;;
-        rl_horse | rl_dog) echo gait="${part#rl_}" variant=rl "${extra[@]}" ;;
-        backflip) echo task=backflip "${extra[@]}" ;;
+    [ "$part" = backflip ] && { echo task=backflip "${extra[@]}"; return 0; }
+    local clip=${part##*_} kind=${part%_*} src
+    [ "$kind" = "$part" ] && kind=vian
+    case $clip in
+        horse | dog) src=(gait="$clip") ;;
+        pace) src=(clip=real_clips/dog_pace.csv mapping=vian) ;;
+        trotreal) src=(clip=real_clips/dog_trot_real.csv mapping=vian) ;;
         *) return 1 ;;
     esac
+    case $kind in
+        vian) ;;
+        vian_time) extra+=(reference.index=time) ;;
+        rl | rl_time) extra+=(variant=rl) ;;
+        rl_folded) extra+=(variant=rl_folded) ;;
+        *) return 1 ;;
+    esac
+    echo "${src[@]}" "${extra[@]}"
 }
 
 # bench_* parts go first, in the order given: they are short, and as the last part bench_env was
 # cut by the call's limit (session 3)
-bench=() rest=()
+bench=() rest=() n_train=0
 for part in "$@"; do
     case $part in
         bench_env | bench_env_5ms | bench_env_4ms | bench_env_small | bench_x11) bench+=("$part") ;;
@@ -90,7 +111,14 @@ for part in "${bench[@]}" "${rest[@]}"; do
         bench_env_4ms) bench_env_part bench_env_4ms --rows gait gait_dr raw playground --env sim_dt=0.004 ;;
         bench_env_small) bench_env_part bench_env_small --rows gait gait_dr raw playground --batches 1024 4096 ;;
         bench_x11) timed bench_x11 150 python3 experiments/bench_x11.py --no-x13 --out "$OUT/bench_x11_gpu.json" ;;
-        *) read -ra ovr <<<"$(train_overrides "$part")"; train_part "$part" "${ovr[@]}" ;;
+        *) read -ra ovr <<<"$(train_overrides "$part")"
+           if [ "${GPUS:-1}" -gt 1 ]; then  # one part per GPU, GPUS at a time
+               (export CUDA_VISIBLE_DEVICES=$((n_train % GPUS)); train_part "$part" "${ovr[@]}") &
+               n_train=$((n_train + 1)); [ $((n_train % GPUS)) -eq 0 ] && wait
+           else
+               train_part "$part" "${ovr[@]}"
+           fi ;;
     esac
 done
+wait
 ls -la "$OUT"
