@@ -122,10 +122,26 @@ class TrainConfig:
     """Task: gait (periodic clip) or backflip (aperiodic clip with key frames)."""
     clip: str = "horse_walk"
     """Built-in clip name (horse_walk, dog_trot, backflip) or path to a DeepLabCut CSV/H5."""
-    mapping: Optional[str] = None
-    """Body-part mapping for a user's clip (built-in name); None auto-detects."""
+    mapping: Any = None
+    """Body-part mapping of a user's clip: a built-in name, a dict role -> body part
+    (`mapping.head=nose mapping.FR=RF_hoof_tip ...`) or a YAML/JSON file of them (read into the
+    dict, so config.yaml records the mapping itself); None auto-detects (vian_jax.keypoints.mapping)."""
     fps: Optional[float] = None
     """Frame rate of a user's clip, when the file has no sidecar [Hz]."""
+    individual: Optional[str] = None
+    """The animal to read from a multi-animal file (required when it has several)."""
+    period: Optional[float] = None
+    """Gait period of the clip [s]; None measures it (vian_jax.period)."""
+    likelihood_cutoff: float = 0.6
+    """Keypoints below this likelihood are missing (DeepLabCut's pcutoff default)."""
+    max_gap: int = 6
+    """Longest run of missing frames filled by interpolation [frames]."""
+    image_height: Optional[float] = None
+    """Image height used to flip y [px]; None: the clip's sidecar, else its largest confident y."""
+    skip_bad_rows: bool = False
+    """Leave out CSV rows whose cell count differs from the header (their frames become gaps)."""
+    source_software: Optional[str] = None
+    """Pose tool of the clip for the movement reader (SLEAP, LightningPose, ...); None: by suffix."""
     variant: str = "vian"
     """Ablation: vian (X-11 reference + RL), rl (raw reference in time + RL, the paper's baseline),
     rl_folded (raw reference folded into one cycle + RL), x11 (X-11 open loop, no RL)."""
@@ -287,17 +303,20 @@ def reference_index(cfg: TrainConfig) -> str:
 
 def to_object(node) -> TrainConfig:
     """An OmegaConf node (from Hydra) to a validated `TrainConfig`, its reference index resolved."""
+    from vian_jax.keypoints import parse_mapping
+
     obj = OmegaConf.to_object(node)
     if not isinstance(obj, TrainConfig):
         obj = TrainConfig(**obj)
-    obj = validate(obj)
+    obj = validate(dataclasses.replace(obj, mapping=parse_mapping(obj.mapping, "mapping=")))
     return dataclasses.replace(obj, reference=ReferenceConfig(index=reference_index(obj)))
 
 
 def env_overrides(overrides: list[str] | tuple[str, ...]) -> list[str]:
-    """`env.a.b=v` -> `++env.a.b=v`: `env` is a free dict of environment-config overrides (checked by
-    vian_jax.envs.make, which names unknown fields), so its keys need not exist in the schema."""
-    return [f"++{o}" if o.startswith("env.") else o for o in overrides]
+    """`env.a.b=v` -> `++env.a.b=v`, `mapping.head=nose` -> `++mapping.head=nose`: `env` (environment-
+    config overrides, checked by vian_jax.envs.make) and `mapping` (roles, checked by to_object) are
+    free dicts, so their keys need not exist in the schema."""
+    return [f"++{o}" if o.startswith(("env.", "mapping.")) else o for o in overrides]
 
 
 def compose(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:

@@ -50,15 +50,18 @@ def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
     backflip. With `reference.index=time` (variant rl's default) the clip's own cycles in time
     (`reference.time_reference`); the figures show the folded cycle and the clip's series either way."""
     from vian_jax import reference as ref_lib
-    from vian_jax.keypoints import body_frame, load_keypoints
+    from vian_jax.keypoints import body_frame
 
-    path = _clip_path(cfg.clip)
-    kp = load_keypoints(path, mapping=cfg.mapping, fps=cfg.fps)
+    kp = load_clip(cfg)
+    print(f"[vian_jax] {kp.summary()}", flush=True)
     track = body_frame(kp)
     if cfg.task == "backflip":
         ref, details = ref_lib.build_aperiodic_reference(track, return_details=True)
     else:
-        ref, details = ref_lib.build_reference(track, use_x11=config_lib.uses_x11(cfg), return_details=True)
+        ref, details = ref_lib.build_reference(
+            track, use_x11=config_lib.uses_x11(cfg), period=cfg.period, return_details=True
+        )
+        kp.check_gait_period(float(ref.period))
     if figures_dir is not None:
         from vian_jax import plots
 
@@ -68,7 +71,25 @@ def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
     return ref
 
 
+def load_clip(cfg: TrainConfig):
+    """The run's clip as cleaned `Keypoints`, read with the run's mapping, individual, fps and cleaning settings."""
+    from vian_jax.keypoints import load_keypoints
+
+    return load_keypoints(
+        _clip_path(cfg.clip),
+        mapping=cfg.mapping,
+        individual=cfg.individual,
+        fps=cfg.fps,
+        likelihood_cutoff=cfg.likelihood_cutoff,
+        max_gap=cfg.max_gap,
+        image_height=cfg.image_height,
+        skip_bad_rows=cfg.skip_bad_rows,
+        source_software=cfg.source_software,
+    )
+
+
 def _clip_path(clip: str) -> Path:
+    """The file of `clip`: a built-in clip's, or the path given (FileNotFoundError when there is none)."""
     from vian_jax import examples
 
     if clip in examples.NAMES:

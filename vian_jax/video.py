@@ -77,7 +77,6 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
 
     from vian_jax import evaluate as eval_lib
     from vian_jax import train as train_lib
-    from vian_jax.keypoints import load_keypoints
 
     global _NO_GL_HERE
     run_dir = Path(run_dir)
@@ -94,7 +93,7 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
         return None
     policy = eval_lib.load_policy(run_dir, env, cfg)
     qpos = record_qpos(env, policy, cfg.video_seconds)
-    kp = load_keypoints(train_lib._clip_path(cfg.clip), mapping=cfg.mapping, fps=cfg.fps)
+    kp = train_lib.load_clip(cfg)
     data = mujoco.MjData(model)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
