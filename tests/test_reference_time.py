@@ -237,6 +237,33 @@ def test_run_folders_without_the_field_load_as_cycle(tmp_path):
     assert config_lib.from_yaml(tmp_path / "config.yaml").reference.index == "time"
 
 
+def _paper_table():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "paper_table.py"
+    spec = importlib.util.spec_from_file_location("paper_table", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_paper_table_rows_and_cells():
+    pt = _paper_table()
+    assert pt.parse_row("vian:horse:time") == ("vian", "horse", "time")
+    assert pt.parse_row("rl:real_clips/dog_pace.csv") == ("rl", "real_clips/dog_pace.csv", None)
+    for bad in ("vian", "ppo:horse", "vian:horse:phase"):
+        with pytest.raises(ValueError, match="VARIANT:CLIP"):
+            pt.parse_row(bad)
+    assert pt.clip_overrides("dog") == ["gait=dog"] and pt.clip_overrides("a/b.csv") == ["clip=a/b.csv"]
+    # mean and sample std: 0.9, 1.0, 0.8 -> 0.9 +- 0.1; one run: its value alone
+    assert pt.format_cell([0.9, 1.0, 0.8], 0.55, 2) == "0.90 ± 0.10 (0.55)"
+    assert pt.format_cell([0.4567], None, 3) == "0.457"
+    runs = [{"row": ["vian", "horse", "time"], "seed": s} for s in (0, 1)] + [{"row": ["rl", "dog", "time"], "seed": 0}]
+    groups = pt.group_rows(runs)
+    assert [g[0] for g in groups] == [("rl", "dog", "time"), ("vian", "horse", "time")] and len(groups[1][1]) == 2
+
+
 # --------------------------------------------------------------------------------------------- #
 # The env and training with each indexing (MJX compiles: slow)
 
@@ -260,10 +287,10 @@ def test_env_runs_with_each_indexing(raw_walk, index):
         assert all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree_util.tree_leaves((state.obs, state.reward, state.metrics)))
     # 4 steps of 0.02 s over the grid's duration: one cycle, or the clip's K cycles
     np.testing.assert_allclose(state.info["phase"], 4 * env.dt / float(reference.period), rtol=1e-4)
-    # the policy sees the gait phase (sin, cos) either way: obs[.., 12 h + 11 : 12 h + 13]
+    # the policy sees the gait phase (sin, cos) either way: obs[.., 12 h + 20 : 12 h + 22]
     h = env.config.history
     gait = float(R.gait_phase(reference, state.info["phase"][0]))
-    np.testing.assert_allclose(state.obs["state"][0, 12 * h + 11: 12 * h + 13],
+    np.testing.assert_allclose(state.obs["state"][0, 12 * h + 20: 12 * h + 22],
                                [np.sin(2 * np.pi * gait), np.cos(2 * np.pi * gait)], atol=1e-5)
 
 
