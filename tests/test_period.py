@@ -24,6 +24,18 @@ def test_peak_distance_period_is_the_mean_peak_distance_pooled_over_series():
     assert res.period == pytest.approx((20 + 22 + 18 + 21 + 21) / 5)
     ints = np.array([20, 22, 18, 21, 21.0])
     assert res.interval_cv == pytest.approx(ints.std() / ints.mean())
+    assert res.median == pytest.approx(21.0)
+    np.testing.assert_allclose(res.times[0], [10, 30, 52, 70], atol=0.01)  # symmetric bumps
+
+
+def test_peak_distance_period_is_sub_frame_and_uses_every_finite_run():
+    # Peaks at 10.4, 30.4, 50.4 and (after a gap) 110.4, 130.4: intervals 20 inside runs only.
+    y = _bumps(150, [10.4, 30.4, 50.4, 110.4, 130.4], width=3.0)
+    y[70:90] = np.nan
+    res = P.peak_distance_period(y, smooth=1)
+    assert res.n_intervals == 3
+    assert res.period == pytest.approx(20.0, abs=0.05)
+    np.testing.assert_allclose(res.times[0], [10.4, 30.4, 50.4, 110.4, 130.4], atol=0.1)
 
 
 def test_find_cycle_peaks_ignores_small_ripples_and_trends():
@@ -61,28 +73,104 @@ def test_estimate_period_refuses_too_few_cycles():
         P.estimate_period(np.sin(2 * np.pi * t / 25.0), 30.0, source="short.csv")
 
 
-def test_estimate_period_refuses_irregular_peak_spacing():
-    y = _bumps(200, [10, 25, 60, 75, 120, 135, 180], width=2.0)
-    with pytest.raises(P.PeriodError, match=r"odd\.csv: peak spacing is irregular .*CV"):
+def test_estimate_period_refuses_a_signal_that_does_not_repeat():
+    # Bumps at random times (exponential intervals, CV ~1): no period; the error lists the
+    # candidates and the period= to pass.
+    rng = np.random.default_rng(1)
+    y = _bumps(400, np.cumsum(rng.exponential(25.0, 15)), width=2.0)
+    with pytest.raises(P.PeriodError, match=r"odd\.csv: .*candidates \[frames\]: fold .*pass period=[\d.]+ \(seconds\)"):
         P.estimate_period(y, 30.0, source="odd.csv")
 
 
-def test_estimate_period_refuses_disagreeing_estimates():
-    # Bumps every 20 frames, every other one smaller: the peaks say 20 frames, but the signal repeats
-    # every 40 frames and the autocorrelation says 40.
+def test_estimate_period_refuses_alternating_cycles():
+    # Bumps every 20 frames, every other one smaller: the peaks (and the autocorrelation) say 20
+    # frames, but the signal repeats every 40 frames; the fold sees it, and the error offers both.
     big = _bumps(400, np.arange(10, 400, 40), width=3.0)
     small = 0.7 * _bumps(400, np.arange(30, 400, 40), width=3.0)
     y = big + small
     assert P.peak_distance_period(y).period == pytest.approx(20.0)
-    assert P.autocorr_period(y) == pytest.approx(40.0, abs=0.1)
-    with pytest.raises(P.PeriodError, match=r"two\.csv: gait period by peak distance .* and by autocorrelation .* differ"):
-        P.estimate_period(y, 30.0, source="two.csv", max_interval_cv=1.0)
+    with pytest.raises(P.PeriodError, match=r"two\.csv: alternate cycles differ.*period=0\.6667.*period=1\.333"):
+        P.estimate_period(y, 30.0, source="two.csv")
+
+
+def _varying_gait(T: int, period: float, drift: float, noise: float, seed: int = 0) -> tuple[np.ndarray, float]:
+    """Four feet x two axes of a gait whose period drifts by +-``drift`` (slowly, as a real animal's
+    strides vary), with white noise; returns (series (T, 8), mean period [frames])."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(T, dtype=np.float64)
+    inst = period * (1.0 + drift * np.sin(2 * np.pi * t / (2.7 * period) + 0.3))
+    phase = np.cumsum(1.0 / inst)
+    cols = []
+    for off in (0.0, 0.5, 0.75, 0.25):
+        ph = 2 * np.pi * (phase - off)
+        cols += [np.sin(ph) + 0.3 * np.sin(2 * ph), np.maximum(np.sin(ph + 1.0), 0.0) ** 2]
+    y = np.stack(cols, 1) + noise * rng.normal(size=(T, 8))
+    return y, (T - 1) / (phase[-1] - phase[0])
+
+
+def test_estimate_period_accepts_stride_to_stride_variation():
+    # The cycle length swinging by +-20 % within three cycles, and noise: the peak intervals scatter
+    # (CV > 0.1), the estimates agree on the mean cycle to 3 %. (Real strides: tests/test_gait_real.py.)
+    y, mean_period = _varying_gait(260, 43.0, 0.2, 0.15)
+    est = P.estimate_period(y, 60.0, source="dog.csv")
+    assert est.frames == pytest.approx(mean_period, rel=0.03)
+    assert est.interval_cv > 0.1 and est.confidence > 0.5
+    assert set(est.candidates()) == {"fold", "peak_mean", "peak_median", "autocorrelation"}
+    assert "peak_median" in est.supported_by
+
+
+def test_estimate_period_uses_every_finite_run():
+    # 40 % of the samples missing in runs of 5-25 frames, per column: the period from all runs.
+    rng = np.random.default_rng(2)
+    y, mean_period = _varying_gait(445, 31.5, 0.0, 0.1)
+    for j in range(y.shape[1]):
+        while np.isnan(y[:, j]).mean() < 0.4:
+            a = int(rng.integers(0, 440))
+            y[a : a + int(rng.integers(5, 26)), j] = np.nan
+    assert not np.isfinite(y).all(axis=1).any() or P.finite_runs(np.isfinite(y).all(axis=1), 64) == []
+    est = P.estimate_period(y, 30.0)
+    assert est.frames == pytest.approx(mean_period, rel=0.01)
+    assert est.n_intervals > 10
+
+
+def test_autocorrelation_does_not_read_a_multiple_on_a_long_steady_clip():
+    # The generated horse walk at 3,600 frames (two minutes at 30 fps): the highest autocorrelation
+    # peak may sit at two periods; the first peak nearly as high is the period.
+    import dataclasses
+
+    from vian_jax.examples import generate as G
+
+    p = dataclasses.replace(G.GAITS["horse_walk"], duration_s=3600 / 30)
+    world, _, _ = G.gait_kinematics(p)
+    img = G.project(world, p.camera, p.facing, p.fps)
+    origin_x = 0.5 * (img[:, 0, 0] + img[:, 1, 0])
+    y = np.concatenate([img[:, 2:, 0] - origin_x[:, None], img[:, 2:, 1]], axis=1)
+    truth = p.period_s * p.fps
+    assert P.autocorr_period(y) == pytest.approx(truth, rel=0.01)
+    assert P.estimate_period(y, p.fps).frames == pytest.approx(truth, rel=0.005)
+
+
+def test_fold_coherence_of_a_repeating_series_and_of_noise():
+    t = np.arange(600.0)
+    y = np.sin(2 * np.pi * t / 24.0) + 0.5 * np.sin(4 * np.pi * t / 24.0)
+    assert P.fold_coherence(y, 24.0) > 0.97
+    assert P.fold_coherence(y, 17.0) < 0.2
+    noise = np.random.default_rng(0).normal(size=(600, 4))
+    assert abs(P.fold_coherence(noise, 24.0)) < 0.05  # chance-corrected: about 0 for noise
+    p, s = P.fold_period(y, 15.0, 60.0)  # the period, not its multiples 48 or 72/...
+    assert p == pytest.approx(24.0, rel=0.003) and s > 0.98
+
+
+def test_finite_runs():
+    m = np.array([1, 1, 0, 1, 1, 1, 0, 0, 1], dtype=bool)
+    assert P.finite_runs(m) == [(0, 2), (3, 6), (8, 9)]
+    assert P.finite_runs(m, 2) == [(0, 2), (3, 6)]
 
 
 def test_estimate_period_refuses_flat_or_bad_input():
     with pytest.raises(P.PeriodError, match="flat.csv: too few peaks"):
         P.estimate_period(np.zeros((100, 2)), 30.0, source="flat.csv")
-    with pytest.raises(P.PeriodError, match="nan.csv: foot trajectories contain NaN"):
+    with pytest.raises(P.PeriodError, match="nan.csv: foot trajectories contain no finite run"):
         P.estimate_period(np.full((100,), np.nan), 30.0, source="nan.csv")
     with pytest.raises(P.PeriodError, match="fps = 0"):
         P.estimate_period(np.zeros(100), 0.0)
