@@ -8,7 +8,9 @@ from pathlib import Path
 
 __version__ = "0.1.0"
 
-#: Repository root (holds ``assets/``); the package is installed in editable mode from it.
-REPO_ROOT = Path(__file__).resolve().parent.parent
-#: The A1 MJCF files written for this project.
-ASSETS_DIR = REPO_ROOT / "assets" / "a1_mjcf"
+_PACKAGED_MODEL = Path(__file__).resolve().parent / "assets" / "a1_mjcf"
+_REPOSITORY_MODEL = Path(__file__).resolve().parent.parent / "assets" / "a1_mjcf"
+#: The A1 MJCF files written for this project: the copy an installed wheel carries
+#: (``vian_jax/assets/a1_mjcf``, built from the repository's folder by setup.py), else the
+#: repository's own ``assets/a1_mjcf`` (an editable install or a checkout on PYTHONPATH).
+ASSETS_DIR = _PACKAGED_MODEL if _PACKAGED_MODEL.is_dir() else _REPOSITORY_MODEL
