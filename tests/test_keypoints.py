@@ -582,6 +582,11 @@ def test_fps_and_period_bounds_name_where_the_fps_came_from(tmp_path):
     (tmp_path / "c.json").write_text(json.dumps({"fps": 5000}))
     with pytest.raises(KeypointsError, match=r"fps 5000 \(from .*c\.json\) is outside 1 to 1000 Hz"):
         load_keypoints(path)
+    for bad, match in (({"likelihood_cutoff": 1.5}, r"likelihood_cutoff=1\.5: expected a likelihood in \[0, 1\]"),
+                       ({"max_gap": -1}, r"max_gap=-1: expected a whole number"),
+                       ({"image_height": 0}, r"image_height=0: expected a height > 0")):
+        with pytest.raises(KeypointsError, match=match):
+            load_keypoints(path, fps=30, **bad)
     kp = load_keypoints(path, fps=2)
     kp.check_gait_period(1.0)
     with pytest.raises(KeypointsError, match=r"c\.csv: a gait period of 30 s .*at 2 fps \(the fps argument\).*0\.05 to 5 s"):
@@ -608,3 +613,25 @@ def test_mapping_guess_from_the_files_own_names(tmp_path):
         "head": "head", "rump": "tail_base", "FR": "front_right_paw", "FL": "front_left_paw",
         "RR": "back_right_paw", "RL": "back_left_paw"}
     assert guess_mapping(["snout", "near_fore_hoof", "tail_end"]) == {"head": "snout", "FL": "near_fore_hoof"}
+
+
+def test_other_tools_files_through_movement(tmp_path):
+    """SLEAP (.slp, written by sleap-io) and DeepLabCut through the optional movement reader."""
+    pytest.importorskip("movement", reason='the optional reader: pip install "vian_jax[formats]"')
+    sio = pytest.importorskip("sleap_io", reason="installed with movement")
+    xy = walker()
+    skeleton = sio.Skeleton(list(VIAN_PARTS))  # (sleap-io turns the list it is given into Nodes)
+    video = sio.Video(filename=str(tmp_path / "walk.mp4"), open_backend=False)
+    frames = [
+        sio.LabeledFrame(video=video, frame_idx=t, instances=[sio.PredictedInstance.from_numpy(
+            points_data=xy[t], skeleton=skeleton, point_scores=np.full(6, 0.9), score=0.9)])
+        for t in range(40) if t != 5  # frame 5 not tracked
+    ]
+    sio.save_slp(sio.Labels(labeled_frames=frames, videos=[video], skeletons=[skeleton]), str(tmp_path / "walk.slp"))
+    kp = load_keypoints(tmp_path / "walk.slp", fps=30, image_height=480)
+    assert kp.n_frames == 40 and kp.mapping_name == "vian" and kp.interpolated[5].all()
+    np.testing.assert_allclose(kp.xy[6, :, 0], xy[6, :, 0], atol=1e-3)
+    path, _ = write_walker(tmp_path / "c.csv")
+    np.testing.assert_allclose(load_keypoints(path, source_software="DeepLabCut").xy, load_keypoints(path).xy)
+    with pytest.raises(KeypointsError, match=r"source_software='Zebra': expected one of \['DeepLabCut', 'SLEAP'"):
+        load_keypoints(path, source_software="Zebra")

@@ -202,8 +202,14 @@ def load_keypoints(
             unknown individual, no or implausible fps, too few frames, a role missing in most frames).
     """
     path = Path(path)
-    table = read_table(path, skip_bad_rows=skip_bad_rows, source_software=source_software)
     src = str(path)
+    if not 0.0 <= likelihood_cutoff <= 1.0:
+        raise KeypointsError(f"{src}: likelihood_cutoff={likelihood_cutoff}: expected a likelihood in [0, 1]")
+    if int(max_gap) != max_gap or max_gap < 0:
+        raise KeypointsError(f"{src}: max_gap={max_gap}: expected a whole number of frames >= 0")
+    if image_height is not None and not float(image_height) > 0:
+        raise KeypointsError(f"{src}: image_height={image_height}: expected a height > 0 [px]")
+    table = read_table(path, skip_bad_rows=skip_bad_rows, source_software=source_software)
     ind = choose_individual(table, individual)
     name, chosen = resolve_mapping(mapping, table.bodyparts(ind), src)
 
