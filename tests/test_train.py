@@ -146,7 +146,9 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
 
     overrides = {"sim_dt": 0.004, "reward": {"scales": {"motion": 2.0}}}
     cfg = config_lib.compose(["gait=horse", "env.sim_dt=0.004", "env.reward.scales.motion=2", f"run_dir={tmp_path / 'run'}"])
-    cfg, run_dir = train._prepare_run_dir(cfg)
+    cfg, run_dir, _ = train._prepare_run_dir(cfg)
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text(config_lib.to_yaml(cfg))  # as train.run writes it
     stored = yaml.safe_load((run_dir / "config.yaml").read_text())["env"]
     assert stored["sim_dt"] == 0.004 and stored["ctrl_dt"] == 0.02
     assert stored["reward"]["scales"]["motion"] == 2.0 and stored["reward"]["scales"]["stamp"] == 1.0

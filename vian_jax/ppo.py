@@ -140,8 +140,17 @@ class EpochReport:
     metrics: dict[str, float]
 
 
+class CheckpointError(RuntimeError):
+    """No checkpoint of a run folder restores."""
+
+
 class Checkpointer:
-    """Orbax checkpoints of the whole training state under `directory` (keeps the newest few)."""
+    """Orbax checkpoints of the whole training state under `directory` (keeps the newest few).
+
+    Orbax writes each step into a temporary folder and renames it when complete, so a process
+    killed during a save leaves the previous checkpoints intact. `restore_latest` falls back to
+    the newest checkpoint that restores; the newer ones that do not are moved aside (never deleted).
+    """
 
     def __init__(self, directory: str | Path, max_to_keep: int = 3):
         import orbax.checkpoint as ocp
@@ -151,6 +160,11 @@ class Checkpointer:
         self.manager = ocp.CheckpointManager(
             self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
         )
+
+    @property
+    def skipped_directory(self) -> Path:
+        """Where checkpoints that do not restore are moved (beside `directory`)."""
+        return self.directory.with_name(f"{self.directory.name}_skipped")
 
     def latest_step(self) -> int | None:
         return self.manager.latest_step()
@@ -165,6 +179,62 @@ class Checkpointer:
             raise FileNotFoundError(f"no checkpoint in {self.directory}")
         abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), template)
         return self.manager.restore(step, args=self._ocp.args.StandardRestore(abstract))
+
+    def restore_latest(self, template: dict, log: Callable[[str], None] = print) -> tuple[int, dict] | None:
+        """(step, payload) of the newest checkpoint that restores; None when there is none.
+
+        Each newer checkpoint that fails is reported through `log` (one line: which, why, where it
+        went) and moved to `skipped_directory`, so that later saves (and orbax's `max_to_keep`
+        clean-up) neither stop at it nor delete it. When none restores, nothing is moved and
+        `CheckpointError` lists why each failed.
+        """
+        failed = []
+        for step in sorted(self.manager.all_steps(), reverse=True):
+            try:
+                payload = self.restore(template, step)
+            except Exception as err:  # noqa: BLE001 - a damaged checkpoint fails in many ways (JSON, tensorstore, OS)
+                failed.append((step, _why_unreadable(self.directory / str(step), err)))
+                continue
+            for bad, why in failed:
+                moved = self._set_aside(bad)
+                log(f"[vian_jax] checkpoint {self.directory / str(bad)} skipped: {why}; moved to {moved}")
+            if failed:
+                self.manager.reload()
+            return step, payload
+        if failed:
+            raise CheckpointError(f"no checkpoint in {self.directory} restores: "
+                                  + "; ".join(f"step {step}: {why}" for step, why in failed))
+        return None
+
+    def _set_aside(self, step: int) -> Path:
+        self.skipped_directory.mkdir(exist_ok=True)
+        target = self.skipped_directory / str(step)
+        n = 1
+        while target.exists():
+            target = self.skipped_directory / f"{step}.{n}"
+            n += 1
+        (self.directory / str(step)).rename(target)
+        return target
+
+
+def _why_unreadable(step_dir: Path, err: Exception) -> str:
+    """One line on why the checkpoint in `step_dir` did not restore, naming the file where it can."""
+    import json
+    import re
+
+    text = re.sub(r"\s*\[tensorstore_spec=.*", "", " ".join(str(err).split()))
+    if isinstance(err, json.JSONDecodeError):
+        for path in sorted(step_dir.rglob("*METADATA*")):
+            try:
+                json.loads(path.read_text())
+            except ValueError:
+                return f"{path}: not valid JSON ({err})"
+            except OSError:
+                continue
+    files = re.findall(r'local file "([^"]+)"', text)
+    if files:
+        return f"{files[-1]}: {text.rsplit(': ', 1)[-1]}"
+    return f"{type(err).__name__}: {text[:300]}"
 
 
 @dataclass
@@ -308,11 +378,15 @@ def train(
     checkpointer = Checkpointer(checkpoint_dir) if checkpoint_dir is not None and jax.process_index() == 0 else None
     env_steps, start_epoch = 0, 0
     if resume:
-        if checkpointer is None or checkpointer.latest_step() is None:
-            raise FileNotFoundError(f"resume requested but no checkpoint found in {checkpoint_dir}")
-        restored = checkpointer.restore({"state": ts, "key": local_key, "env_steps": np.int64(0), "epoch": np.int64(0)})
-        ts, local_key = restored["state"], restored["key"]
-        env_steps, start_epoch = int(restored["env_steps"]), int(restored["epoch"])
+        if checkpointer is None:
+            raise ValueError("resume requested without a checkpoint_dir (or on a process other than 0)")
+        latest = checkpointer.restore_latest({"state": ts, "key": local_key, "env_steps": np.int64(0), "epoch": np.int64(0)})
+        if latest is None:
+            print(f"[vian_jax] no checkpoint in {checkpointer.directory} yet: training from the start", flush=True)
+        else:
+            restored = latest[1]
+            ts, local_key = restored["state"], restored["key"]
+            env_steps, start_epoch = int(restored["env_steps"]), int(restored["epoch"])
 
     ts = device_put_replicated(ts, local_devices)
     if jax.process_count() == 1:

@@ -15,14 +15,18 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
+import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import jax
 import numpy as np
 
 from vian_jax import config as config_lib
+from vian_jax import rundir
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
 
@@ -159,8 +163,22 @@ class RunLogger:
         self.run_dir = run_dir
         self.total_steps = total_steps
         self.writer = SummaryWriter(str(run_dir / "tb"))
-        self.jsonl = open(run_dir / "metrics.jsonl", "a")
+        self.jsonl = None  # opened at the first epoch (see _open_metrics)
         self.t_start = time.perf_counter()
+
+    def _open_metrics(self, first_epoch: int):
+        """metrics.jsonl for appending, without the rows of epochs >= `first_epoch`: a resumed run trains
+        those again from its checkpoint, so no epoch is ever listed twice (unreadable lines, such as a
+        last line cut by a killed process, are dropped too). Says what it dropped."""
+        path = self.run_dir / "metrics.jsonl"
+        if path.exists():
+            lines = path.read_text().splitlines()
+            keep = [line for line in lines if (_row_epoch(line) or first_epoch) < first_epoch]
+            if len(keep) < len(lines):
+                rundir.write_text_atomic(path, "".join(line + "\n" for line in keep))
+                print(f"[vian_jax] {path}: dropped {len(lines) - len(keep)} rows of epoch {first_epoch} on (trained"
+                      " again from the checkpoint)", flush=True)
+        return open(path, "a")
 
     def compiled(self, seconds: float) -> None:
         print(f"[vian_jax] compiled the training epoch in {seconds:.1f} s", flush=True)
@@ -182,6 +200,8 @@ class RunLogger:
                 self.writer.add_scalar(k, v, report.env_steps)
         self.writer.add_scalar("training/sps", report.steps_per_second, report.env_steps)
         self.writer.flush()
+        if self.jsonl is None:
+            self.jsonl = self._open_metrics(report.epoch)
         row = {"epoch": report.epoch, "env_steps": report.env_steps, "seconds": report.seconds,
                "sps": report.steps_per_second, "wall": time.perf_counter() - self.t_start, **m}
         self.jsonl.write(json.dumps(row) + "\n")
@@ -189,39 +209,139 @@ class RunLogger:
 
     def close(self) -> None:
         self.writer.close()
-        self.jsonl.close()
+        if self.jsonl is not None:
+            self.jsonl.close()
 
 
-def _prepare_run_dir(cfg: TrainConfig) -> tuple[TrainConfig, Path]:
-    if cfg.resume:
-        run_dir = Path(cfg.resume)
-        stored = run_dir / "config.yaml"
-        if not stored.exists():
-            raise FileNotFoundError(f"resume={cfg.resume!r}: {stored} not found (not a vian_jax run folder)")
-        cfg = config_lib.replace(config_lib.from_yaml(stored), resume=str(run_dir))
-        return cfg, run_dir
-    run_dir = Path(cfg.run_dir or config_lib.default_run_dir(cfg))
-    if run_dir.exists() and any(p.name != ".hydra" for p in run_dir.iterdir()):
-        raise FileExistsError(f"run_dir={str(run_dir)!r} exists and is not empty; choose another or pass resume={run_dir}")
-    env = resolved_env(cfg)  # an unknown env field is refused before the folder exists
-    run_dir.mkdir(parents=True, exist_ok=True)
-    cfg = config_lib.replace(cfg, run_dir=str(run_dir), env=env)
-    (run_dir / "config.yaml").write_text(config_lib.to_yaml(cfg))
-    return cfg, run_dir
+def _row_epoch(line: str) -> int | None:
+    """The epoch of one metrics.jsonl line, None when the line is not a readable row."""
+    try:
+        return int(json.loads(line)["epoch"])
+    except (ValueError, KeyError, TypeError):
+        return None
 
 
-def run(cfg: TrainConfig) -> Path:
-    """Runs the whole job for `cfg` and returns the run folder."""
+class _StopAtEpochEnd:
+    """Ctrl-C while epochs run: the first lets the epoch finish and its checkpoint be written, then
+    stops (KeyboardInterrupt from `check`); a second stops at once. Before `arm` (compiling) and
+    after `disarm`, Ctrl-C stops at once as usual."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def arm(self) -> None:
+        if self._previous is None and threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def disarm(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt("stopped at a second Ctrl-C, during an epoch")
+        self.requested = True
+        print("[vian_jax] Ctrl-C: stopping after this epoch and its checkpoint (Ctrl-C again stops at once)", flush=True)
+
+    def check(self, report) -> None:
+        if self.requested:
+            raise KeyboardInterrupt(f"stopped after epoch {report.epoch} (checkpoint at env step {report.env_steps})")
+
+
+def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[TrainConfig, Path, list[str]]:
+    """The run's configuration and folder, checked; nothing is written. Returns (cfg, run_dir, changes).
+
+    A new run: `cfg` with its environment's full configuration (an unknown env field is a
+    ValueError). `resume=`: the folder's config.yaml, with the fields named by `overrides` (the
+    command line's `key=value`; their values come from `cfg`) taken from `cfg` where
+    `rundir.SAFE_RESUME_KEYS` allows it; any other is refused by name. `changes` lists
+    "key: stored -> new" for each changed field. `ppo.num_timesteps` extends (or shortens) the run in
+    epochs of the stored size; it cannot go below the newest checkpoint's step.
+    """
+    from omegaconf import OmegaConf
+
+    if not cfg.resume:
+        run_dir = Path(cfg.run_dir or config_lib.default_run_dir(cfg))
+        env = resolved_env(cfg)  # an unknown env field is refused before the folder exists
+        return config_lib.replace(cfg, run_dir=str(run_dir), env=env), run_dir, []
+    run_dir = Path(cfg.resume)
+    stored_path = run_dir / "config.yaml"
+    safe, refused = rundir.split_resume_overrides(overrides)
+    if refused:
+        raise rundir.RunFolderError(
+            f"resume={run_dir}: {', '.join(rundir.override_key(o) for o in refused)} cannot change on resume (the"
+            f" checkpoints were trained with the values in {stored_path}); resume may change"
+            f" {', '.join(rundir.SAFE_RESUME_KEYS)}; start a new run to change the others"
+        )
+    stored = config_lib.from_yaml(stored_path)
+    given, node = OmegaConf.structured(cfg), OmegaConf.structured(stored)
+    keys = [rundir.override_key(o) for o in safe]
+    for key in keys:
+        OmegaConf.update(node, key, OmegaConf.select(given, key), merge=False)
+    if "ppo.num_timesteps" in keys:
+        from vian_jax.ppo import layout
+
+        per_epoch = layout(stored.ppo, 1).env_steps_per_epoch
+        epochs = max(1, math.ceil(cfg.ppo.num_timesteps / per_epoch))
+        trained = max(rundir.checkpoint_steps(run_dir), default=0)
+        if epochs * per_epoch < trained:
+            raise ValueError(f"ppo.num_timesteps={cfg.ppo.num_timesteps}: the newest checkpoint in {run_dir / 'checkpoints'}"
+                             f" already holds {trained} steps; expected at least that many")
+        node.ppo.num_timesteps, node.ppo.num_epochs = epochs * per_epoch, epochs
+    try:
+        new = config_lib.to_object(node)
+    except ValueError as err:
+        raise ValueError(f"resume={run_dir}: {err}") from None
+    old_flat, new_flat = _flat(OmegaConf.structured(stored)), _flat(OmegaConf.structured(new))
+    changes = [f"{k}: {old_flat[k]} -> {v}" for k, v in new_flat.items() if old_flat.get(k) != v]
+    return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir)), run_dir, changes
+
+
+
+def _flat(node, prefix: str = "") -> dict:
+    """A config node as {dotted key: value} (lists as lists)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    out = {}
+    for k, v in node.items():
+        if isinstance(v, DictConfig):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = OmegaConf.to_container(v) if OmegaConf.is_config(v) else v
+    return out
+
+
+def run(cfg: TrainConfig, overrides: Sequence[str] = ()) -> Path:
+    """Runs the whole job for `cfg` and returns the run folder.
+
+    The folder is locked for the run (`vian_jax.rundir`); a failed start removes what it wrote or
+    marks the folder FAILED. With `cfg.resume`, `overrides` (`key=value` strings or keys) name the
+    fields of `cfg` to carry into the resumed run; only those of `rundir.SAFE_RESUME_KEYS` are accepted.
+    """
+    from vian_jax import distributed
+
+    ensure_brax_compat()
+    config_lib.validate(cfg, check_paths=True)
+    distributed.initialize(cfg.distributed)
+    cfg, run_dir, changes = _prepare_run_dir(cfg, overrides)
+    main_process = distributed.is_main_process()
+    with rundir.RunFolder(run_dir, new=not cfg.resume, writer=main_process):
+        if main_process and (changes or not cfg.resume):
+            rundir.write_text_atomic(run_dir / "config.yaml", config_lib.to_yaml(cfg))
+        if changes:
+            print(f"[vian_jax] resume with {'; '.join(changes)} ({run_dir / 'config.yaml'} updated)", flush=True)
+        return _run_in_folder(cfg, run_dir)
+
+
+def _run_in_folder(cfg: TrainConfig, run_dir: Path) -> Path:
+    """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
+    from vian_jax import distributed
     from vian_jax import evaluate as eval_lib
     from vian_jax import export, ppo
     from vian_jax.reference import load_reference, save_reference
 
-    from vian_jax import distributed
-
-    ensure_brax_compat()
-    config_lib.validate(cfg)
-    distributed.initialize(cfg.distributed)
-    cfg, run_dir = _prepare_run_dir(cfg)
     t0 = time.perf_counter()
     print(f"[vian_jax] run folder {run_dir}  (jax {jax.__version__}, {jax.device_count()} x {jax.devices()[0].device_kind})", flush=True)
 
@@ -230,13 +350,25 @@ def run(cfg: TrainConfig) -> Path:
         reference = load_reference(ref_path)
     else:
         reference = build_reference(cfg, figures_dir=run_dir / "figures")
-        save_reference(reference, ref_path)
+        partial = save_reference(reference, run_dir / ".reference.tmp.npz")
+        partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
     env = make_env(cfg, reference)
 
     if cfg.variant == "x11":
         print("[vian_jax] variant=x11: the X-11 reference is played open loop; no training", flush=True)
     else:
         logger = RunLogger(run_dir, cfg.ppo.num_timesteps)
+        stop = _StopAtEpochEnd()
+
+        def on_compile(seconds: float) -> None:
+            logger.compiled(seconds)
+            stop.arm()
+
+        def on_epoch(report) -> None:
+            stop.arm()  # (several processes compile on the first call: no on_compile)
+            logger.epoch(report)
+            stop.check(report)
+
         try:
             result = ppo.train(
                 env,
@@ -245,10 +377,11 @@ def run(cfg: TrainConfig) -> Path:
                 randomization_fn=make_randomization_fn(env),
                 checkpoint_dir=run_dir / "checkpoints",
                 resume=bool(cfg.resume),
-                on_epoch=logger.epoch,
-                on_compile=logger.compiled,
+                on_epoch=on_epoch,
+                on_compile=on_compile,
             )
         finally:
+            stop.disarm()
             logger.close()
         export.save_params(run_dir / "policy", result.params, env)
         export.export_numpy_policy(run_dir, result.params, env, cfg)
@@ -298,22 +431,25 @@ def main(argv: list[str] | None = None) -> None:
     def _main(node) -> None:
         from hydra.core.hydra_config import HydraConfig
 
-        cfg = config_lib.to_object(node)
-        if not cfg.resume and cfg.run_dir is None:
-            cfg = config_lib.replace(cfg, run_dir=HydraConfig.get().runtime.output_dir)
+        from vian_jax.ppo import CheckpointError, TrainingDivergedError
+
+        hydra_cfg = HydraConfig.get()
+        out_dir = Path(hydra_cfg.runtime.output_dir)
+        made = out_dir.is_dir() and not any(out_dir.iterdir())  # Hydra makes the folder before this runs
         try:
-            run(cfg)
-            if HydraConfig.get().runtime.choices.get("preset") == "smoke":
-                print(cli.smoke_note(cfg), flush=True)
-        except Exception as err:  # noqa: BLE001 - a clear message, non-zero exit
-            from vian_jax.ppo import TrainingDivergedError
+            with rundir.cli_errors(ValueError, OSError, TrainingDivergedError, CheckpointError, rundir.RunFolderError):
+                cfg = config_lib.to_object(node)
+                if not cfg.resume and cfg.run_dir is None:
+                    cfg = config_lib.replace(cfg, run_dir=str(out_dir))
+                run(cfg, overrides=list(hydra_cfg.overrides.task))
+                if hydra_cfg.runtime.choices.get("preset") == "smoke":
+                    print(cli.smoke_note(cfg), flush=True)
+        finally:
+            if made:
+                rundir.remove_if_empty(out_dir)
 
-            if isinstance(err, (TrainingDivergedError, FileExistsError, FileNotFoundError, ValueError)):
-                print(f"[vian_jax] error: {err}", file=sys.stderr, flush=True)
-                sys.exit(1)
-            raise
-
-    _main()
+    with rundir.cli_errors():
+        _main()
 
 
 if __name__ == "__main__":
