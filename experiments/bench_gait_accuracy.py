@@ -55,15 +55,29 @@ def qualify_takes(mocap_dir: Path) -> tuple[list[dict], list[dict]]:
         try:
             t = mocap_truth(m, frames=(a, b))
         except Exception as e:  # too short a segment for two touchdowns per foot
-            rejected.append({**row, "reason": f"steady segment {a}..{b} ({b - a} frames): {e}"})
+            rejected.append({**row, "reason": f"the longest steady stretch, frames {a}..{b} ({(b - a) / 60:.2f} s), "
+                             f"is too short to measure: {e}"})
             continue
         row.update(n_cycles=round(t["n_cycles"], 2), period_s=round(t["period_s"], 4), speed_m_s=round(t["speed_m_s"], 2),
-                   stride_cv=round(t["stride_cv"], 3), beats=" -> ".join(_beats(t)))
+                   stride_cv=round(t["stride_cv"], 3), beats=" -> ".join(_beats(t)),
+                   duty_rule_gap=round(_duty_rule_gap(m[a:b], t), 3))
         if t["n_cycles"] >= MIN_CYCLES:
             ok.append(row)
         else:
             rejected.append({**row, "reason": f"steady segment {a}..{b} holds {t['n_cycles']:.1f} cycles < {MIN_CYCLES:g}"})
     return ok, rejected
+
+
+def _duty_rule_gap(m: np.ndarray, truth: dict, margin_m: float = 0.02) -> float:
+    """How much the truth's duty factors depend on its stance rule: the largest difference over feet
+    between `mocap_truth`'s (toe speed) and stance as "toe within `margin_m` of its lowest 5 %"."""
+    from vian_jax.examples.mocap import TOE_MARKERS
+
+    gaps = []
+    for f, k in TOE_MARKERS.items():
+        y = m[:, k, 1]
+        gaps.append(abs(float((y < np.percentile(y, 5) + margin_m).mean()) - truth["duty_factor"][f]))
+    return max(gaps)
 
 
 def _beats(truth: dict) -> list[str]:
@@ -155,6 +169,10 @@ def _versions() -> dict:
 
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "vian_jax"], cwd=ROOT,
+                               capture_output=True, text=True, check=True).stdout.split()[1::2]
+        if dirty:
+            commit += " with uncommitted changes to " + ", ".join(dirty)
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
     return {
@@ -237,14 +255,19 @@ def markdown(result: dict) -> str:
         )
     out += ["", "## Mocap takes", "", "Steady segment: `steady_segment` (pelvis speed >= 0.4 m/s, heading within +-30 deg, "
             "speed within a factor 1.3); cycles by the 3D truth.", "",
-            "| take | frames | segment | cycles | period [s] | speed [m/s] | stride CV | footfall | used |", "|---|---|---|---|---|---|---|---|---|"]
+            "Stride CV: std / mean of every foot's touchdown-to-touchdown intervals (the dog's stride-to-stride "
+            "variation). Duty rule gap: the largest difference over feet between the truth's duty factor (toe "
+            "speed) and stance taken as \"toe within 2 cm of its lowest 5 %\" (how much the truth itself depends on "
+            "its stance rule).", "",
+            "| take | frames | segment | cycles | period [s] | speed [m/s] | stride CV | duty rule gap | footfall | used |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for tk in result["takes"]["used"]:
         out.append(f"| {tk['take']} | {tk['frames_total']} | {tk['segment'][0]}..{tk['segment'][1]} | {tk['n_cycles']} | "
-                   f"{tk['period_s']} | {tk['speed_m_s']} | {tk['stride_cv']} | {tk['beats']} | yes |")
+                   f"{tk['period_s']} | {tk['speed_m_s']} | {tk['stride_cv']} | {tk['duty_rule_gap']} | {tk['beats']} | yes |")
     for tk in result["takes"]["rejected"]:
         out.append(f"| {tk['take']} | {tk['frames_total']} | {tk['segment'][0]}..{tk['segment'][1]} | "
                    f"{tk.get('n_cycles', '-')} | {tk.get('period_s', '-')} | {tk.get('speed_m_s', '-')} | "
-                   f"{tk.get('stride_cv', '-')} | {tk.get('beats', '-')} | no: {tk['reason']} |")
+                   f"{tk.get('stride_cv', '-')} | {tk.get('duty_rule_gap', '-')} | {tk.get('beats', '-')} | no: {tk['reason']} |")
     return "\n".join(out) + "\n"
 
 

@@ -203,7 +203,9 @@ def test_mocap_scene_truth_and_turns(tmp_path):
     assert (a, b) == steady_segment(m) and b - a > 250
     t = scene.truth
     assert t["n_cycles"] > 8 and 0.45 < t["period_s"] < 0.55 and t["stride_cv"] < 0.1
-    assert abs(t["phase_offsets"]["FL"] - 0.5) < 0.05 and t["footfall_beats"][-1] == "FL+RR"  # a trot
+    off = t["phase_offsets"]
+    assert abs(off["FL"] - 0.5) < 0.05 and abs(off["RR"] - 0.5) < 0.1 and min(off["RL"], 1 - off["RL"]) < 0.1  # a trot
+    assert t["footfall_beats"][0] in ("FR", "FR+RL") and len(t["footfall_beats"]) >= 2
     # The ground frame keeps the path's curvature (the pelvis is not pinned to lateral 0).
     assert np.ptp(scene.points[:, 1, 1]) > 0.02
     path = damage(scene, *preset("occlusions", scene)).write(tmp_path / "w04.csv")

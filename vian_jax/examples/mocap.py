@@ -214,6 +214,11 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
+def _mean_stride(intervals: np.ndarray) -> float:
+    """Mean touchdown-to-touchdown interval, leaving out those over 1.5x the median (a missed touchdown)."""
+    return float(intervals[intervals <= 1.5 * np.median(intervals)].mean())
+
+
 def mocap_truth(
     markers: np.ndarray, *, frames: tuple[int, int] | None = None, fps: float = FPS, stance_speed: float = 0.3
 ) -> dict:
@@ -221,8 +226,9 @@ def mocap_truth(
 
     A toe is in stance while its speed along the heading is below `stance_speed` times the pelvis's
     mean speed (stance feet stand still; swing feet move faster than the body). Touchdowns are the
-    starts of stance runs of at least 3 frames. Period: the mean over feet of the median interval
-    between a foot's touchdowns, cross-checked by the toe heights' autocorrelation (summed over feet).
+    starts of stance runs of at least 3 frames. Period: the mean over feet of the mean interval
+    between a foot's touchdowns (intervals over 1.5x the median, a missed touchdown, left out),
+    cross-checked by the toe heights' autocorrelation (summed over feet).
     Phase offsets: touchdown of each foot after FR's, in cycles (circular mean).
 
     Returns a dict: period_s, period_frames, period_autocorr_s, stride_frequency_hz, speed_m_s,
@@ -247,7 +253,7 @@ def mocap_truth(
             clean[s:e] = True
         stance[f] = clean
         touchdowns[f] = np.array([s for s, _ in runs if s > 0], dtype=float)
-    intervals = [np.median(np.diff(touchdowns[f])) for f in FEET if len(touchdowns[f]) >= 2]
+    intervals = [_mean_stride(np.diff(touchdowns[f])) for f in FEET if len(touchdowns[f]) >= 2]
     if not intervals:
         raise KeypointsError("fewer than two touchdowns per foot; choose a longer walking segment")
     period_frames = float(np.mean(intervals))
