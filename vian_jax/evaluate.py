@@ -14,6 +14,7 @@ own measures (see vian_jax.envs.backflip).
 
     python -m vian_jax.evaluate RUN_DIR                       # the run's own configuration -> eval.json
     python -m vian_jax.evaluate RUN_DIR env.sim_dt=0.005 eval.seed=99   # overrides -> eval_<overrides>.json
+    python -m vian_jax.evaluate RUN_DIR engine=mujoco         # the deployed controller in the C engine (vian_jax.sim2sim)
 
 Overrides (the training CLI's ``key=value``) change the run's stored configuration for this
 evaluation only; their results go to a file of their own (or ``--out``), so eval.json, the run's
@@ -237,9 +238,13 @@ def main(argv: list[str] | None = None) -> None:
     for o in args.overrides:
         if "=" not in o:
             parser.error(f"override {o!r}: expected key=value (e.g. env.sim_dt=0.005)")
-    cfg = config_lib.from_yaml(run_dir / "config.yaml", args.overrides)
+    from vian_jax import sim2sim
+
+    engine, config_overrides = sim2sim.split_engine(args.overrides)  # engine=mujoco: the C engine
+    cfg = config_lib.from_yaml(run_dir / "config.yaml", config_overrides)
     out = Path(args.out) if args.out else results_path(run_dir, args.overrides)
-    results = evaluate(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=args.overrides)
+    run = sim2sim.evaluate if engine == "mujoco" else evaluate
+    results = run(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=config_overrides)
     print(format_table(results))
     print(f"[vian_jax] results: {out}")
 

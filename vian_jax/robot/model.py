@@ -177,15 +177,17 @@ def steps_spec(
     height: float = c.STEP_DEFAULT_HEIGHT,
     width: float = c.STEP_DEFAULT_WIDTH,
     start_x: float = c.STEP_DEFAULT_START_X,
+    scene_xml=c.SCENE_XML,
 ) -> mujoco.MjSpec:
-    """The flat MJX scene plus ``num_steps`` equal box steps ``step_i`` (terrain-like geoms).
+    """The flat MJX scene (or ``scene_xml``, e.g. ``constants.SCENE_FULL_XML``) plus ``num_steps``
+    equal box steps ``step_i`` (terrain-like geoms).
 
     The boxes are static world geoms with the floor's contact settings (contype 1, conaffinity 0,
     priority 1, condim 3, friction 0.8): the feet collide with them, nothing else does.
     """
     if num_steps < 1:
         raise ValueError(f"steps_spec: num_steps must be >= 1, got {num_steps}")
-    spec = mujoco.MjSpec.from_file(str(c.SCENE_XML))
+    spec = mujoco.MjSpec.from_file(str(scene_xml))
     spec.modelname = "a1 scene_steps"
     pos, size = step_geometry(np.full(num_steps, height), np.full(num_steps, width), start_x)
     for i in range(num_steps):

@@ -1,0 +1,349 @@
+"""Sim-to-sim: the deployed controller walks the 10 m protocol in the MuJoCo C engine.
+
+``python -m vian_jax.evaluate RUN_DIR engine=mujoco`` (docs/deploy.md). Per trial:
+
+* the model is the full-collision A1 (assets/a1_mjcf/scene_full.xml: trunk, hips, thighs and calves
+  collide too; MuJoCo's default solver settings), or the same with the box steps of
+  ``env.scene=steps``, at its own physics step (:data:`PHYSICS_DT`, 2 ms);
+* Table I is applied to that ``MjModel``: the run's randomization rows, sampled by the same
+  function as in training (:func:`vian_jax.randomize.domain_randomize`), one draw per trial, plus
+  the per-episode latency (in whole physics steps) and constant trunk force;
+* the robot is driven only through :class:`vian_jax.deploy.Controller` (policy.onnx and
+  policy_deploy.json, the deployed artefact): every 20 ms it gets the joint encoders, the IMU's
+  orientation and gyro and the lateral position (the odometry of the heading command) from MuJoCo
+  sensors, and its joint targets reach the position actuators ``latency`` physics steps later;
+* optional perturbations (:class:`Perturbation`): a trunk push (an impulse over 0.1 s through
+  ``xfrc_applied``), a slippery patch of floor, a payload on the trunk.
+
+Outcomes and measures are the MJX evaluation's (:func:`vian_jax.evaluate.trial_metrics`), with the
+environment's own fall and corridor tests; the robot's foot contact is MuJoCo's contact list (a foot
+geom touching the floor or a step). Trials run in ``workers`` processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import multiprocessing
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from vian_jax.config import TrainConfig
+
+PHYSICS_DT = 0.002  #: C-engine physics step [s] (10 steps per 50 Hz control period)
+ENGINE_SUFFIX = "engine=mujoco"  #: the evaluate CLI's switch, and the results file's name part
+
+
+@dataclasses.dataclass(frozen=True)
+class Perturbation:
+    """What a robot meets on the way (all off by default)."""
+
+    push_force: float = 0.0
+    """Lateral (+y) force of the trunk push [N], held for ``push_duration`` (impulse = force x duration)."""
+    push_time: float = 3.0
+    """When the push starts [s]."""
+    push_duration: float = 0.1
+    """How long the push lasts [s]."""
+    slippery_friction: float | None = None
+    """Sliding friction of the feet on a patch of floor (None: no patch)."""
+    slippery_x: tuple[float, float] = (2.0, 4.0)
+    """Extent of the patch along the walk [m from the start]."""
+    payload: float = 0.0
+    """Mass added to the trunk at its centre of mass [kg]."""
+
+    def label(self) -> str:
+        """Short text for tables."""
+        parts = []
+        if self.push_force:
+            parts.append(f"push {self.push_force:g} N x {self.push_duration:g} s")
+        if self.slippery_friction is not None:
+            parts.append(f"slippery mu={self.slippery_friction:g} on x in {list(self.slippery_x)}")
+        if self.payload:
+            parts.append(f"payload {self.payload:g} kg")
+        return ", ".join(parts) or "none"
+
+
+@dataclasses.dataclass
+class TrialSetup:
+    """One trial's randomized model fields and episode values (plain NumPy, picklable)."""
+
+    fields: dict[str, np.ndarray]
+    latency_substeps: int
+    force: np.ndarray
+
+
+def c_engine_model(scene: str, physics_dt: float = PHYSICS_DT) -> mujoco.MjModel:
+    """The full-collision model ("flat" or "steps" scene of the run) at ``physics_dt``."""
+    from vian_jax.robot import constants as c
+    from vian_jax.robot.model import load_model, steps_spec
+
+    if scene == "steps":
+        model = steps_spec(scene_xml=c.SCENE_FULL_XML).compile()
+    elif scene in ("flat", "full"):
+        model = load_model("full")
+    else:
+        raise ValueError(f"env.scene={scene!r}: the C-engine evaluation knows 'flat' and 'steps'")
+    model.opt.timestep = physics_dt
+    return model
+
+
+def sample_trials(model: mujoco.MjModel, rcfg, num_trials: int, seed: int, physics_dt: float) -> list[TrialSetup]:
+    """Table I per trial: the randomized model fields and the episode's latency and force."""
+    import jax
+    from mujoco import mjx
+
+    from vian_jax import randomize
+
+    k_model, k_episode = jax.random.split(jax.random.PRNGKey(seed))
+    fields: dict[str, np.ndarray] = {}
+    names = sorted({f for row, fs in randomize.MODEL_FIELDS.items() if rcfg.on(row) for f in fs})
+    if names:
+        batched, _ = randomize.domain_randomize(mjx.put_model(model), jax.random.split(k_model, num_trials), rcfg)
+        fields = {n: np.asarray(getattr(batched, n)) for n in names}
+    episode = jax.vmap(lambda k: randomize.sample_episode_params(k, rcfg, physics_dt))(jax.random.split(k_episode, num_trials))
+    return [
+        TrialSetup({n: v[j] for n, v in fields.items()}, int(episode.latency_substeps[j]), np.asarray(episode.force[j]))
+        for j in range(num_trials)
+    ]
+
+
+def apply_setup(model: mujoco.MjModel, setup: TrialSetup, pert: Perturbation) -> None:
+    """Writes a trial's randomized fields and the payload into ``model`` (in place)."""
+    from vian_jax.robot.model import set_steps, step_geom_ids
+
+    for name, value in setup.fields.items():
+        if name not in ("geom_pos", "geom_size", "geom_rbound", "geom_aabb"):
+            getattr(model, name)[:] = value
+    steps = step_geom_ids(model)
+    if "geom_size" in setup.fields and steps.size:
+        size, pos = setup.fields["geom_size"][steps], setup.fields["geom_pos"][steps]
+        set_steps(model, 2 * size[:, 2], 2 * size[:, 0], float(pos[0, 0] - size[0, 0]))
+    if pert.payload:
+        trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
+        model.body_mass[trunk] += pert.payload
+
+
+class _Sensors:
+    """Addresses of the sensors the controller reads (assets/a1_mjcf/a1_full.xml, a1_body.xml)."""
+
+    def __init__(self, model: mujoco.MjModel):
+        from vian_jax.robot import constants as c
+
+        def adr(name: str) -> slice:
+            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            if sid < 0:
+                raise ValueError(f"the C-engine model has no sensor {name!r} (assets/a1_mjcf/a1_full.xml)")
+            a = model.sensor_adr[sid]
+            return slice(a, a + model.sensor_dim[sid])
+
+        self.q = [adr(j.replace("_joint", "_pos")) for j in c.JOINT_NAMES]
+        self.dq = [adr(j.replace("_joint", "_vel")) for j in c.JOINT_NAMES]
+        self.quat, self.gyro, self.pos = adr(c.ORIENTATION_SENSOR), adr(c.GYRO_SENSOR), adr("imu_pos")
+
+    def reading(self, data: mujoco.MjData, y0: float):
+        from vian_jax.deploy import Reading
+
+        s = data.sensordata
+        return Reading(time=float(data.time), q=np.array([s[a][0] for a in self.q]), dq=np.array([s[a][0] for a in self.dq]),
+                       quat=s[self.quat].copy(), gyro=s[self.gyro].copy(), y_offset=float(s[self.pos][1] - y0))
+
+
+def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_steps: int, physics_dt: float = PHYSICS_DT,
+              pert: Perturbation = Perturbation()) -> dict[str, np.ndarray]:
+    """One trial; per-step arrays (steps,) as :func:`vian_jax.evaluate.rollout` records them, plus ``phase``."""
+    from vian_jax.deploy import Controller
+    from vian_jax.envs import base
+    from vian_jax.robot import constants as c
+
+    ctrl = Controller.load(run_dir)
+    env, measure = _measures(run_dir, cfg)
+    ecfg = env.config
+    model = c_engine_model(ecfg.scene, physics_dt)
+    apply_setup(model, setup, pert)
+    data = mujoco.MjData(model)
+    sensors = _Sensors(model)
+    n_sub = round(ctrl.dt / physics_dt)
+    if abs(n_sub * physics_dt - ctrl.dt) > 1e-9:
+        raise ValueError(f"physics_dt={physics_dt}: expected a whole fraction of the control period {ctrl.dt}")
+    trunk_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, c.ROOT_BODY)
+    foot_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in c.FEET_GEOMS]
+    terrain = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM), *env.step_geom_ids.tolist()}
+    floor_friction = model.geom_friction[foot_ids, 0].copy()
+
+    # the environment's start: the zero action's targets at the initial phase, feet on the floor
+    q0, _ = ctrl.targets(np.zeros(ctrl.action_size), ctrl.init_phase)
+    height = c.FOOT_RADIUS - np.min(ctrl.feet_fk(q0)[:, 2])
+    data.qpos[:] = np.concatenate([[0.0, 0.0, height, 1.0, 0.0, 0.0, 0.0], q0])
+    data.ctrl[:] = q0
+    mujoco.mj_forward(model, data)
+    start = data.qpos[:3].copy()
+    buffer = np.tile(q0, (1 + math.ceil(setup.latency_substeps / n_sub), 1))
+    lags = np.asarray(base.latency_lags(setup.latency_substeps, n_sub))
+    feet_prev = ctrl.feet_fk(q0)
+    out = {k: np.zeros(num_steps) for k in ("stamp", "motion", "motion_weight", "out_of_corridor", "alive", "done", "phase")}
+    out["xy"] = np.zeros((num_steps, 2))
+    alive = 1.0
+    for t in range(num_steps):
+        out["alive"][t] = alive
+        if alive == 0.0:  # the trial ended: keep its last values (trial_metrics reads only up to the end)
+            for k in ("xy", "stamp", "motion", "motion_weight", "out_of_corridor", "phase"):
+                out[k][t] = out[k][t - 1]
+            out["done"][t] = 1.0
+            continue
+        cmd = ctrl.step(sensors.reading(data, start[1]))
+        buffer = np.concatenate([cmd.q[None], buffer[:-1]])
+        for k in range(n_sub):
+            now = data.time
+            push = pert.push_force if pert.push_time <= now < pert.push_time + pert.push_duration else 0.0
+            data.xfrc_applied[trunk_id, :3] = setup.force + np.array([0.0, push, 0.0])
+            if pert.slippery_friction is not None:
+                on_patch = pert.slippery_x[0] <= data.qpos[0] - start[0] < pert.slippery_x[1]
+                model.geom_friction[foot_ids, 0] = pert.slippery_friction if on_patch else floor_friction
+            data.ctrl[:] = buffer[lags[k]]
+            mujoco.mj_step(model, data)
+        mujoco.mj_forward(model, data)  # sensors of the state at the end of the period
+
+        bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+        feet = ctrl.feet_fk(data.qpos[7:19])
+        contact = np.zeros(4)
+        for con in data.contact[: data.ncon] if data.ncon else []:
+            pair = {int(con.geom[0]), int(con.geom[1])}
+            for i, g in enumerate(foot_ids):
+                if g in pair and pair & terrain and con.dist < ecfg.contact_threshold:
+                    contact[i] = 1.0
+        stamp, move_c, move_n, fell, left = (np.asarray(v) for v in measure(
+            data.qpos, data.qvel, feet, feet_prev, np.float32(cmd.phase), contact, start))
+        feet_prev = feet
+        out["xy"][t] = data.qpos[:2] - start[:2]
+        out["stamp"][t] = float(stamp)
+        out["motion"][t], out["motion_weight"][t] = float(move_c), float(move_n)
+        out["out_of_corridor"][t] = float(left)
+        out["phase"][t] = cmd.phase
+        done = fell or left or bad
+        out["done"][t] = float(done)
+        alive = 0.0 if done else alive
+    return out
+
+
+def env_config(cfg: TrainConfig):
+    """The run's gait environment configuration (its stored ``env`` applied to the defaults)."""
+    from vian_jax import envs
+    from vian_jax.envs import base
+
+    return base.apply_overrides(envs.default_config(cfg.task), dict(cfg.env), "env")
+
+
+_MEASURES: dict = {}
+
+
+def _measures(run_dir: str | Path, cfg: TrainConfig):
+    """The run's gait env (unrandomized) and a jitted function of one control step's state that applies
+    its definitions: (stamp consistency, movement consistency, its active feet, fell, left the corridor).
+    Built once per process and run."""
+    import types
+
+    import jax
+    import jax.numpy as jnp
+
+    from vian_jax import rewards
+    from vian_jax.reference import load_reference, sample
+
+    key = (str(run_dir), repr(cfg))
+    if key in _MEASURES:
+        return _MEASURES[key]
+    ref = load_reference(Path(run_dir) / "reference.npz")
+    env = _metric_env(cfg, ref)
+    ecfg = env.config
+
+    @jax.jit
+    def measure(qpos, qvel, feet, feet_prev, phase, contact, start):
+        trunk = env.trunk_state(types.SimpleNamespace(qpos=qpos, qvel=qvel))
+        r = sample(ref, phase)
+        foot_vel = ((feet - feet_prev) / ecfg.ctrl_dt)[:, jnp.array([0, 2])]
+        move_c, move_n = rewards.movement_consistency(r["foot_vel"], foot_vel, ecfg.reward.motion_delta)
+        return (rewards.stamp_consistency(r["contact"], contact), move_c, move_n,
+                env.fell(trunk, env.feet_world(trunk, feet)), env.out_of_corridor(trunk, start))
+
+    _MEASURES[key] = env, measure
+    return _MEASURES[key]
+
+
+def _metric_env(cfg: TrainConfig, reference):
+    """The run's gait env (unrandomized), for its trunk-state, fall and corridor definitions."""
+    from vian_jax import train as train_lib
+    from vian_jax.evaluate import env_eval_overrides
+
+    env = train_lib.make_env(cfg, reference, randomize=False)
+    return train_lib.make_env(cfg, reference, randomize=False, **env_eval_overrides(env, cfg.eval))
+
+
+def _trial_job(args) -> dict[str, np.ndarray]:
+    return run_trial(*args)
+
+
+def rollouts(run_dir: str | Path, cfg: TrainConfig, num_trials: int, num_steps: int, physics_dt: float = PHYSICS_DT,
+             pert: Perturbation = Perturbation(), workers: int = 2) -> dict[str, np.ndarray]:
+    """All trials' per-step arrays stacked as (steps, trials, ...), trials over ``workers`` processes."""
+    ev, rcfg = cfg.eval, _randomization(cfg)
+    setups = sample_trials(c_engine_model(env_config(cfg).scene, physics_dt), rcfg, num_trials, ev.seed, physics_dt)
+    jobs = [(str(run_dir), cfg, s, num_steps, physics_dt, pert) for s in setups]
+    if workers > 1 and num_trials > 1:
+        with multiprocessing.get_context("spawn").Pool(min(workers, num_trials)) as pool:
+            trials = pool.map(_trial_job, jobs)
+    else:
+        trials = [_trial_job(j) for j in jobs]
+    return {k: np.stack([tr[k] for tr in trials], axis=1) for k in trials[0]}
+
+
+def _randomization(cfg: TrainConfig):
+    """The evaluation's randomization rows: the run's, all off unless both cfg.randomize and eval.randomize."""
+    rcfg = env_config(cfg).randomization
+    return dataclasses.replace(rcfg, enabled=rcfg.enabled and cfg.randomize and cfg.eval.randomize)
+
+
+def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = None, out: str | Path | None = None,
+             overrides: list[str] | tuple[str, ...] = (), physics_dt: float = PHYSICS_DT, pert: Perturbation = Perturbation(),
+             workers: int = 2) -> dict:
+    """The 10 m protocol in the C engine through the deployed controller; writes and returns the results."""
+    from vian_jax import evaluate as eval_lib
+    from vian_jax import export
+
+    if cfg.task != "gait":
+        raise ValueError(f"{run_dir}: task {cfg.task!r}: the C-engine evaluation covers the gait task")
+    run_dir = Path(run_dir)
+    if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():
+        print(f"[vian_jax] {run_dir}: writing the controller's file set (policy.onnx, {export.DEPLOY_FILE})", flush=True)
+        export.export_run(run_dir)
+    ev = cfg.eval
+    n = num_trials or ev.num_trials
+    dt = float(env_config(cfg).ctrl_dt)
+    steps = int(round(ev.time_limit / dt))
+    traj = rollouts(run_dir, cfg, n, steps, physics_dt, pert, workers)
+    trials = eval_lib.trial_metrics(traj, dt, ev.distance, ev.corridor)
+    results = {
+        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
+        "engine": {"name": "mujoco", "version": mujoco.__version__, "model": "scene_full.xml (full collisions, default solver)",
+                   "scene": env_config(cfg).scene, "physics_dt_s": physics_dt,
+                   "policy": "policy.onnx via vian_jax.deploy.Controller (onnxruntime)"},
+        "perturbation": {**dataclasses.asdict(pert), "label": pert.label()},
+        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
+                     "randomize": ev.randomize, "deterministic": True, "seed": ev.seed},
+        **eval_lib.summarize(trials),
+        "trials": trials,
+    }
+    if overrides:
+        results["overrides"] = list(overrides)
+    Path(out or eval_lib.results_path(run_dir, [ENGINE_SUFFIX])).write_text(json.dumps(results, indent=2))
+    return results
+
+
+
+def split_engine(overrides: list[str] | tuple[str, ...]) -> tuple[str, list[str]]:
+    """("mjx" or "mujoco", the other overrides) from the evaluate CLI's ``key=value`` list (``engine=`` may be given once)."""
+    engines = [o.split("=", 1)[1] for o in overrides if o.startswith("engine=")]
+    if len(engines) > 1 or (engines and engines[0] not in ("mjx", "mujoco")):
+        raise ValueError(f"engine: expected one of engine=mjx (default) or {ENGINE_SUFFIX}, got {engines}")
+    return (engines[0] if engines else "mjx"), [o for o in overrides if not o.startswith("engine=")]
