@@ -380,13 +380,13 @@ def damage(scene: Scene, camera: SideCamera | None = None, dmg: Damage = Damage(
 PRESETS: dict[str, tuple[dict, Damage]] = {
     "clean": ({}, Damage()),
     "noise": ({}, Damage(noise_px=2.0)),
-    "occlusions": ({}, Damage(noise_px=1.0, occlusion_px=25.0, n_occlusions=12, max_occlusion=4)),
+    "occlusions": ({}, Damage(noise_px=1.0, occlusion_px=40.0, n_occlusions=12, max_occlusion=4)),
     "swaps": ({}, Damage(noise_px=1.0, n_swaps=6, max_swap=2)),
     "sparse": ({}, Damage(noise_px=1.0, label_every=2, skip_fraction=0.1)),
     "panning": ({"pan": "follow", "yaw_deg": 10.0}, Damage(noise_px=1.0)),
     "all": (
         {"pan": "follow", "yaw_deg": 10.0},
-        Damage(noise_px=2.0, occlusion_px=25.0, n_occlusions=12, max_occlusion=4, n_swaps=6, label_every=2, skip_fraction=0.1),
+        Damage(noise_px=2.0, occlusion_px=40.0, n_occlusions=12, max_occlusion=4, n_swaps=6, label_every=2, skip_fraction=0.1),
     ),
 }
 
