@@ -9,9 +9,9 @@
 #                     vian_time (reference.index=time), rl or rl_time (variant=rl: the raw trajectories
 #                     in time, the paper's baseline), rl_folded (variant=rl_folded: the raw reference
 #                     folded into one cycle, what rl_<clip> trained before reference.index existed);
-#                     clip horse, dog, or the real-motion clips pace, trotreal (real_clips/dog_pace.csv,
-#                     real_clips/dog_trot_real.csv from experiments/mocap_clips.py --out real_clips;
-#                     carry real_clips)
+#                     clip horse, dog, or the real-motion clips pace, trotreal, canter (real_clips/dog_pace.csv,
+#                     real_clips/dog_trot_real.csv, real_clips/dog_canter.csv from
+#                     experiments/mocap_clips.py --out real_clips; carry real_clips)
 #   backflip          python -m vian_jax.train task=backflip               (~3.3 min)
 #   <part>_5ms        any training part with env.sim_dt=0.005 (the default since session 4)
 #   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, sessions 1-3)
@@ -77,6 +77,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
         horse | dog) src=(gait="$clip") ;;
         pace) src=(clip=real_clips/dog_pace.csv mapping=vian) ;;
         trotreal) src=(clip=real_clips/dog_trot_real.csv mapping=vian) ;;
+        canter) src=(clip=real_clips/dog_canter.csv mapping=vian) ;;
         *) return 1 ;;
     esac
     case $kind in
