@@ -1,6 +1,7 @@
 """Additive X-11 seasonal adjustment (X-13ARIMA-SEATS ``x11`` spec) in pure JAX, for any period P >= 2.
 
-This follows /work/shared/docs/x11_spec.md (section numbers below refer to it): the B, C and D
+This follows the rules written out in docs/x11.md ("The rules, section by section"; the section
+numbers below and in the docstrings, "spec section 3.1", refer to its sections): the B, C and D
 tables of X-13's additive X-11 with extreme-value weights and SI replacement, the seasonal filters
 s3x1 s3x3 s3x5 s3x9 s3x15 stable x11default msr, Henderson trends of any odd length with Musgrave
 end weights (the 7-term rule, the Tic class values and their persistence), the automatic Henderson
