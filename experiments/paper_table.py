@@ -2,7 +2,7 @@
 
     python experiments/paper_table.py --out docs/paper_table.md [--runs runs/paper] [--only ROW...] \\
         [--seeds 0 1 2] [HYDRA_OVERRIDES...]
-    python experiments/paper_table.py --out table.md --from-runs RUN_DIR... [HYDRA_OVERRIDES...]
+    python experiments/paper_table.py --out table.md --from-runs RUN_DIR... [--stored] [HYDRA_OVERRIDES...]
 
 A row is VARIANT:CLIP[:INDEX]: a variant (vian, rl, rl_folded, x11), a clip (horse, dog, or a
 keypoint file such as real_clips/dog_pace.csv with mapping=vian among the overrides) and the
@@ -16,7 +16,8 @@ the seeds' runs, and a JSON file with every run's results by row ("vian:horse:ti
 `--from-runs` trains nothing: it evaluates existing run folders again (each folder's config.yaml,
 with the overrides applied on top, e.g. `env.steering.gain=0`), so runs trained on a GPU can be
 tabulated on any machine; folders of the same variant, clip and indexing (different seeds) make one
-row. The wall column is then the evaluation's.
+row. The wall column is then the evaluation's. With `--stored` it evaluates nothing either and
+tabulates each folder's own eval.json (e.g. the GPU's evaluation at the end of training); wall is 0.
 """
 
 from __future__ import annotations
@@ -79,10 +80,13 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0], help="training seeds of each learned row")
     parser.add_argument("--from-runs", nargs="+", default=None, metavar="RUN_DIR",
                         help="evaluate these run folders again instead of training")
+    parser.add_argument("--stored", action="store_true", help="with --from-runs: read each folder's eval.json")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
     args = parser.parse_args()
+    if args.stored and (not args.from_runs or args.overrides):
+        parser.error("--stored reads the folders' own eval.json: it needs --from-runs and takes no overrides")
     if args.from_runs:
-        results = evaluate_runs([Path(d) for d in args.from_runs], args.overrides)
+        results = evaluate_runs([Path(d) for d in args.from_runs], args.overrides, stored=args.stored)
         write_table(args.out, results, args.overrides)
         return
 
@@ -117,8 +121,9 @@ def _row_result(cfg, res: dict, wall: float, run_dir: Path) -> dict:
     return out
 
 
-def evaluate_runs(run_dirs: list[Path], overrides: list[str]) -> list[dict]:
-    """Evaluates each run folder again (its config.yaml plus `overrides`); one result per folder."""
+def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = False) -> list[dict]:
+    """Evaluates each run folder again (its config.yaml plus `overrides`), or with `stored` reads its
+    eval.json; one result per folder."""
     from vian_jax import config as config_lib
     from vian_jax import evaluate
 
@@ -129,6 +134,11 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str]) -> list[dict]:
         cfg = config_lib.from_yaml(run_dir / "config.yaml", overrides)
         if cfg.task != "gait":
             raise ValueError(f"paper_table.py --from-runs: {run_dir} is task={cfg.task}: Table II has gaits only")
+        if stored:
+            if not (run_dir / "eval.json").is_file():
+                raise FileNotFoundError(f"paper_table.py --stored: {run_dir}/eval.json not found (the run was not evaluated)")
+            results.append(_row_result(cfg, json.loads((run_dir / "eval.json").read_text()), 0.0, run_dir))
+            continue
         t0 = time.perf_counter()
         # never over the run's own eval.json: eval_paper_table.json, or eval_<overrides>.json
         out = evaluate.results_path(run_dir, overrides) if overrides else run_dir / "eval_paper_table.json"

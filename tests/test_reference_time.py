@@ -264,6 +264,30 @@ def test_paper_table_rows_and_cells():
     assert [g[0] for g in groups] == [("rl", "dog", "time"), ("vian", "horse", "time")] and len(groups[1][1]) == 2
 
 
+def test_paper_table_groups_stored_runs_by_row(tmp_path):
+    """--from-runs --stored: each folder's own eval.json, seeds of one row as mean ± std."""
+    runs = []
+    for seed, success, speed in ((0, 1.0, 0.40), (1, 0.8, 0.50)):
+        run = tmp_path / f"rl_horse_s{seed}"
+        run.mkdir()
+        cfg = config_lib.compose(["gait=horse", "variant=rl", f"seed={seed}", "env.sim_dt=0.005"])
+        (run / "config.yaml").write_text(config_lib.to_yaml(cfg))
+        (run / "eval.json").write_text(json.dumps({"success_rate": success, "mean_speed": speed,
+                                                   "mean_stamp_consistency": 0.5, "mean_movement_consistency": 0.6}))
+        runs.append(str(run))
+    out = tmp_path / "table.md"
+    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "paper_table.py")
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([sys.executable, script, "--out", str(out), "--from-runs", *runs, "--stored"],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    # success 1.0, 0.8: mean 0.90, sample std 0.14; speed 0.40, 0.50: 0.450 +- 0.071
+    assert "| RL(horse) | time | 2 | 0.90 ± 0.14 (0.55) | 0.450 ± 0.071 (0.42) | 0.500 ± 0.000 (0.06) |" in out.read_text()
+    assert [r["seed"] for r in json.loads(out.with_suffix(".json").read_text())["rl:horse:time"]] == [0, 1]
+    bad = subprocess.run([sys.executable, script, "--stored"], capture_output=True, text=True, timeout=300, env=env)
+    assert bad.returncode != 0 and "needs --from-runs" in bad.stderr
+
+
 # --------------------------------------------------------------------------------------------- #
 # The env and training with each indexing (MJX compiles: slow)
 
