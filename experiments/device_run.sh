@@ -13,13 +13,13 @@
 #                     real_clips/dog_trot_real.csv, real_clips/dog_canter.csv from
 #                     experiments/mocap_clips.py --out real_clips; carry real_clips)
 #   backflip          python -m vian_jax.train task=backflip               (~3.3 min)
-#   <part>_5ms        any training part with env.sim_dt=0.005 (the default since session 4)
-#   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, sessions 1-3)
+#   <part>_5ms        any training part with env.sim_dt=0.005 (the default since commit 8e3d1b0)
+#   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, the default before 8e3d1b0)
 #   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
 #   <part>_s<N>       any training part with seed=N (N = 0..9)
 #   playground_ppo    Playground's Go1 Brax PPO, 20 M steps (the throughput anchor, ~5 min)
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2.5 min; bench_* parts always run first)
-#   bench_env_5ms     the same with --env sim_dt=0.005 (the default since session 4), rows gait gait_dr raw playground
+#   bench_env_5ms     the same with --env sim_dt=0.005 (the default since commit 8e3d1b0), rows gait gait_dr raw playground
 #   bench_env_4ms     the same with --env sim_dt=0.004 (5 physics steps per control step)
 #   bench_env_small   bench_env's gait, gait_dr, raw and playground rows at 1024 and 4096 envs
 #   bench_x11         experiments/bench_x11.py --no-x13 (~1 min)
@@ -91,7 +91,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
 }
 
 # bench_* parts go first, in the order given: they are short, and as the last part bench_env was
-# cut by the call's limit (session 3)
+# cut by the call's 600 s limit (2026-12-12 17:06 UTC runs)
 bench=() rest=() n_train=0
 for part in "$@"; do
     case $part in

@@ -250,7 +250,7 @@ def test_full_scene_collides_body_shapes_with_the_floor_only():
 # --- standing --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("sim_dt", [c.SIM_DT, 0.004])  # 0.004 (5 substeps): the default of sessions 1-3, still an option
+@pytest.mark.parametrize("sim_dt", [c.SIM_DT, 0.004])  # 0.004 (5 substeps): the default before commit 8e3d1b0, still an option
 def test_stands_in_mujoco_flat_and_full(sim_dt):
     for variant in ("flat", "full"):
         m = load_model(variant)

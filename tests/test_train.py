@@ -166,7 +166,7 @@ def test_run_folder_without_the_full_env_config_warns(tmp_path, overrides, env):
     import warnings
 
     path = tmp_path / "config.yaml"
-    path.write_text(config_lib.to_yaml(config_lib.compose(["gait=horse", *overrides])))  # as before session 4
+    path.write_text(config_lib.to_yaml(config_lib.compose(["gait=horse", *overrides])))  # as before commit bf7d3a0
     shown = str(env).replace("{", r"\{").replace("}", r"\}")
     with pytest.warns(UserWarning, match=rf"config.yaml: field 'env' records only the overrides {shown}, .*env.sim_dt=0.004"):
         loaded = config_lib.from_yaml(path)

@@ -339,7 +339,7 @@ def to_yaml(cfg: TrainConfig) -> str:
 def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
     """Loads a run folder's stored `config.yaml`, with `key=value` overrides on top; unknown keys are an error.
 
-    Run folders written before session 4 (2026-12-12) record only the `env` overrides, not the
+    Run folders written before commit bf7d3a0 (2026-12-12) record only the `env` overrides, not the
     environment's full configuration; their env takes this version's defaults, and a warning says so
     (unless `overrides` set `env.sim_dt`, the default that changed then).
     """
@@ -351,7 +351,7 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
 
         warnings.warn(
             f"{path}: field 'env' records only the overrides {env}, not the "
-            f"environment's full configuration (a run folder from before session 4); its environment takes this version's "
+            f"environment's full configuration (a run folder from before 2026-12-12 19:18 UTC); its environment takes this version's "
             f"defaults, e.g. the physics step sim_dt={constants.SIM_DT} s. Runs made before then trained at 0.004 s: "
             "pass env.sim_dt=0.004 to evaluate one as trained; to resume one, add 'sim_dt: 0.004' under 'env:' in that file.",
             stacklevel=2,

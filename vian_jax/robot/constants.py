@@ -50,7 +50,7 @@ GLOBAL_ANGVEL_SENSOR = "global_angvel"  #: frameangvel: angular velocity in the 
 FEET_POS_SENSORS: tuple[str, ...] = tuple(f"{leg}_foot_pos" for leg in LEG_NAMES)
 
 # --- timing ------------------------------------------------------------------------------------
-#: physics step [s]; 5 ms since session 4 (docs/PERF.md: 1.25x the env steps/s of 4 ms, same success)
+#: physics step [s]; 5 ms since commit 8e3d1b0, 4 ms before (docs/PERF.md: 1.25x the env steps/s of 4 ms, same success)
 SIM_DT = 0.005
 N_SUBSTEPS = 4  #: physics steps per control step
 CTRL_DT = SIM_DT * N_SUBSTEPS  #: control period [s] (50 Hz)
