@@ -448,6 +448,32 @@ def test_video_info_and_overlay(tmp_path):
     assert video_info(out2)[1:] == (160, 120, 36)
 
 
+def test_overlay_starts_at_the_files_first_frame(tmp_path):
+    """A video-analysis file whose frame index starts at 10 is drawn on the video from frame 10 on."""
+    import cv2
+
+    video = tmp_path / "v.mp4"
+    _make_video(video)  # frame i shows a green square at x = i..i+10, rows 10..20
+    T = 20
+    xy = np.zeros((T, 6, 2))
+    xy[:, :, 0] = 20 + 20 * np.arange(6)[None, :]
+    xy[:, :, 1] = 90.0
+    path = write_dlc_csv(tmp_path / "v.csv", xy, np.ones((T, 6)), VIAN_PARTS, fps=12, image_size=(160, 120))
+    lines = path.read_text().splitlines()
+    n_header = 3
+    lines[n_header:] = [f"{10 + i}," + row.split(",", 1)[1] for i, row in enumerate(lines[n_header:])]
+    path.write_text("\n".join(lines) + "\n")
+    kp = load_keypoints(path)
+    assert kp.first_frame == 10
+    out = write_overlay(video, kp, tmp_path / "overlay.mp4", label=False)
+    cap = cv2.VideoCapture(str(out))
+    ok, frame = cap.read()
+    cap.release()
+    assert ok
+    assert frame[15, 15, 1] > 150  # the square of video frame 10 (x = 10..20)
+    assert frame[15, 3, 1] < 100  # not that of video frame 0 (x = 0..10)
+
+
 def test_video_errors(tmp_path):
     with pytest.raises(KeypointsError, match="no such video"):
         video_info(tmp_path / "none.mp4")

@@ -101,7 +101,8 @@ def write_overlay(
         out_path: the .mp4 to write.
         label: print the frame number, time and role legend in the corner.
 
-    Frames beyond the shorter of video and keypoints are not written; a length mismatch warns.
+    Keypoint frame 0 is the video's frame `keypoints.first_frame` (a file whose frame index starts
+    above 0); frames beyond the shorter of video and keypoints are not written; a length mismatch warns.
     Returns `out_path`.
     """
     cv2 = _cv2()
@@ -111,6 +112,9 @@ def write_overlay(
     if video_path is not None:
         fps_v, w, h, n_v = video_info(video_path)
         cap = cv2.VideoCapture(str(video_path))
+        if kp.first_frame:  # keypoint frame 0 is the video's frame `first_frame`
+            cap.set(cv2.CAP_PROP_POS_FRAMES, kp.first_frame)
+            n_v = max(0, n_v - kp.first_frame)
         fps = fps_v if fps_v > 0 else kp.fps
         if kp.image_size is not None and tuple(kp.image_size) != (w, h):
             warnings.warn(
@@ -141,7 +145,7 @@ def write_overlay(
                 frame = np.zeros((h, w, 3), dtype=np.uint8)
             draw_keypoints(frame, kp, n, radius=radius)
             if label:
-                txt = f"frame {n}  t={n / kp.fps:.2f}s"
+                txt = f"frame {kp.first_frame + n}  t={n / kp.fps:.2f}s"
                 cv2.putText(frame, txt, (10, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
                 for k, r in enumerate(ROLES):
                     cv2.putText(frame, r, (10 + 52 * k, 44), cv2.FONT_HERSHEY_SIMPLEX, 0.5, ROLE_COLORS[k], 1, cv2.LINE_AA)
