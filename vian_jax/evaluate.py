@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vian_jax import config as config_lib
+from vian_jax import rundir
 from vian_jax.config import TrainConfig
 
 
@@ -238,13 +239,14 @@ def main(argv: list[str] | None = None) -> None:
     for o in args.overrides:
         if "=" not in o:
             parser.error(f"override {o!r}: expected key=value (e.g. env.sim_dt=0.005)")
-    from vian_jax import sim2sim
+    with rundir.cli_errors(ValueError, OSError):  # e.g. policy/ deleted or params.msgpack damaged: one line, exit 1
+        from vian_jax import sim2sim
 
-    engine, config_overrides = sim2sim.split_engine(args.overrides)  # engine=mujoco: the C engine
-    cfg = config_lib.from_yaml(run_dir / "config.yaml", config_overrides)
-    out = Path(args.out) if args.out else results_path(run_dir, args.overrides)
-    run = sim2sim.evaluate if engine == "mujoco" else evaluate
-    results = run(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=config_overrides)
+        engine, config_overrides = sim2sim.split_engine(args.overrides)  # engine=mujoco: the C engine
+        cfg = config_lib.from_yaml(run_dir / "config.yaml", config_overrides)
+        out = Path(args.out) if args.out else results_path(run_dir, args.overrides)
+        run = sim2sim.evaluate if engine == "mujoco" else evaluate
+        results = run(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=config_overrides)
     print(format_table(results))
     print(f"[vian_jax] results: {out}")
 

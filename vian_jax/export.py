@@ -55,11 +55,16 @@ def save_params(directory: str | Path, params: tuple, env) -> None:
 
 
 def load_params(directory: str | Path, env, cfg: TrainConfig) -> tuple:
+    """The parameters in `directory`/params.msgpack; FileNotFoundError or ValueError naming the file."""
     path = Path(directory) / "params.msgpack"
     if not path.exists():
         raise FileNotFoundError(f"{path}: no trained policy (did the run finish training?)")
     _, template = _template(env, cfg)
-    return flax.serialization.from_bytes(template, path.read_bytes())
+    try:
+        return flax.serialization.from_bytes(template, path.read_bytes())
+    except (ValueError, KeyError, TypeError) as err:  # msgpack's decode errors, or a tree of another network
+        raise ValueError(f"{path}: not a readable policy for this run's network ({type(err).__name__}: {err});"
+                         " the file is damaged or from another configuration") from None
 
 
 def make_jax_policy(params: tuple, env, cfg: TrainConfig, deterministic: bool = True):
