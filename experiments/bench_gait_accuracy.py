@@ -223,6 +223,10 @@ def markdown(result: dict) -> str:
         "forward speed is below 0.3 of the pelvis's; the built-in gaits: the generator's parameters). Phase:",
         "touch-down after FR's, in cycles, circular. Per-foot columns are FR / FL / RR / RL.",
         "",
+        "Your own camera and damage: `python -m vian_jax.examples.damage TAKE_OR_GAIT --out clip.csv --noise 2 "
+        "--occlusion-px 40 --pan follow --yaw 10 --label-every 2 --fps 30` writes the clip, its sidecar and "
+        "`clip.truth.json`; `--preset NAME` starts from a setting below.",
+        "",
         f"Targets: period within {tg['period_pct']:g} %, duty factor within {tg['duty']:g}, touch-down phase within "
         f"{tg['phase']:g} cycle, no refusal on a clip with >= {MIN_CYCLES:g} cycles.",
         "",
@@ -304,7 +308,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--md", type=Path, default=ROOT / "docs" / "gait_accuracy.md")
     ap.add_argument("--no-docs", action="store_true", help="print only; write neither file")
     ap.add_argument("--machine", default="2-core CPU machine")
+    ap.add_argument("--from-json", type=Path, help="only rewrite --md from the results of an earlier run")
     args = ap.parse_args(argv)
+    if args.from_json:
+        args.md.write_text(markdown(json.loads(args.from_json.read_text())))
+        print(f"wrote {args.md} from {args.from_json}")
+        return 0
     settings = [s for s in args.settings.split(",") if s]
     bad = [s for s in settings if s not in PRESETS]
     if bad:

@@ -15,7 +15,6 @@ import pytest
 
 from vian_jax.examples.damage import (
     Damage,
-    SideCamera,
     damage,
     film,
     main,

@@ -45,7 +45,7 @@ from vian_jax.examples.generate import BODYPARTS, GAITS, Corruption, corrupt, ga
 from vian_jax.examples.mocap import FPS, HEAD, PELVIS, ground_frame, load_dog_mocap, mocap_truth
 from vian_jax.keypoints.dlc import DEFAULT_SCORER, write_dlc_csv, write_labelled_csv
 from vian_jax.keypoints.errors import KeypointsError
-from vian_jax.keypoints.mapping import FEET, ROLES
+from vian_jax.keypoints.mapping import FEET
 
 #: Built-in gaits that can be filmed (their 3D kinematics are generated).
 EXAMPLE_SOURCES: tuple[str, ...] = tuple(GAITS)
@@ -308,17 +308,20 @@ class DamagedClip:
     """The camera and damage settings and what they did (occlusions, swaps, skipped frames)."""
     source: str
 
-    def write(self, path: str | Path, scorer: str = DEFAULT_SCORER) -> Path:
-        """Write the CSV, its ``.json`` sidecar (fps, image size, settings) and ``<stem>.truth.json``."""
+    def write(self, path: str | Path, scorer: str | None = None) -> Path:
+        """Write the CSV, its ``.json`` sidecar (fps, image size, settings) and ``<stem>.truth.json``.
+
+        scorer: the file's scorer; default a DeepLabCut network name, or "labeller" for labelled data.
+        """
         path = Path(path)
         meta = {"mapping": "vian", "source": self.source, "damage": self.settings}
         if self.labelled:
             video = path.stem.removeprefix("CollectedData_") or "video"
             images = [f"labeled-data/{video}/img{int(t):05d}.png" for t in self.frames]
-            out = write_labelled_csv(path, self.xy, BODYPARTS, images, scorer=scorer.split("DLC_")[0] or "labeller",
+            out = write_labelled_csv(path, self.xy, BODYPARTS, images, scorer=scorer or "labeller",
                                      fps=self.fps, image_size=self.image_size, meta=meta)
         else:
-            out = write_dlc_csv(path, self.xy, self.likelihood, BODYPARTS, scorer=scorer, fps=self.fps,
+            out = write_dlc_csv(path, self.xy, self.likelihood, BODYPARTS, scorer=scorer or DEFAULT_SCORER, fps=self.fps,
                                 image_size=self.image_size, meta=meta)
         truth_path(out).write_text(json.dumps(self.truth, indent=1) + "\n")
         return out
