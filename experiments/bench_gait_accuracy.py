@@ -60,7 +60,7 @@ def qualify_takes(mocap_dir: Path) -> tuple[list[dict], list[dict]]:
             continue
         row.update(n_cycles=round(t["n_cycles"], 2), period_s=round(t["period_s"], 4), speed_m_s=round(t["speed_m_s"], 2),
                    stride_cv=round(t["stride_cv"], 3), beats=" -> ".join(_beats(t)),
-                   duty_rule_gap=round(_duty_rule_gap(m[a:b], t), 3), gamma_rule_duty_err=_gamma_rule_bias(m[a:b], t))
+                   duty_rule_gap=round(_duty_rule_gap(m[a:b], t), 3), gamma_rule_err=_gamma_rule_bias(m[a:b], t))
         if t["n_cycles"] >= MIN_CYCLES:
             ok.append(row)
         else:
@@ -81,13 +81,18 @@ def _duty_rule_gap(m: np.ndarray, truth: dict, margin_m: float = 0.02) -> float:
 
 
 def _gamma_rule_bias(m: np.ndarray, truth: dict) -> dict:
-    """Duty factor of the paper's contact rule (`reference.contact_from_height`, default gamma) on the
-    3D toe heights of the segment, minus the truth's, per foot: the rule's own bias, before any camera."""
-    from vian_jax.examples.mocap import TOE_MARKERS
+    """The paper's contact rule (`reference.contact_from_height`, default gamma) on the 3D toe heights
+    of the segment, minus the truth: duty factor and touch-down phase (after FR's, circular) per foot.
+    The rule's own bias, before any camera."""
+    from vian_jax.examples.mocap import TOE_MARKERS, stance_figures
     from vian_jax.reference import contact_from_height
 
     d, _ = contact_from_height(np.stack([m[:, TOE_MARKERS[f], 1] for f in TOE_MARKERS], axis=1))
-    return {f: round(float(d[:, i].mean()) - truth["duty_factor"][f], 3) for i, f in enumerate(TOE_MARKERS)}
+    g = stance_figures({f: d[:, i] > 0.5 for i, f in enumerate(TOE_MARKERS)})
+    return {
+        "duty": {f: round(g["duty_factor"][f] - truth["duty_factor"][f], 3) for f in TOE_MARKERS},
+        "phase": {f: round(float(_circ(g["phase_offsets"][f] - truth["phase_offsets"][f])), 3) for f in TOE_MARKERS},
+    }
 
 
 def _beats(truth: dict) -> list[str]:
@@ -277,17 +282,19 @@ def markdown(result: dict) -> str:
             "speed) and stance taken as \"toe within 2 cm of its lowest 5 %\" (how much the truth itself depends on "
             "its stance rule).", "",
             "Gamma rule on 3D: the paper's contact rule (`contact_from_height`, gamma 0.1) applied to the segment's "
-            "3D toe heights, its duty factor minus the truth's (FR / FL / RR / RL): the rule's bias before any camera.", "",
-            "| take | frames | segment | cycles | period [s] | speed [m/s] | stride CV | duty rule gap | gamma rule on 3D | footfall | used |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+            "3D toe heights, minus the truth: duty factor (FR / FL / RR / RL) and touch-down phase (FL / RR / RL): "
+            "the rule's bias before any camera.", "",
+            "| take | frames | segment | cycles | period [s] | speed [m/s] | stride CV | duty rule gap | gamma rule on 3D: duty | phase | footfall | used |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for tk in result["takes"]["used"]:
         out.append(f"| {tk['take']} | {tk['frames_total']} | {tk['segment'][0]}..{tk['segment'][1]} | {tk['n_cycles']} | "
                    f"{tk['period_s']} | {tk['speed_m_s']} | {tk['stride_cv']} | {tk['duty_rule_gap']} | "
-                   f"{_fmt_feet(tk['gamma_rule_duty_err'])} | {tk['beats']} | yes |")
+                   f"{_fmt_feet(tk['gamma_rule_err']['duty'])} | "
+                   f"{_fmt_feet({k: v for k, v in tk['gamma_rule_err']['phase'].items() if k != 'FR'})} | {tk['beats']} | yes |")
     for tk in result["takes"]["rejected"]:
         out.append(f"| {tk['take']} | {tk['frames_total']} | {tk['segment'][0]}..{tk['segment'][1]} | "
                    f"{tk.get('n_cycles', '-')} | {tk.get('period_s', '-')} | {tk.get('speed_m_s', '-')} | "
-                   f"{tk.get('stride_cv', '-')} | {tk.get('duty_rule_gap', '-')} | {_fmt_feet(tk.get('gamma_rule_duty_err'))} | "
+                   f"{tk.get('stride_cv', '-')} | {tk.get('duty_rule_gap', '-')} | - | - | "
                    f"{tk.get('beats', '-')} | no: {tk['reason']} |")
     return "\n".join(out) + "\n"
 

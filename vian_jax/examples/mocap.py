@@ -225,11 +225,9 @@ def mocap_truth(
     """Stride period, duty factors, phase offsets and footfall order measured from the 3D toes.
 
     A toe is in stance while its speed along the heading is below `stance_speed` times the pelvis's
-    mean speed (stance feet stand still; swing feet move faster than the body). Touchdowns are the
-    starts of stance runs of at least 3 frames. Period: the mean over feet of the mean interval
-    between a foot's touchdowns (intervals over 1.5x the median, a missed touchdown, left out),
-    cross-checked by the toe heights' autocorrelation (summed over feet).
-    Phase offsets: touchdown of each foot after FR's, in cycles (circular mean).
+    mean speed (stance feet stand still; swing feet move faster than the body); period, duty factors
+    and phase offsets (touchdown after FR's, in cycles) from these stance masks by `stance_figures`,
+    the period cross-checked by the toe heights' autocorrelation (summed over feet).
 
     Returns a dict: period_s, period_frames, period_autocorr_s, stride_frequency_hz, speed_m_s,
     duty_factor, phase_offsets, footfall_order (starting at FR), n_cycles, stride_cv (std / mean of
@@ -242,21 +240,12 @@ def mocap_truth(
     h = heading(m)
     pel = m[:, PELVIS] @ h
     speed = float((pel[-1] - pel[0]) / ((len(pel) - 1) / fps))
-    stance: dict[str, np.ndarray] = {}
-    touchdowns: dict[str, np.ndarray] = {}
+    stance = {}
     for f in FEET:
         v = np.gradient(m[:, TOE_MARKERS[f]] @ h) * fps
-        st = np.abs(v) < stance_speed * abs(speed)
-        runs = [(s, e) for s, e in _runs(st) if e - s >= 3]
-        clean = np.zeros_like(st)
-        for s, e in runs:
-            clean[s:e] = True
-        stance[f] = clean
-        touchdowns[f] = np.array([s for s, _ in runs if s > 0], dtype=float)
-    intervals = [_mean_stride(np.diff(touchdowns[f])) for f in FEET if len(touchdowns[f]) >= 2]
-    if not intervals:
-        raise KeypointsError("fewer than two touchdowns per foot; choose a longer walking segment")
-    period_frames = float(np.mean(intervals))
+        stance[f] = np.abs(v) < stance_speed * abs(speed)
+    g = stance_figures(stance)
+    period_frames = g["period_frames"]
     ac = 0.0
     for f in FEET:
         z = m[:, TOE_MARKERS[f], 1] - m[:, TOE_MARKERS[f], 1].mean()
@@ -264,32 +253,62 @@ def mocap_truth(
     lo = int(0.5 * period_frames)
     hi = min(int(1.5 * period_frames) + 1, len(ac) - 1)
     k = lo + int(np.argmax(ac[lo:hi])) if hi > lo else int(round(period_frames))
-    duty, offsets = {}, {}
-    td_fr = touchdowns["FR"]
-    for f in FEET:
-        s, e = (int(touchdowns[f][0]), int(touchdowns[f][-1])) if len(touchdowns[f]) >= 2 else (0, len(m))
-        duty[f] = float(stance[f][s:e].mean())
-        ph = []
-        for t0 in td_fr:
-            later = touchdowns[f][touchdowns[f] >= t0 - 1e-9]
-            if len(later):
-                ph.append(((later[0] - t0) / period_frames) % 1.0)
-        ang = np.angle(np.mean(np.exp(2j * np.pi * np.array(ph)))) if ph else np.nan
-        offsets[f] = float((ang / (2 * np.pi)) % 1.0) if ph else float("nan")
-    offsets["FR"] = 0.0
+    offsets = g["phase_offsets"]
     order = sorted(FEET, key=lambda f: offsets[f])
-    steps = np.concatenate([np.diff(touchdowns[f]) for f in FEET if len(touchdowns[f]) >= 2])
     return {
         "period_s": period_frames / fps,
         "period_frames": period_frames,
         "period_autocorr_s": k / fps,
         "stride_frequency_hz": fps / period_frames,
         "speed_m_s": speed,
-        "duty_factor": duty,
+        "duty_factor": g["duty_factor"],
         "phase_offsets": offsets,
         "footfall_order": order,
         "n_cycles": len(m) / period_frames,
+        "stride_cv": g["stride_cv"],
+        "touchdown_frames": g["touchdown_frames"],
+        "frames": [a, b],
+    }
+
+
+def stance_figures(stance: dict[str, np.ndarray]) -> dict:
+    """Period, duty factors and touch-down phases from each foot's stance mask (T,) over a take.
+
+    Stance runs shorter than 3 frames are dropped; touchdowns are the starts of the others (not at
+    frame 0). Period: the mean over feet of the mean interval between a foot's touchdowns (intervals
+    over 1.5x the median, a missed touchdown, left out). Duty factor: stance fraction between a
+    foot's first and last touchdown. Phase offsets: touchdown of each foot after FR's, in cycles
+    (circular mean over FR's strides). Returns period_frames, duty_factor, phase_offsets, stride_cv,
+    touchdown_frames.
+    """
+    clean, touchdowns = {}, {}
+    for f in FEET:
+        runs = [(s, e) for s, e in _runs(np.asarray(stance[f], bool)) if e - s >= 3]
+        clean[f] = np.zeros(len(stance[f]), bool)
+        for s, e in runs:
+            clean[f][s:e] = True
+        touchdowns[f] = np.array([s for s, _ in runs if s > 0], dtype=float)
+    intervals = [_mean_stride(np.diff(touchdowns[f])) for f in FEET if len(touchdowns[f]) >= 2]
+    if not intervals:
+        raise KeypointsError("fewer than two touchdowns per foot; choose a longer walking segment")
+    period_frames = float(np.mean(intervals))
+    duty, offsets = {}, {}
+    for f in FEET:
+        s, e = (int(touchdowns[f][0]), int(touchdowns[f][-1])) if len(touchdowns[f]) >= 2 else (0, len(clean[f]))
+        duty[f] = float(clean[f][s:e].mean())
+        ph = []
+        for t0 in touchdowns["FR"]:
+            later = touchdowns[f][touchdowns[f] >= t0 - 1e-9]
+            if len(later):
+                ph.append(((later[0] - t0) / period_frames) % 1.0)
+        ang = np.angle(np.mean(np.exp(2j * np.pi * np.array(ph)))) if ph else np.nan
+        offsets[f] = float((ang / (2 * np.pi)) % 1.0) if ph else float("nan")
+    offsets["FR"] = 0.0
+    steps = np.concatenate([np.diff(touchdowns[f]) for f in FEET if len(touchdowns[f]) >= 2])
+    return {
+        "period_frames": period_frames,
+        "duty_factor": duty,
+        "phase_offsets": offsets,
         "stride_cv": float(steps.std() / steps.mean()),
         "touchdown_frames": {f: touchdowns[f].astype(int).tolist() for f in FEET},
-        "frames": [a, b],
     }
