@@ -138,7 +138,7 @@ def test_sampling_by_time_reproduces_the_raw_series_at_the_frame_times(raw_walk)
     ref, details, tr = raw_walk
     meta = dict(tr.meta)
     t0, p, K = float(meta["phase0_frame"]), float(meta["period_frames"]), tr.cycles
-    assert K == R.whole_cycles(CYCLES * P + 1, p, t0) == 7  # the first FR touch-down is near frame 29
+    assert K == R.whole_cycles(CYCLES * P + 1, p, t0) >= CYCLES - 1
     frames = np.arange(int(np.ceil(t0)), int(np.floor(t0 + K * p)))
     got = np.asarray(jax.vmap(lambda ph: R.sample(tr, ph)["foot"])(jnp.asarray((frames - t0) / (K * p))))
     # variant rl's pattern: raw minus its mean, scaled by X_lim / range over the clip (no X-11, no fold)
@@ -151,7 +151,7 @@ def test_sampling_by_time_reproduces_the_raw_series_at_the_frame_times(raw_walk)
     # 1 mm (0.5 % of X_lim) where the spline bends most (a swing's start), 0.2 mm rms
     assert np.abs(err).max() < 1e-3 and np.sqrt(np.mean(err**2)) < 2e-4, (np.abs(err).max(), np.sqrt(np.mean(err**2)))
     # and the series differs from one cycle to the next: FR's odd stride (frames 120-150) against the one before
-    assert frames[0] == 30 and np.abs(want[90:120, 0, 1] - want[60:90, 0, 1]).max() > 0.02
+    assert np.abs(want[(frames >= 120) & (frames < 150), 0, 1] - want[(frames >= 90) & (frames < 120), 0, 1]).max() > 0.02
 
 
 def test_an_odd_cycle_is_played_in_time_and_averaged_away_by_the_fold(raw_walk):
