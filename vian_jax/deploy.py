@@ -70,6 +70,8 @@ class Command:
     """Reference phase the targets were taken at [-]."""
     feet: np.ndarray
     """(4, 3) trunk-frame foot targets before the inverse kinematics [m]."""
+    observation: np.ndarray
+    """The policy's input this period (for logs and checks)."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -239,7 +241,7 @@ class Controller:
         self.phase = float(np.mod(self.phase + elapsed / self.period * (1.0 + rate), 1.0))
         q, feet = self.targets(action, self.phase)
         self.last_action, self.last_time = action, float(r.time)
-        return Command(q=q, kp=self.kp.copy(), kd=self.kd.copy(), action=action, phase=self.phase, feet=feet)
+        return Command(q=q, kp=self.kp.copy(), kd=self.kd.copy(), action=action, phase=self.phase, feet=feet, observation=obs)
 
     @staticmethod
     def _checked(x: Any, shape: tuple[int, ...], name: str) -> np.ndarray:

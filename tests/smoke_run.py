@@ -1,0 +1,29 @@
+"""One smoke-trained gait run folder for the deploy and C-engine tests, trained once per test session.
+
+Under pytest-xdist every worker asks for it; the first trains it (``python -m vian_jax.train
+gait=horse preset=smoke``, a few minutes on 2 CPU cores) under a file lock in the session's shared
+base temporary folder, the others wait and reuse it.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+
+def smoke_run_dir(tmp_path_factory) -> Path:
+    """The run folder (config.yaml, reference.npz, policy/, policy.onnx, policy_deploy.json, ...)."""
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    run_dir = shared / "deploy_smoke_run"
+    with open(shared / "deploy_smoke_run.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (run_dir / "policy_deploy.json").exists():
+            env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
+            proc = subprocess.run([sys.executable, "-m", "vian_jax.train", "gait=horse", "preset=smoke", "video=false",
+                                   f"run_dir={run_dir}"], capture_output=True, text=True, timeout=1200, env=env)
+            assert proc.returncode == 0, f"smoke training failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return run_dir

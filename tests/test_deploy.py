@@ -1,0 +1,174 @@
+"""The deployed controller (policy.onnx + policy_deploy.json, NumPy and onnxruntime) against the JAX policy
+and the MJX gait env it was trained in, on a smoke-trained run folder.
+
+Tolerances: the ONNX graph and the JAX policy agree to 1e-5 on the action (float32 both; the issue's
+bound). The controller computes its observation and targets in float64 from the same states, the env
+in float32: observations agree to 1e-5, actions to 1e-5, phases to 1e-6, joint targets to 1e-4 rad
+(the IK's arccos near the knee's range amplifies float32 round-off).
+"""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from smoke_run import smoke_run_dir
+
+pytestmark = pytest.mark.slow
+
+NUM_ENVS, NUM_STEPS = 4, 250  # 1,000 observations
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return smoke_run_dir(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def rollout(run_dir):
+    """MJX rollouts of the JAX policy (unrandomized): per step the state the robot senses,
+    the observation, the JAX action, and the env's phase and joint targets after the step."""
+    import jax
+
+    from vian_jax import config as config_lib
+    from vian_jax import export, train
+    from vian_jax._compat import ensure_brax_compat
+    from vian_jax.reference import load_reference
+
+    ensure_brax_compat()
+    cfg = config_lib.from_yaml(run_dir / "config.yaml")
+    env = train.make_env(cfg, load_reference(run_dir / "reference.npz"), randomize=False)
+    policy = export.make_jax_policy(export.load_params(run_dir / "policy", env, cfg), env, cfg, deterministic=True)
+
+    @jax.jit
+    def run(key):
+        first = jax.vmap(env.reset)(jax.random.split(key, NUM_ENVS))
+
+        def step(s, k):
+            action, _ = policy(s.obs, k)
+            nxt = jax.vmap(env.step)(s, action)
+            rec = {"qpos": s.pipeline_state.qpos, "qvel": s.pipeline_state.qvel, "obs": s.obs["state"], "action": action,
+                   "phase": nxt.info["phase"], "q_des": nxt.info["ctrl_buffer"][:, 0], "done": nxt.done}
+            return nxt, rec
+
+        return jax.lax.scan(step, first, jax.random.split(key, NUM_STEPS))[1]
+
+    out = {k: np.asarray(v) for k, v in run(jax.random.PRNGKey(0)).items()}
+    out["policy"] = policy
+    return out
+
+
+def _reading(rec, t, j):
+    from vian_jax.deploy import Reading
+
+    qpos, qvel = rec["qpos"][t, j], rec["qvel"][t, j]
+    return Reading(time=0.02 * t, q=qpos[7:19], dq=qvel[6:18], quat=qpos[3:7], gyro=qvel[3:6], y_offset=float(qpos[1]))
+
+
+def test_onnx_matches_jax_policy_on_rollout_observations(run_dir, rollout):
+    import jax
+    import onnxruntime
+
+    obs = rollout["obs"].reshape(-1, rollout["obs"].shape[-1])
+    assert obs.shape[0] == 1000 and np.ptp(obs, axis=0).max() > 0.1  # real, varied observations
+    sizes = json.loads((run_dir / "policy" / "network.json").read_text())["observation_size"]
+    full = {"state": obs, "privileged_state": np.zeros((obs.shape[0], sizes["privileged_state"][0]), np.float32)}
+    want = np.asarray(rollout["policy"](full, jax.random.PRNGKey(0))[0])
+    session = onnxruntime.InferenceSession(str(run_dir / "policy.onnx"))
+    got = session.run(["action"], {"observation": obs.astype(np.float32)})[0]
+    assert got.shape == want.shape == (1000, 21)
+    assert np.abs(got - want).max() <= 1e-5, np.abs(got - want).max()
+
+
+def _same_phase(a: float, b: float) -> bool:
+    d = abs(a - b)
+    return min(d, 1.0 - d) < 1e-6
+
+
+def test_controller_agrees_with_the_jax_env_step_by_step(run_dir, rollout):
+    from vian_jax.deploy import Controller
+
+    ctrl = Controller.load(run_dir)
+    checked = 0
+    for j in range(NUM_ENVS):
+        ctrl.reset()
+        for t in range(NUM_STEPS):
+            cmd = ctrl.step(_reading(rollout, t, j))
+            where = f"env {j} step {t}"
+            np.testing.assert_allclose(cmd.observation, rollout["obs"][t, j], atol=1e-5, err_msg=f"observation, {where}")
+            np.testing.assert_allclose(cmd.action, rollout["action"][t, j], atol=1e-5, err_msg=f"action, {where}")
+            assert _same_phase(cmd.phase, float(rollout["phase"][t, j])), (where, cmd.phase, rollout["phase"][t, j])
+            np.testing.assert_allclose(cmd.q, rollout["q_des"][t, j], atol=1e-4, err_msg=f"joint targets, {where}")
+            checked += 1
+            if rollout["done"][t, j]:
+                break  # the env starts a new episode; the robot would be reset() too
+    assert checked >= NUM_STEPS  # at least one whole trial's worth of steps compared
+
+
+def test_controller_outputs_bounds_and_phase_clock(run_dir, rollout):
+    from vian_jax.deploy import Controller
+
+    ctrl = Controller.load(run_dir)
+    spec = json.loads((run_dir / "policy_deploy.json").read_text())
+    lo, hi = np.asarray(spec["joint_target_range"]).T
+    period = spec["reference"]["period_s"]
+    phase = spec["init_phase"]
+    for t in range(60):
+        r = _reading(rollout, t, 0)
+        r.time = 0.03 * t  # a slower loop than 50 Hz: the clock follows the readings' time
+        cmd = ctrl.step(r)
+        assert cmd.q.shape == cmd.kp.shape == cmd.kd.shape == (12,) and cmd.action.shape == (21,)
+        assert np.all(np.isfinite(cmd.q)) and np.all((cmd.q >= lo) & (cmd.q <= hi))
+        assert np.all(np.abs(cmd.action) <= 1.0)
+        elapsed = 0.02 if t == 0 else 0.03  # the first period is the nominal one
+        phase = (phase + elapsed / period * (1.0 + 0.3 * cmd.action[20])) % 1.0  # rate_range (-0.3, 0.3)
+        assert _same_phase(cmd.phase, phase), (t, cmd.phase, phase)
+    np.testing.assert_allclose(cmd.kp, 100.0)
+    np.testing.assert_allclose(cmd.kd, np.tile([1.0, 2.0, 2.0], 4))
+
+
+def test_controller_refuses_bad_readings(run_dir, rollout):
+    from vian_jax.deploy import Controller, Reading
+
+    ctrl = Controller.load(run_dir)
+    ctrl.step(_reading(rollout, 0, 0))
+    bad = _reading(rollout, 1, 0)
+    bad.gyro = np.array([0.0, np.nan, 0.0])
+    with pytest.raises(ValueError, match="Reading.gyro: non-finite"):
+        ctrl.step(bad)
+    late = _reading(rollout, 1, 0)
+    late.time = 5.0
+    with pytest.raises(ValueError, match="Reading.time"):
+        ctrl.step(late)
+    with pytest.raises(ValueError, match="Reading.q: expected shape"):
+        ctrl.step(Reading(time=0.02, q=np.zeros(11), dq=np.zeros(12), quat=np.array([1.0, 0, 0, 0]), gyro=np.zeros(3)))
+
+
+def test_deploy_imports_numpy_and_onnxruntime_only(run_dir):
+    code = (
+        "import sys, numpy as np\n"
+        "from vian_jax.deploy import Controller, Reading\n"
+        f"c = Controller.load({str(run_dir)!r})\n"
+        "cmd = c.step(Reading(time=0.0, q=np.tile([0, 0.9, -1.8], 4), dq=np.zeros(12), quat=np.array([1.0, 0, 0, 0]), gyro=np.zeros(3)))\n"
+        "assert np.all(np.isfinite(cmd.q))\n"
+        "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    loaded = set(proc.stdout.split())
+    assert "onnxruntime" in loaded and "numpy" in loaded
+    assert not loaded & {"jax", "jaxlib", "mujoco", "flax", "brax", "optax", "orbax", "omegaconf"}, sorted(loaded)
+
+
+def test_missing_deploy_files_are_named(tmp_path):
+    from vian_jax.deploy import Controller, DeployFileError
+
+    with pytest.raises(FileNotFoundError, match="policy_deploy.json: no controller file set"):
+        Controller.load(tmp_path)
+    (tmp_path / "policy_deploy.json").write_text(json.dumps({"format_version": 1, "onnx": {"file": "policy.onnx"}}))
+    with pytest.raises(FileNotFoundError, match="policy.onnx: the policy named by"):
+        Controller.load(tmp_path)
+    (tmp_path / "policy.onnx").write_bytes(b"")
+    with pytest.raises(DeployFileError, match="field 'history' missing"):
+        Controller.load(tmp_path)
