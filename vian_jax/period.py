@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 import scipy.interpolate
+import scipy.ndimage
 import scipy.signal
 
 #: Estimates that differ from the reconciled period by more than this fraction do not support it;
@@ -519,6 +520,46 @@ def estimate_period(
     )
 
 
+def fill_gaps_periodic(y: np.ndarray, period_frames: float, *, bins: int | None = None) -> np.ndarray:
+    """``y`` (T, ...) with its NaN gaps filled from the clip's own mean cycle (for X-11, which needs
+    complete series).
+
+    Per column: the slow level is a moving average over one period of the finite samples minus the
+    cycle (linear between finite averages); the cycle is the mean of the finite samples minus the
+    level in ``bins`` phase bins (default one per frame of the period, at least 8) of
+    ((t / period_frames) mod 1), read circularly-linearly between bin centres; three rounds of the
+    two. A missing sample is its level plus its cycle.
+    Finite samples are returned unchanged; a column without finite samples stays NaN.
+    """
+    y = np.asarray(y, dtype=np.float64)
+    flat = y.reshape(y.shape[0], -1).copy()
+    T = flat.shape[0]
+    nb = max(8, int(round(period_frames))) if bins is None else int(bins)
+    t = np.arange(T, dtype=np.float64)
+    width = max(3, int(round(period_frames)))
+    u = np.mod(t / period_frames, 1.0) * nb
+    for j in range(flat.shape[1]):
+        ok = np.isfinite(flat[:, j])
+        if ok.all() or not ok.any():
+            continue
+        b = np.minimum(u.astype(np.int64), nb - 1)
+        centres = np.arange(nb) + 0.5
+        cnt = scipy.ndimage.uniform_filter1d(ok.astype(np.float64), width, mode="nearest")
+        has = cnt > 1e-9
+        season = np.zeros(T)
+        for _ in range(3):  # level and cycle, each from the series minus the other
+            v = np.where(ok, flat[:, j] - season, 0.0)
+            avg = scipy.ndimage.uniform_filter1d(v, width, mode="nearest")
+            level = np.interp(t, t[has], avg[has] / cnt[has])
+            n_b = np.bincount(b[ok], minlength=nb)
+            s_b = np.bincount(b[ok], weights=(flat[:, j] - level)[ok], minlength=nb)
+            filled = n_b > 0
+            xc = np.concatenate([centres[filled] - nb, centres[filled], centres[filled] + nb])
+            season = np.interp(u, xc, np.tile(s_b[filled] / n_b[filled], 3))
+        flat[~ok, j] = (level + season)[~ok]
+    return flat.reshape(y.shape)
+
+
 def samples_per_cycle(period_frames: float, *, min_samples: int = 8) -> int:
     """The integer X-11 period ``P = max(min_samples, ceil(period_frames))`` (a cycle never loses samples)."""
     if not period_frames > 0:
@@ -636,6 +677,7 @@ __all__ = [
     "fold_coherence",
     "fold_period",
     "estimate_period",
+    "fill_gaps_periodic",
     "samples_per_cycle",
     "resample_to_period",
     "resample_from_period",

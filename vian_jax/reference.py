@@ -162,6 +162,10 @@ DEFAULT_STRIDE_RANGE = 0.2
 DEFAULT_LIFT_RANGE = 0.07
 #: Contact threshold coefficient gamma (paper: 0.1).
 DEFAULT_GAMMA = 0.1
+#: Contact rules of build_reference: "speed" (foot still on the ground, default) or "height" (paper's gamma rule).
+CONTACTS = ("speed", "height")
+#: A foot moving over the ground at less than this fraction of the body's speed is in stance.
+DEFAULT_STANCE_SPEED = 0.3
 #: Speed threshold delta of the motion reward [m/s]: about a fifth of a typical stance foot speed.
 DEFAULT_DELTA = 0.1
 #: Samples of the folded gait cycle.
@@ -209,6 +213,128 @@ def contact_from_height(z: np.ndarray, gamma: float = DEFAULT_GAMMA) -> tuple[np
     lo, hi = z.min(axis=0), z.max(axis=0)
     line = lo + float(gamma) * (hi - lo)
     return (z <= line).astype(np.float64), line
+
+
+def stance_speed_score(x: np.ndarray) -> np.ndarray:
+    """How fast each foot moves over the ground, in units of the body's speed: (n, F) from the
+    forward positions ``x`` (n, F) of one folded cycle relative to the body (level frame).
+
+    A foot on the ground moves backwards relative to the body at the body's speed V; the foot's
+    speed over the ground is dx/dphase + V. V per foot: minus the median of its negative
+    dx/dphase (backward motion is stance, bar the short retraction before a touch-down). Returns
+    |dx/dphase + V| / V (0 in stance, about 1 / (1 - duty) and more in swing); periodic differences.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    v = (np.roll(x, -1, axis=0) - np.roll(x, 1, axis=0)) / 2.0
+    back = np.where(v < 0, v, np.nan)
+    V = -np.nanmedian(back, axis=0)
+    V = np.where(np.isfinite(V) & (V > 0), V, np.inf)
+    return np.abs(v + V) / V
+
+
+def contact_from_speed(x: np.ndarray, threshold: float = DEFAULT_STANCE_SPEED) -> tuple[np.ndarray, np.ndarray]:
+    """Contact d_i from forward motion: on the ground where the foot moves over the ground at less
+    than ``threshold`` times the body's speed (:func:`stance_speed_score` of ``x`` (n, F) of one
+    folded cycle). Returns ``(d (n, F) float, score (n, F))``.
+
+    The forward position relative to the body needs no ground line (a panning camera cancels) and a
+    rolling paw does not lift it; the stance of the mocap takes' 3D truth is defined the same way
+    (:func:`vian_jax.examples.mocap.mocap_truth`, 0.3 of the pelvis's speed).
+    """
+    score = stance_speed_score(x)
+    return (score < float(threshold)).astype(np.float64), score
+
+
+def contact_rule(
+    f: np.ndarray, rule: str, *, gamma: float = DEFAULT_GAMMA, stance_speed: float = DEFAULT_STANCE_SPEED
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Contact of one folded cycle ``f`` (n, F, 2) by ``rule`` ("speed": :func:`contact_from_speed`;
+    "height": :func:`contact_from_height`), one swing per cycle (:func:`single_swing_contact`).
+
+    Returns ``(d (n, F), signal (n, F), threshold (F,))``: the signal is above the threshold in
+    swing (the speed score, or the height), for the sub-sample touch-downs of :func:`stance_onsets`.
+    """
+    if rule == "speed":
+        d, signal = contact_from_speed(f[..., 0], stance_speed)
+        thr = np.full(f.shape[1], float(stance_speed))
+    elif rule == "height":
+        d, thr = contact_from_height(f[..., 1], gamma)
+        signal = f[..., 1]
+    else:
+        raise ValueError(f"contact rule {rule!r}; expected one of {CONTACTS}")
+    return single_swing_contact(d, signal), signal, thr
+
+
+def single_swing_contact(contact: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """One stance and one swing per cycle: ``contact`` (n, F) of one folded cycle with every swing
+    run but the one holding the foot's highest point (``z`` (n, F)) counted as stance.
+
+    Tracking noise on a flat stance crosses the gamma line and splits the stance
+    (:func:`contact_from_height` marks a ripple above the line as swing); a foot swings once per
+    cycle. A foot with no swing (or no stance) is returned unchanged.
+    """
+    c = np.asarray(contact, dtype=np.float64).copy()
+    z = np.asarray(z, dtype=np.float64)
+    n = c.shape[0]
+    for i in range(c.shape[1]):
+        swing = c[:, i] < 0.5
+        if swing.all() or not swing.any():
+            continue
+        top = int(np.argmax(np.where(swing, z[:, i], -np.inf)))
+        keep = np.zeros(n, dtype=bool)
+        k = top
+        while swing[k % n] and not keep[k % n]:
+            keep[k % n] = True
+            k += 1
+        k = top - 1
+        while swing[k % n] and not keep[k % n]:
+            keep[k % n] = True
+            k -= 1
+        c[:, i] = np.where(keep, 0.0, 1.0)
+    return c
+
+
+def stance_runs(contact: np.ndarray) -> np.ndarray:
+    """(F,) number of stance runs per foot in one folded cycle ``contact`` (n, F) (wrapping)."""
+    c = np.asarray(contact) > 0.5
+    starts = c & ~np.roll(c, 1, axis=0)
+    return np.where(c.all(axis=0), 1, starts.sum(axis=0))
+
+
+def ground_line(z: np.ndarray, period_frames: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ground under the feet in the image, from the stance feet: ``(g (T,), offset (F,))``.
+
+    ``z`` (T, F) image heights of the feet (y up, NaN where missing). The lowest foot of a frame
+    stands on the ground (a walk always has a foot down; a trot's short flights are bridged): per
+    frame the lowest of ``z - offset``, then a morphological opening over 0.1 period (it removes the
+    upward excursions of flight phases) and a Gaussian of 0.03 period. ``offset`` per foot
+    (perspective puts the far-side feet's ground higher in the image) starts at the foot's 10th
+    percentile and becomes the median of ``z - g`` over the foot's stance frames (heights below a
+    quarter of its lift); four rounds. Heights against the ground are ``z - g[:, None] - offset``: a
+    panning or tilting camera, or one that follows the animal up and down, moves ``g``, not them.
+    """
+    z = np.asarray(z, dtype=np.float64)
+    T = z.shape[0]
+    have = np.isfinite(z).any(axis=1)
+    if not have.any():
+        raise ReferenceBuildError("ground_line: no foot height in any frame")
+    w = max(3, int(round(0.1 * period_frames)))
+    sigma = max(0.5, 0.03 * period_frames)
+    t = np.arange(T, dtype=np.float64)
+    seen = np.isfinite(z).any(axis=0)
+    off = np.where(seen, np.nanpercentile(np.where(seen, z, 0.0), 10.0, axis=0), 0.0)
+    g = np.zeros(T)
+    for _ in range(4):
+        low = np.nanmin(z[have] - off, axis=1)
+        low = np.interp(t, t[have], low)
+        g = scipy.ndimage.gaussian_filter1d(scipy.ndimage.grey_opening(low, size=w, mode="nearest"), sigma, mode="nearest")
+        r = z - g[:, None]
+        for i in np.flatnonzero(seen):
+            h = r[:, i] - off[i]
+            lo, hi = np.nanpercentile(h, [5.0, 95.0])
+            stance = h < lo + 0.25 * (hi - lo)
+            off[i] = float(np.nanmedian(r[stance, i]))
+    return g, off
 
 
 def foot_velocity(f: np.ndarray, dt: float, *, periodic: bool = True) -> np.ndarray:
@@ -350,6 +476,19 @@ def stance_onsets(contact: np.ndarray, z: np.ndarray, line: np.ndarray) -> np.nd
     return out
 
 
+class GaitWarning(UserWarning):
+    """Gait figures of a reference that contradict each other (see :func:`gait_checks`)."""
+
+
+#: Touch-down by height and by forward position further apart than this [cycles] are a contradiction.
+MAX_TOUCHDOWN_DISAGREEMENT = 0.1
+#: Left and right feet of a girdle whose touch-downs are further than this from half a cycle apart
+#: break the symmetric gaits (walk, trot, pace) [cycles].
+MAX_ASYMMETRY = 0.15
+#: Left and right duty factors of a girdle further apart than this are a contradiction.
+MAX_DUTY_MISMATCH = 0.15
+
+
 @dataclasses.dataclass(frozen=True)
 class GaitSummary:
     """Gait figures of a periodic reference (see :func:`gait_summary`)."""
@@ -364,29 +503,89 @@ class GaitSummary:
     """(4,) touch-down phase relative to FR's, in [0, 1)."""
     order: tuple
     """Feet in footfall order, starting at FR."""
+    warnings: tuple = ()
+    """Contradictions between the figures (:func:`gait_checks`), one sentence each."""
 
     def __str__(self) -> str:
         duty = ", ".join(f"{n} {d:.2f}" for n, d in zip(FOOT_NAMES, self.duty))
         off = ", ".join(f"{n} {o:.2f}" for n, o in zip(FOOT_NAMES, self.offsets))
-        return (
+        text = (
             f"period {self.period:.3f} s; duty factor {duty}; touch-down phase (rel. FR) {off}; "
             f"footfall order {' -> '.join(self.order)}"
         )
+        return text + "".join(f"; warning: {w}" for w in self.warnings)
+
+
+def _circ(a: Any, b: Any) -> np.ndarray:
+    d = np.mod(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), 1.0)
+    return np.minimum(d, 1.0 - d)
+
+
+def forward_touchdowns(x: np.ndarray) -> np.ndarray:
+    """(F,) touch-down phase by forward position: where each foot's forward x (n, F) of one cycle,
+    relative to the body, is largest (the end of the swing), sub-sample by a parabola."""
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    k = np.argmax(x, axis=0)
+    a, b, c = x[(k - 1) % n, np.arange(x.shape[1])], x[k, np.arange(x.shape[1])], x[(k + 1) % n, np.arange(x.shape[1])]
+    den = a - 2.0 * b + c
+    shift = np.where(den < 0, 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
+    return np.mod((k + np.clip(shift, -0.5, 0.5)) / n, 1.0)
+
+
+def gait_checks(ref: Reference, summary: GaitSummary) -> tuple:
+    """Contradictions between the gait figures of a one-cycle reference, one sentence each.
+
+    - a foot's touch-down by height (the contact) and by forward position (the end of its forward
+      swing, :func:`forward_touchdowns`) more than :data:`MAX_TOUCHDOWN_DISAGREEMENT` apart;
+    - left and right touch-downs of a girdle not half a cycle apart (:data:`MAX_ASYMMETRY`), which
+      the footfall order of a walk, trot or pace needs (gallops are asymmetric: then it is expected);
+    - left and right duty factors of a girdle more than :data:`MAX_DUTY_MISMATCH` apart.
+    """
+    out = []
+    foot = np.asarray(ref.foot, dtype=np.float64)
+    td_x = forward_touchdowns(foot[..., 0])
+    for i, name in enumerate(FOOT_NAMES):
+        if np.isfinite(summary.touchdown[i]) and _circ(summary.touchdown[i], td_x[i]) > MAX_TOUCHDOWN_DISAGREEMENT:
+            out.append(
+                f"{name} touches down at phase {np.mod(summary.touchdown[i] - summary.touchdown[0], 1.0):.2f} "
+                f"(rel. FR) by its height but ends its forward swing at {np.mod(td_x[i] - summary.touchdown[0], 1.0):.2f}; "
+                "the contact or the footfall order is not to be trusted"
+            )
+    for a, b, girdle in ((1, 0, "fore"), (3, 2, "hind")):
+        gap = np.mod(summary.touchdown[a] - summary.touchdown[b], 1.0)
+        if np.isfinite(gap) and abs(gap - 0.5) > MAX_ASYMMETRY:
+            out.append(
+                f"the {girdle} feet touch down {gap:.2f} cycle apart ({FOOT_NAMES[b]} {summary.offsets[b]:.2f}, "
+                f"{FOOT_NAMES[a]} {summary.offsets[a]:.2f}), not half a cycle as in a walk, trot or pace"
+            )
+        if abs(summary.duty[a] - summary.duty[b]) > MAX_DUTY_MISMATCH:
+            out.append(
+                f"the {girdle} duty factors differ ({FOOT_NAMES[b]} {summary.duty[b]:.2f}, {FOOT_NAMES[a]} "
+                f"{summary.duty[a]:.2f}) by more than {MAX_DUTY_MISMATCH:g}"
+            )
+    return tuple(out)
 
 
 def gait_summary(ref: Reference) -> GaitSummary:
-    """Duty factor, touch-down phases and footfall order of a periodic reference."""
+    """Duty factor, touch-down phases, footfall order and their contradictions (:func:`gait_checks`)
+    of a one-cycle periodic reference."""
     if not ref.periodic:
         raise ValueError("gait_summary: the reference is aperiodic (a whole clip, not a gait cycle)")
     foot = np.asarray(ref.foot, dtype=np.float64)
     contact = np.asarray(ref.contact, dtype=np.float64)
-    gamma = float(dict(ref.meta).get("gamma", DEFAULT_GAMMA))
-    z = foot[..., 1]
-    line = z.min(axis=0) + gamma * (z.max(axis=0) - z.min(axis=0))
-    td = stance_onsets(contact, z, line)
+    meta = dict(ref.meta)
+    _, signal, thr = contact_rule(
+        foot,
+        meta.get("contact", "height"),
+        gamma=float(meta.get("gamma", DEFAULT_GAMMA)),
+        stance_speed=float(meta.get("stance_speed", DEFAULT_STANCE_SPEED)),
+    )
+    td = stance_onsets(contact, signal, thr)
     off = np.mod(td - td[0], 1.0)
     off = np.where(off > 1.0 - 1e-9, 0.0, off)
-    return GaitSummary(float(ref.period), contact.mean(axis=0), td, off, footfall_order(off))
+    g = GaitSummary(float(ref.period), contact.mean(axis=0), td, off, footfall_order(off))
+    return dataclasses.replace(g, warnings=gait_checks(ref, g)) if ref.cycles == 1 else g
 
 
 def footfall_order(offsets: np.ndarray, *, together: float = 0.06) -> tuple:
@@ -498,6 +697,32 @@ def _finite_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
     )
 
 
+def _body_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
+    """The longest run of frames where beta (head and rump) is finite; feet may have gaps there
+    (warns when frames are cut)."""
+    ok = np.isfinite(track.beta) & np.isfinite(track.origin).all(axis=1)
+    T = ok.size
+    if ok.all():
+        return track, (0, T)
+    from vian_jax.keypoints.core import longest_true_run
+
+    a, b = longest_true_run(ok)
+    if b - a < 2:
+        raise ReferenceBuildError(f"{source}: no two consecutive frames with head and rump present")
+    warnings.warn(
+        f"{source}: head or rump missing in {int((~ok).sum())} of {T} frames; using the longest span with both, "
+        f"frames {a}..{b - 1}",
+        stacklevel=3,
+    )
+    sl = slice(a, b)
+    return (
+        dataclasses.replace(
+            track, beta=track.beta[sl], feet=track.feet[sl], t=track.t[sl] - track.t[a], origin=track.origin[sl]
+        ),
+        (a, b),
+    )
+
+
 def _meta(pairs: dict) -> tuple:
     return tuple(sorted((str(k), str(v)) for k, v in pairs.items()))
 
@@ -521,19 +746,29 @@ def build_reference(
     sigma_limits: tuple[float, float] = DEFAULT_SIGMA_LIMITS,
     min_samples: int = 8,
     frame: str = "level",
+    ground: str = "stance",
+    contact: str = "speed",
+    stance_speed: float = DEFAULT_STANCE_SPEED,
     return_details: bool = False,
 ) -> Reference | tuple[Reference, ReferenceDetails]:
     """The motion adaptor for a gait clip: keypoint track -> one-cycle :class:`Reference`.
 
-    Steps (docs/reference.md): the gait period by the paper's mean peak distance, cross-checked by
-    autocorrelation (:func:`vian_jax.period.estimate_period`, or ``period`` in seconds if given);
+    Steps (docs/reference.md): the frames where head and rump are seen (feet may have gaps); the
+    gait period (:func:`vian_jax.period.estimate_period`: the paper's mean peak distance reconciled
+    with the median peak distance, the autocorrelation and the fold, over every finite run; or
+    ``period`` in seconds if given); with ``ground="stance"`` (level frame) heights against the
+    ground line of the stance feet (:func:`ground_line`), with ``"image"`` the image row; gaps
+    filled from the mean cycle (:func:`vian_jax.period.fill_gaps_periodic`, with a warning);
     per foot and axis the motion pattern S: the X-11 seasonal component (``use_x11``; resampled to
     an integer period, float64) or, for the paper's "RL" ablation, the raw series minus its mean;
     :func:`scale_to_robot` with X_lim = (``stride_range``, ``lift_range``) [m]; :func:`fold_cycles`
     (mean over cycles) onto ``grid`` phase samples, phase 0 at FR's touch-down; x made zero-mean and
-    heights shifted so that their minimum (stance) is 0; contact by :func:`contact_from_height`
-    (``gamma``); body-frame foot velocity by :func:`foot_velocity` (periodic); beta folded likewise,
+    heights shifted so that their minimum (stance) is 0; contact (``contact``) by
+    :func:`contact_from_speed` (``stance_speed``, default) or the paper's :func:`contact_from_height`
+    (``gamma``), with one swing per cycle (:func:`single_swing_contact`); body-frame foot velocity by :func:`foot_velocity` (periodic); beta folded likewise,
     minus its mean. ``delta`` [m/s] is the motion reward's speed threshold, recorded in ``meta``.
+    Contradictions between duty factors, touch-downs and footfall order (:func:`gait_checks`) are
+    warned about (:class:`GaitWarning`).
 
     Args:
         track_or_keypoints: a :class:`vian_jax.keypoints.Keypoints` or its ``BodyTrack``.
@@ -547,12 +782,16 @@ def build_reference(
     from vian_jax import period as period_lib
 
     track, source, mapping = _as_track(track_or_keypoints)
-    track, span = _finite_span(track, source)
+    track, span = _body_span(track, source)
     fps = float(track.fps)
     raw = gait_series(track, frame)
     T = raw.shape[0]
     if grid < 4:
         raise ReferenceBuildError(f"{source}: grid = {grid}; expected at least 4 samples per cycle")
+    if ground not in GROUNDS:
+        raise ValueError(f"ground = {ground!r}; expected one of {GROUNDS}")
+    if contact not in CONTACTS:
+        raise ValueError(f"contact = {contact!r}; expected one of {CONTACTS}")
     if period is None:
         est = period_lib.estimate_period(raw.reshape(T, -1), fps, source=source)
     else:
@@ -562,8 +801,21 @@ def build_reference(
                 f"{source}: period {period} s = {frames:.2f} frames gives {(T - 1) / max(frames, 1e-9):.2f} "
                 f"cycles in {T} frames; expected a positive period and at least {period_lib.MIN_CYCLES:g} cycles"
             )
-        est = period_lib.PeriodEstimate(frames, float(period), float("nan"), fps, (T - 1) / frames, float("nan"), 0)
+        est = period_lib.PeriodEstimate(frames, float(period), float("nan"), fps, (T - 1) / frames, float("nan"), 0, given=True)
     p = est.frames
+    ground_on = ground if frame == "level" else "body frame"
+    if ground_on == "stance":
+        g, off = ground_line(raw[..., 1], p)
+        raw[..., 1] -= g[:, None] + off
+    missing = ~np.isfinite(raw)
+    if missing.any():
+        per_foot = ", ".join(f"{n} {m:.0%}" for n, m in zip(FOOT_NAMES, missing.any(axis=2).mean(axis=0)))
+        warnings.warn(
+            f"{source}: feet missing in {missing.any(axis=2).mean():.0%} of the foot samples ({per_foot}); "
+            "filled from the clip's mean cycle for X-11",
+            stacklevel=2,
+        )
+        raw = period_lib.fill_gaps_periodic(raw, p)
 
     decomposition = None
     if use_x11:
@@ -585,12 +837,13 @@ def build_reference(
         shift = f[..., 1].min(axis=0)
         f[..., 1] -= shift
         d, line = contact_from_height(f[..., 1], gamma)
-        return f, std, shift, d, line
+        d, signal, thr = contact_rule(f, contact, gamma=gamma, stance_speed=stance_speed)
+        return f, std, shift, d, line, signal, thr
 
-    f, std, shift, d, line = fold_all(0.0)
-    td = stance_onsets(d, f[..., 1], line)[0]
+    f, std, shift, d, line, signal, thr = fold_all(0.0)
+    td = stance_onsets(d, signal, thr)[0]
     t0 = float(td * p) if np.isfinite(td) else 0.0
-    f, std, shift, d, line = fold_all(t0)
+    f, std, shift, d, line, _, _ = fold_all(t0)
     beta_f, _, _ = fold_cycles(np.asarray(track.beta, dtype=np.float64), p, grid, t0=t0)
     beta_f = beta_f - beta_f.mean()
     period_s = p / fps
@@ -608,12 +861,19 @@ def build_reference(
         "period_frames": f"{p:.6g}",
         "period_s": f"{period_s:.6g}",
         "period_acf_frames": f"{est.acf_frames:.6g}",
+        "period_peak_frames": f"{est.peak_frames:.6g}",
+        "period_median_frames": f"{est.median_frames:.6g}",
+        "period_confidence": f"{est.confidence:.3g}",
         "period_given": str(period is not None),
+        "ground": ground_on,
+        "filled_fraction": f"{missing.any(axis=2).mean():.4g}",
         "n_cycles": f"{est.n_cycles:.4g}",
         "phase0_frame": f"{t0:.6g}",
         "stride_range": f"{stride_range:g}",
         "lift_range": f"{lift_range:g}",
         "gamma": f"{gamma:g}",
+        "contact": contact,
+        "stance_speed": f"{stance_speed:g}",
         "delta": f"{delta:g}",
         "grid": str(grid),
         "x11": str(bool(use_x11)),
@@ -633,6 +893,8 @@ def build_reference(
         periodic=True,
         meta=_meta(meta),
     )
+    for w in gait_summary(ref).warnings:
+        warnings.warn(f"{source}: {w}", GaitWarning, stacklevel=2)
     if not return_details:
         return ref
     phase = np.mod((np.arange(T) - t0) / p, 1.0)
@@ -670,6 +932,8 @@ def world_feet(track: Any) -> np.ndarray:
 
 
 FRAMES = ("level", "body")
+#: What foot heights are measured against in the level frame: the stance feet's ground line, or the image row.
+GROUNDS = ("stance", "image")
 
 
 def level_feet(track: Any) -> np.ndarray:
@@ -934,17 +1198,31 @@ def describe(ref: Reference) -> str:
     meta = dict(ref.meta)
     head = f"{meta.get('source', '?')}: {meta.get('kind', '?')} reference, variant {meta.get('variant', '?')}, {ref.n} samples"
     if ref.periodic:
-        frames = meta.get("period_frames", "?")
-        acf = meta.get("period_acf_frames", "?")
         g = gait_summary(ref)
+        if meta.get("period_given") == "True":
+            how = "given"
+        else:
+            est = ", ".join(
+                f"{label} {meta[key]}"
+                for label, key in (
+                    ("mean peak distance (paper)", "period_peak_frames"),
+                    ("median", "period_median_frames"),
+                    ("autocorrelation", "period_acf_frames"),
+                )
+                if key in meta
+            )
+            how = f"fold coherence {meta.get('period_confidence', '?')}; {est}"
+        contact = meta.get("contact", "height")
+        rule = f"gamma {meta.get('gamma', '?')}" if contact == "height" else f"below {meta.get('stance_speed', '?')} of the body speed"
         return "\n".join(
             [
                 head,
-                f"  period {g.period:.3f} s ({frames} frames at {meta.get('fps', '?')} fps; autocorrelation {acf} frames)",
-                "  duty factor " + ", ".join(f"{n} {d:.2f}" for n, d in zip(FOOT_NAMES, g.duty)),
+                f"  period {g.period:.3f} s ({meta.get('period_frames', '?')} frames at {meta.get('fps', '?')} fps; {how})",
+                f"  duty factor ({contact} rule, {rule}) " + ", ".join(f"{n} {d:.2f}" for n, d in zip(FOOT_NAMES, g.duty)),
                 "  touch-down phase rel. FR " + ", ".join(f"{n} {o:.2f}" for n, o in zip(FOOT_NAMES, g.offsets)),
                 "  footfall order " + " -> ".join(g.order),
             ]
+            + [f"  warning: {w}" for w in g.warnings]
         )
     keys = np.asarray(ref.keyframes)
     times = keys * float(ref.dt)
