@@ -53,14 +53,17 @@ def train_command(path: Path, fps: float) -> str:
 
 
 def check(path: Path) -> tuple[bool, str]:
-    """Build the clip's reference on the CPU as a user would; (ok, the error or the last line of the output)."""
+    """Build the clip's reference on the CPU as a user would; (ok, its period and footfall lines, or the error)."""
     res = subprocess.run(
         [sys.executable, "-m", "vian_jax.reference", str(path), "--out", str(path.with_suffix(".npz"))],
         capture_output=True, text=True, cwd=ROOT,
     )
     lines = [ln.strip() for ln in (res.stdout + res.stderr).splitlines() if ln.strip()]
+    if res.returncode == 0:
+        found = [ln for ln in res.stdout.splitlines() if ln.strip().startswith(("period", "footfall order"))]
+        return True, "; ".join(ln.strip() for ln in found) or lines[-1]
     errors = [ln for ln in lines if re.match(r"^[\w.]*(Error|Exception)\b", ln)]
-    return res.returncode == 0, (errors or lines or [f"exit {res.returncode}"])[-1]
+    return False, (errors or lines or [f"exit {res.returncode}"])[-1]
 
 
 def main(argv: list[str] | None = None) -> int:
