@@ -240,3 +240,17 @@ def test_benchmark_lists_takes_and_why_others_do_not_qualify():
     assert "dog_walk04_joint_pos.txt" in names and all(t["n_cycles"] >= 3 for t in used)
     reasons = {t["take"]: t["reason"] for t in rejected}
     assert "dog_trot_joint_pos.txt" in reasons and "dog_pace_joint_pos.txt" in reasons
+
+
+def test_stance_figures_on_hand_made_masks():
+    """Stance 12 of every 20 frames, FL half a cycle after FR, RR a quarter, RL three quarters."""
+    from vian_jax.examples.mocap import stance_figures
+
+    t = np.arange(200)
+    start = {"FR": 5, "FL": 15, "RR": 10, "RL": 0}
+    masks = {f: ((t - s) % 20) < 12 for f, s in start.items()}
+    masks["RL"][53:55] = True  # a 2-frame blip in swing: stance runs under 3 frames are not steps
+    g = stance_figures(masks)
+    assert g["period_frames"] == 20.0 and g["duty_factor"]["FR"] == 0.6
+    assert g["phase_offsets"] == pytest.approx({"FR": 0.0, "FL": 0.5, "RR": 0.25, "RL": 0.75})
+    assert g["touchdown_frames"]["FR"] == list(range(5, 200, 20)) and g["stride_cv"] < 0.2
