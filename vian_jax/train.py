@@ -275,7 +275,10 @@ def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[T
             f" checkpoints were trained with the values in {stored_path}); resume may change"
             f" {', '.join(rundir.SAFE_RESUME_KEYS)}; start a new run to change the others"
         )
-    stored = config_lib.from_yaml(stored_path)
+    try:
+        stored = config_lib.from_yaml(stored_path)
+    except ValueError as err:
+        raise ValueError(f"{stored_path}: {err}") from None
     given, node = OmegaConf.structured(cfg), OmegaConf.structured(stored)
     keys = [rundir.override_key(o) for o in safe]
     for key in keys:
