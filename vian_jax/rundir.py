@@ -227,8 +227,12 @@ class RunFolder:
         """Removes what a new run wrote when nothing valuable exists, else writes FAILED; returns what it did."""
         if self.new and not has_results(self.path):
             for p in self.path.iterdir():
-                if p.name not in (".hydra", LOCK):
-                    shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+                if p.name in (".hydra", LOCK):
+                    continue
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                else:
+                    p.unlink()
             return f"nothing was trained yet: removed what this start wrote in {self.path}"
         if isinstance(exc, KeyboardInterrupt):
             return f"the run folder {self.path} is kept; continue with resume={self.path}"
