@@ -151,38 +151,81 @@ class _Sensors:
                        quat=s[self.quat].copy(), gyro=s[self.gyro].copy(), y_offset=float(s[self.pos][1] - y0))
 
 
+class Walk:
+    """The deployed controller driving the C-engine model: one control period per :meth:`step`.
+
+    The start is the environment's: the zero action's joint targets at the initial phase, feet on the
+    floor, at rest. Joint targets reach the actuators ``latency_substeps`` physics steps after they
+    are issued (:func:`vian_jax.envs.base.latency_lags`, as in the MJX env); the episode's constant
+    force and the perturbation's push act on the trunk, its slippery patch on the feet.
+    """
+
+    def __init__(self, run_dir: str | Path, scene: str, setup: TrialSetup, physics_dt: float = PHYSICS_DT,
+                 pert: Perturbation = Perturbation()):
+        from vian_jax.deploy import Controller
+        from vian_jax.envs import base
+        from vian_jax.robot import constants as c
+        from vian_jax.robot.model import step_geom_ids
+
+        self.ctrl = ctrl = Controller.load(run_dir)
+        self.model = model = c_engine_model(scene, physics_dt)
+        apply_setup(model, setup, pert)
+        self.data = data = mujoco.MjData(model)
+        self.sensors = _Sensors(model)
+        self.n_sub = round(ctrl.dt / physics_dt)
+        if abs(self.n_sub * physics_dt - ctrl.dt) > 1e-9:
+            raise ValueError(f"physics_dt={physics_dt}: expected a whole fraction of the control period {ctrl.dt}")
+        self.setup, self.pert = setup, pert
+        self.trunk_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, c.ROOT_BODY)
+        self.foot_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in c.FEET_GEOMS]
+        self.terrain = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM), *step_geom_ids(model).tolist()}
+        self.foot_friction = model.geom_friction[self.foot_ids, 0].copy()
+        q0, _ = ctrl.targets(np.zeros(ctrl.action_size), ctrl.init_phase)
+        height = c.FOOT_RADIUS - np.min(ctrl.feet_fk(q0)[:, 2])
+        data.qpos[:] = np.concatenate([[0.0, 0.0, height, 1.0, 0.0, 0.0, 0.0], q0])
+        data.ctrl[:] = q0
+        mujoco.mj_forward(model, data)
+        self.start = data.qpos[:3].copy()
+        self.q0 = q0
+        self.buffer = np.tile(q0, (1 + math.ceil(setup.latency_substeps / self.n_sub), 1))
+        self.lags = np.asarray(base.latency_lags(setup.latency_substeps, self.n_sub))
+
+    def step(self):
+        """Sensors -> controller -> ``n_sub`` physics steps; returns the controller's Command."""
+        m, d, pert = self.model, self.data, self.pert
+        cmd = self.ctrl.step(self.sensors.reading(d, self.start[1]))
+        self.buffer = np.concatenate([cmd.q[None], self.buffer[:-1]])
+        for k in range(self.n_sub):
+            push = pert.push_force if pert.push_time <= d.time < pert.push_time + pert.push_duration else 0.0
+            d.xfrc_applied[self.trunk_id, :3] = self.setup.force + np.array([0.0, push, 0.0])
+            if pert.slippery_friction is not None:
+                on_patch = pert.slippery_x[0] <= d.qpos[0] - self.start[0] < pert.slippery_x[1]
+                m.geom_friction[self.foot_ids, 0] = pert.slippery_friction if on_patch else self.foot_friction
+            d.ctrl[:] = self.buffer[self.lags[k]]
+            mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)  # sensors of the state at the end of the period
+        return cmd
+
+    def foot_contact(self, threshold: float) -> np.ndarray:
+        """(4,) 1 where a foot geom touches the floor or a step (contact distance below ``threshold``)."""
+        contact = np.zeros(4)
+        for i in range(self.data.ncon):
+            con = self.data.contact[i]
+            pair = {int(con.geom[0]), int(con.geom[1])}
+            if con.dist < threshold and pair & self.terrain:
+                for f, g in enumerate(self.foot_ids):
+                    contact[f] = max(contact[f], float(g in pair))
+        return contact
+
+
 def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_steps: int, physics_dt: float = PHYSICS_DT,
               pert: Perturbation = Perturbation()) -> dict[str, np.ndarray]:
     """One trial; per-step arrays (steps,) as :func:`vian_jax.evaluate.rollout` records them, plus ``phase``."""
-    from vian_jax.deploy import Controller
-    from vian_jax.envs import base
-    from vian_jax.robot import constants as c
-
-    ctrl = Controller.load(run_dir)
     env, measure = _measures(run_dir, cfg)
     ecfg = env.config
-    model = c_engine_model(ecfg.scene, physics_dt)
-    apply_setup(model, setup, pert)
-    data = mujoco.MjData(model)
-    sensors = _Sensors(model)
-    n_sub = round(ctrl.dt / physics_dt)
-    if abs(n_sub * physics_dt - ctrl.dt) > 1e-9:
-        raise ValueError(f"physics_dt={physics_dt}: expected a whole fraction of the control period {ctrl.dt}")
-    trunk_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, c.ROOT_BODY)
-    foot_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in c.FEET_GEOMS]
-    terrain = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM), *env.step_geom_ids.tolist()}
-    floor_friction = model.geom_friction[foot_ids, 0].copy()
-
-    # the environment's start: the zero action's targets at the initial phase, feet on the floor
-    q0, _ = ctrl.targets(np.zeros(ctrl.action_size), ctrl.init_phase)
-    height = c.FOOT_RADIUS - np.min(ctrl.feet_fk(q0)[:, 2])
-    data.qpos[:] = np.concatenate([[0.0, 0.0, height, 1.0, 0.0, 0.0, 0.0], q0])
-    data.ctrl[:] = q0
-    mujoco.mj_forward(model, data)
-    start = data.qpos[:3].copy()
-    buffer = np.tile(q0, (1 + math.ceil(setup.latency_substeps / n_sub), 1))
-    lags = np.asarray(base.latency_lags(setup.latency_substeps, n_sub))
-    feet_prev = ctrl.feet_fk(q0)
+    walk = Walk(run_dir, ecfg.scene, setup, physics_dt, pert)
+    data, ctrl, start = walk.data, walk.ctrl, walk.start
+    feet_prev = ctrl.feet_fk(walk.q0)
     out = {k: np.zeros(num_steps) for k in ("stamp", "motion", "motion_weight", "out_of_corridor", "alive", "done", "phase")}
     out["xy"] = np.zeros((num_steps, 2))
     alive = 1.0
@@ -193,27 +236,10 @@ def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_step
                 out[k][t] = out[k][t - 1]
             out["done"][t] = 1.0
             continue
-        cmd = ctrl.step(sensors.reading(data, start[1]))
-        buffer = np.concatenate([cmd.q[None], buffer[:-1]])
-        for k in range(n_sub):
-            now = data.time
-            push = pert.push_force if pert.push_time <= now < pert.push_time + pert.push_duration else 0.0
-            data.xfrc_applied[trunk_id, :3] = setup.force + np.array([0.0, push, 0.0])
-            if pert.slippery_friction is not None:
-                on_patch = pert.slippery_x[0] <= data.qpos[0] - start[0] < pert.slippery_x[1]
-                model.geom_friction[foot_ids, 0] = pert.slippery_friction if on_patch else floor_friction
-            data.ctrl[:] = buffer[lags[k]]
-            mujoco.mj_step(model, data)
-        mujoco.mj_forward(model, data)  # sensors of the state at the end of the period
-
+        cmd = walk.step()
         bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
         feet = ctrl.feet_fk(data.qpos[7:19])
-        contact = np.zeros(4)
-        for con in data.contact[: data.ncon] if data.ncon else []:
-            pair = {int(con.geom[0]), int(con.geom[1])}
-            for i, g in enumerate(foot_ids):
-                if g in pair and pair & terrain and con.dist < ecfg.contact_threshold:
-                    contact[i] = 1.0
+        contact = walk.foot_contact(ecfg.contact_threshold)
         stamp, move_c, move_n, fell, left = (np.asarray(v) for v in measure(
             data.qpos, data.qvel, feet, feet_prev, np.float32(cmd.phase), contact, start))
         feet_prev = feet
@@ -222,7 +248,7 @@ def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_step
         out["motion"][t], out["motion_weight"][t] = float(move_c), float(move_n)
         out["out_of_corridor"][t] = float(left)
         out["phase"][t] = cmd.phase
-        done = fell or left or bad
+        done = bool(fell or left or bad)
         out["done"][t] = float(done)
         alive = 0.0 if done else alive
     return out
