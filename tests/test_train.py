@@ -33,6 +33,9 @@ def smoke_run(tmp_path_factory) -> tuple[Path, str]:
 def test_smoke_trains_end_to_end(smoke_run):
     run_dir, out = smoke_run
     assert "steps/s" in out and "ETA" in out and "compiled" in out
+    assert "preset=smoke: every stage ran end to end" in out  # and what it cannot show
+    noise = [n for n in ("No OpenGL_accelerate", "Failed to import warp", "Using JAX default device") if n in out]
+    assert not noise, f"third-party start-up lines between ours: {noise}"
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
     assert cfg.clip == "horse_walk" and cfg.variant == "vian"
     assert (run_dir / "reference.npz").exists()

@@ -2,8 +2,8 @@
 
 :func:`quiet_third_party` silences what the libraries under us print on every run and that says
 nothing about it (PyOpenGL's missing accelerator, MJX's optional Warp backend, MJX's device
-choice, JAX's TPU probe); warnings and errors of every library, and all of our own lines, still
-show. :func:`train_help` is `python -m vian_jax.train --help`: every configuration field with its
+choice, JAX's TPU probe, the ONNX exporter's progress); warnings and errors of every library, and
+all of our own lines, still show. :func:`train_help` is `python -m vian_jax.train --help`: every configuration field with its
 composed value and the docstring that the dataclass carries under it, the env's fields included.
 """
 
@@ -22,19 +22,23 @@ import typing
 from typing import Any
 
 #: Loggers whose INFO lines we drop (their warnings still show): PyOpenGL's "No OpenGL_accelerate
-#: module loaded" and JAX's "Unable to initialize backend 'tpu'".
-QUIET_LOGGERS: tuple[str, ...] = ("OpenGL.acceleratesupport", "jax._src.xla_bridge")
+#: module loaded", JAX's "Unable to initialize backend 'tpu'", and jax2onnx's and onnx_ir's lines
+#: of the policy's ONNX export ("JAX2ONNX_MAXTEXT_SRC not set", "Removed 14 unused nodes").
+QUIET_LOGGERS: tuple[str, ...] = ("OpenGL.acceleratesupport", "jax._src.xla_bridge", "jax2onnx", "onnx_ir")
+#: Packages that log INFO lines on the root logger itself: MJX ("Using JAX default device: cpu:0.",
+#: once per model put on the device) and jax2onnx ("Converting JAX function to ONNX model ...").
+ROOT_INFO_SOURCES: tuple[str, ...] = ("/mujoco/mjx/", "/jax2onnx/")
 #: Lines that `import mujoco.mjx` prints where the optional Warp backend is not installed.
 WARP_LINES: tuple[str, ...] = ("Failed to import warp:", "Failed to import mujoco_warp:")
 
 
-class _MjxInfoFilter(logging.Filter):
-    """Drops the INFO lines that MJX logs on the root logger ("Using JAX default device: cpu:0.",
-    once per model put on the device); its warnings pass."""
+class _RootInfoFilter(logging.Filter):
+    """Drops the INFO lines that the packages of :data:`ROOT_INFO_SOURCES` log on the root logger;
+    their warnings pass."""
 
     def filter(self, record: logging.LogRecord) -> bool:
-        from_mjx = "/mujoco/mjx/" in record.pathname.replace("\\", "/")
-        return not (from_mjx and record.levelno < logging.WARNING)
+        path = record.pathname.replace("\\", "/")
+        return record.levelno >= logging.WARNING or not any(source in path for source in ROOT_INFO_SOURCES)
 
 
 def quiet_third_party() -> None:
@@ -48,8 +52,8 @@ def quiet_third_party() -> None:
         if logger.level < logging.WARNING:
             logger.setLevel(logging.WARNING)
     root = logging.getLogger()
-    if not any(isinstance(f, _MjxInfoFilter) for f in root.filters):
-        root.addFilter(_MjxInfoFilter())
+    if not any(isinstance(f, _RootInfoFilter) for f in root.filters):
+        root.addFilter(_RootInfoFilter())
     if "mujoco.mjx" in sys.modules:
         return
     captured = io.StringIO()
