@@ -1,5 +1,6 @@
 # @package _global_
-# Finishes on 2 CPU cores in a few minutes: end-to-end check, not a useful policy.
+# Finishes on 2 CPU cores in a few minutes: end-to-end check, not a useful policy. Its evaluation
+# (4 trials of 2 s) cannot cover the task's 10 m, so success 0.00 is expected (the run says so).
 ppo:
   num_timesteps: 2048
   num_envs: 16
