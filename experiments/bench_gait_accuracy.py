@@ -56,7 +56,7 @@ def qualify_takes(mocap_dir: Path) -> tuple[list[dict], list[dict]]:
             t = mocap_truth(m, frames=(a, b))
         except Exception as e:  # too short a segment for two touchdowns per foot
             rejected.append({**row, "reason": f"the longest steady stretch, frames {a}..{b} ({(b - a) / 60:.2f} s), "
-                             f"is too short to measure: {e}"})
+                             f"is too short to measure ({e}); {_travel(m)}"})
             continue
         row.update(n_cycles=round(t["n_cycles"], 2), period_s=round(t["period_s"], 4), speed_m_s=round(t["speed_m_s"], 2),
                    stride_cv=round(t["stride_cv"], 3), beats=" -> ".join(_beats(t)),
@@ -66,6 +66,21 @@ def qualify_takes(mocap_dir: Path) -> tuple[list[dict], list[dict]]:
         else:
             rejected.append({**row, "reason": f"steady segment {a}..{b} holds {t['n_cycles']:.1f} cycles < {MIN_CYCLES:g}"})
     return ok, rejected
+
+
+def _travel(m: np.ndarray, fps: float = 60.0) -> str:
+    """How much of a take the dog travels (pelvis >= 0.4 m/s over 0.5 s) and how far it turns meanwhile."""
+    from scipy.ndimage import uniform_filter1d
+
+    from vian_jax.examples.mocap import PELVIS
+
+    v = uniform_filter1d(np.gradient(m[:, PELVIS][:, [0, 2]], axis=0) * fps, int(fps / 2) | 1, axis=0, mode="nearest")
+    moving = np.linalg.norm(v, axis=1) >= 0.4
+    if not moving.any():
+        return "the dog never travels at 0.4 m/s"
+    turn = np.degrees(np.ptp(np.unwrap(np.arctan2(v[moving, 0], v[moving, 1]))))
+    return f"the take is a {m.shape[0] / fps:.1f} s excerpt" if moving.all() and m.shape[0] < 2 * fps else (
+        f"the dog travels {moving.mean():.0%} of the take and turns through {turn:.0f} deg while it does")
 
 
 def _duty_rule_gap(m: np.ndarray, truth: dict, margin_m: float = 0.02) -> float:
