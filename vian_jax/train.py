@@ -1,7 +1,7 @@
 """`python -m vian_jax.train gait=horse`: clip -> reference -> Brax PPO -> evaluated, exported policy.
 
 Hydra override syntax: `gait=dog`, `clip=path/to/file.csv mapping=superanimal_quadruped`,
-`variant=rl|x11`, `task=backflip`, `preset=smoke`, `ppo.num_timesteps=2e7`, sweeps with
+`variant=rl|rl_folded|x11`, `reference.index=time`, `task=backflip`, `preset=smoke`, `ppo.num_timesteps=2e7`, sweeps with
 `-m gait=horse,dog seed=0,1,2`, and `resume=RUN_DIR` to continue a stopped run.
 
 A run folder holds: config.yaml (the resolved configuration), reference.npz and its figures,
