@@ -121,18 +121,18 @@ def _circ(d: np.ndarray) -> np.ndarray:
     return (np.asarray(d) + 0.5) % 1.0 - 0.5
 
 
-def run_case(job: tuple[str, str, int, str]) -> dict:
+def run_case(job: tuple[str, str, int, str, float | None]) -> dict:
     """One source under one setting: film, write, read back, build the reference, score."""
     from vian_jax import reference as R
     from vian_jax.examples.damage import damage, load_scene, preset
     from vian_jax.keypoints import body_frame, load_keypoints
 
-    source, setting, seed, tmp = job
+    source, setting, seed, tmp, fps = job
     feet = R.FOOT_NAMES
     name = Path(source).name.removesuffix("_joint_pos.txt")
     scene = load_scene(source)
     camera, dmg = preset(setting, scene, seed=seed)
-    clip = damage(scene, camera, dmg)
+    clip = damage(scene, camera, dmg, fps=fps)
     path = clip.write(Path(tmp) / f"{name}_{setting}.csv")
     truth = clip.truth
     row = {
@@ -140,6 +140,7 @@ def run_case(job: tuple[str, str, int, str]) -> dict:
         "setting": setting,
         "frames": truth["frames"] if "frames" in truth else [0, truth["n_frames"]],
         "rows": int(len(clip.frames)),
+        "fps": clip.fps,
         "truth": {
             "period_s": truth["period_s"],
             "n_cycles": truth["n_cycles"],
@@ -325,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--takes", help="comma-separated take or built-in names to run (default: all that qualify + built-ins)")
     ap.add_argument("--settings", default=",".join(PRESETS), help="comma-separated presets")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fps", type=float, help="film every clip at this frame rate (default: the source's, 60 or 30)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (the CPU is shared: keep it small)")
     ap.add_argument("--json", type=Path, default=ROOT / "docs" / "gait_accuracy.json")
     ap.add_argument("--md", type=Path, default=ROOT / "docs" / "gait_accuracy.md")
@@ -351,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
         if not sources:
             ap.error(f"--takes {args.takes}: none of these qualify; see the take list")
     with tempfile.TemporaryDirectory() as tmp:
-        jobs = [(s, st, args.seed, tmp) for s in sources for st in settings]
+        jobs = [(s, st, args.seed, tmp, args.fps) for s in sources for st in settings]
         if args.jobs > 1:
             with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
                 rows = pool.map(run_case, jobs, chunksize=1)
