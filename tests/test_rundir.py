@@ -348,3 +348,22 @@ def test_checkpointer_moves_nothing_when_no_checkpoint_restores(tmp_path):
     with pytest.raises(CheckpointError, match="no checkpoint in .* restores: step 1: .*_METADATA: not valid JSON"):
         Checkpointer(tmp_path / "checkpoints").restore_latest({"w": np.zeros((8,), np.float32)})
     assert (tmp_path / "checkpoints" / "1").is_dir() and not (tmp_path / "checkpoints_skipped").exists()
+
+
+def test_resume_extends_num_timesteps_in_whole_epochs_and_keeps_the_rest(tmp_path):
+    from vian_jax import train
+
+    stored = config_lib.compose(["gait=horse", "preset=smoke", f"run_dir={tmp_path}"])  # epochs of 1024 env steps
+    (tmp_path / "config.yaml").write_text(config_lib.to_yaml(config_lib.replace(stored, env=train.resolved_env(stored))))
+    (tmp_path / "checkpoints" / "2048").mkdir(parents=True)
+    defaults = config_lib.TrainConfig()  # what the command line composes (the default preset), overrides applied
+    given = config_lib.replace(defaults, resume=str(tmp_path), ppo=config_lib.replace(defaults.ppo, num_timesteps=5000),
+                               eval=config_lib.replace(defaults.eval, seed=7))
+    config_lib.validate(given, check_paths=True)  # 5000 steps of the default batch would not do; the stored one's do
+    cfg, run_dir, changes = train._prepare_run_dir(given, ["ppo.num_timesteps=5000", "eval.seed=7"])
+    assert run_dir == tmp_path and (cfg.ppo.num_timesteps, cfg.ppo.num_epochs) == (5120, 5)
+    assert cfg.ppo.num_envs == stored.ppo.num_envs == 16 and cfg.eval.seed == 7  # not the composed default 8192
+    assert changes == ["ppo.num_timesteps: 2048 -> 5120", "ppo.num_epochs: 2 -> 5", "eval.seed: 1234 -> 7"]
+    short = config_lib.replace(given, ppo=config_lib.replace(defaults.ppo, num_timesteps=1000))
+    with pytest.raises(ValueError, match="ppo.num_timesteps=1000: the newest checkpoint .* already holds 2048 steps"):
+        train._prepare_run_dir(short, ["ppo.num_timesteps=1000"])

@@ -199,8 +199,12 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
     """Checks values Hydra's types cannot (counts, ranges, divisibility); returns cfg.
 
     `check_paths` also checks the files a start needs: the clip (a new run) or the run folder and
-    its config.yaml (`resume=`). Each error is a ValueError naming the field and what was expected.
+    its config.yaml (`resume=`; then only those: the run's fields are its config.yaml's, checked
+    when it is loaded). Each error is a ValueError naming the field and what was expected.
     """
+    if check_paths and cfg.resume:
+        _check_paths(cfg)
+        return cfg
     if cfg.task not in TASKS:
         raise ValueError(f"task={cfg.task!r}: expected one of {TASKS}")
     if cfg.variant not in VARIANTS:

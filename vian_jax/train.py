@@ -433,6 +433,7 @@ def main(argv: list[str] | None = None) -> None:
     @hydra.main(version_base=None, config_path="conf", config_name="config")
     def _main(node) -> None:
         from hydra.core.hydra_config import HydraConfig
+        from omegaconf import OmegaConf
 
         from vian_jax.ppo import CheckpointError, TrainingDivergedError
 
@@ -441,7 +442,8 @@ def main(argv: list[str] | None = None) -> None:
         made = out_dir.is_dir() and not any(out_dir.iterdir())  # Hydra makes the folder before this runs
         try:
             with rundir.cli_errors(ValueError, OSError, TrainingDivergedError, CheckpointError, rundir.RunFolderError):
-                cfg = config_lib.to_object(node)
+                # resume=: the run's own config.yaml is checked when loaded, not today's defaults with the overrides
+                cfg = OmegaConf.to_object(node) if node.get("resume") else config_lib.to_object(node)
                 if not cfg.resume and cfg.run_dir is None:
                     cfg = config_lib.replace(cfg, run_dir=str(out_dir))
                 run(cfg, overrides=list(hydra_cfg.overrides.task))
