@@ -254,3 +254,21 @@ def test_stance_figures_on_hand_made_masks():
     assert g["period_frames"] == 20.0 and g["duty_factor"]["FR"] == 0.6
     assert g["phase_offsets"] == pytest.approx({"FR": 0.0, "FL": 0.5, "RR": 0.25, "RL": 0.75})
     assert g["touchdown_frames"]["FR"] == list(range(5, 200, 20)) and g["stride_cv"] < 0.2
+
+
+@needs_mocap
+def test_mocap_clips_have_the_gaits_they_are_named_for(tmp_path):
+    spec = importlib.util.spec_from_file_location("mocap_clips", BENCH.parent / "mocap_clips.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    paths = mod.write_clips(tmp_path, MOCAP)
+    assert set(paths) == set(mod.CLIPS) and len(paths) >= 3
+    off = {n: json.loads(truth_path(p).read_text())["phase_offsets"] for n, p in paths.items()}
+    circ = lambda a, b: abs((a - b + 0.5) % 1.0 - 0.5)  # noqa: E731
+    assert circ(off["dog_pace"]["RR"], 0.0) < 0.06 and circ(off["dog_pace"]["FL"], 0.5) < 0.06  # lateral pairs
+    assert circ(off["dog_trot_real"]["RL"], 0.0) < 0.12 and circ(off["dog_trot_real"]["FL"], 0.5) < 0.06  # diagonal
+    c = off["dog_canter"]
+    assert 0 < c["RR"] < c["RL"] < c["FL"] < 1  # FR -> RR -> RL -> FL: no pair strikes together
+    side = json.loads(paths["dog_pace"].with_suffix(".json").read_text())
+    assert side["damage"]["camera"]["pan"] == "follow" and side["damage"]["damage"]["noise_px"] > 0
+    assert mod.train_command(paths["dog_pace"], 60.0).endswith("dog_pace.csv mapping=vian fps=60")
