@@ -22,7 +22,7 @@ from vian_jax.keypoints import FEET, KeypointsError, body_frame, load_keypoints
 
 def _shared() -> Path:
     env = os.environ.get("VIAN_SHARED")
-    for cand in ([Path(env)] if env else []) + [Path(__file__).resolve().parents[2] / "shared", Path("/work/shared")]:
+    for cand in ([Path(env)] if env else []) + [Path(__file__).resolve().parents[2] / "shared"]:
         if (cand / "data" / "dog_mocap").is_dir():
             return cand
     return Path("/nonexistent")

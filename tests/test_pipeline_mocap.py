@@ -22,10 +22,10 @@ from vian_jax import reference as R
 
 def _shared() -> Path:
     env = os.environ.get("VIAN_SHARED")
-    for cand in ([Path(env)] if env else []) + [Path(__file__).resolve().parents[2] / "shared", Path("/work/shared")]:
+    for cand in ([Path(env)] if env else []) + [Path(__file__).resolve().parents[2] / "shared"]:
         if (cand / "data" / "dog_mocap").is_dir():
             return cand
-    return Path("/work/shared")
+    return Path(__file__).resolve().parents[2] / "shared"
 
 
 MOCAP = _shared() / "data" / "dog_mocap"
@@ -59,7 +59,8 @@ def take(request, tmp_path_factory):
     )
     kp = load_keypoints(csv)  # mapping and fps from the CSV and its sidecar, as for any DLC file
     ref, details = R.build_reference(kp, return_details=True)
-    return {"name": request.param, "markers": markers[frames[0] : frames[1]], "truth": truth, "beats": beats,
+    ref_h, details_h = R.build_reference(kp, contact="height", return_details=True)
+    return {"ref_height": ref_h, "details_height": details_h, "name": request.param, "markers": markers[frames[0] : frames[1]], "truth": truth, "beats": beats,
             "ref": ref, "details": details, "csv": csv}
 
 
@@ -79,15 +80,18 @@ def test_footfall_pattern_matches_the_3d_data(take):
     # Which feet strike together, and in which order the beats come, agree with the 3D data.
     assert R.footfall_order(true_off, together=0.15) == take["beats"]
     assert R.footfall_order(g.offsets, together=0.15) == take["beats"], g.offsets
-    # Touch-down phases: the height rule puts the hind touch-downs up to ~0.12 cycle earlier
-    # relative to the fore ones than the toes' forward speed does (see the next test).
-    assert _circ(g.offsets, true_off).max() < 0.15, (g.offsets, true_off)
+    # Touch-down phases and duty factors by the speed rule (the default), which measures what the 3D
+    # truth does: stance while the toe moves over the ground at under 0.3 of the body's speed. (The
+    # height rule puts the hind touch-downs up to ~0.12 cycle earlier; see the next test.)
+    assert _circ(g.offsets, true_off).max() < 0.05, (g.offsets, true_off)
+    true_duty = np.array([truth["duty_factor"][f] for f in R.FOOT_NAMES])
+    np.testing.assert_allclose(g.duty, true_duty, atol=0.11)
 
 
 def test_pipeline_reproduces_the_contact_rule_on_the_3d_toe_heights(take):
     from vian_jax.examples.mocap import TOE_MARKERS
 
-    ref, details = take["ref"], take["details"]
+    ref, details = take["ref_height"], take["details_height"]  # the paper's gamma rule
     heights = np.stack([take["markers"][:, TOE_MARKERS[f], 1] for f in R.FOOT_NAMES], axis=1)  # Y up [m]
     folded, _, _ = R.fold_cycles(heights, details.period.frames, R.DEFAULT_GRID)
     folded -= folded.min(axis=0)
