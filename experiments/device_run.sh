@@ -16,6 +16,9 @@
 #   <part>_5ms        any training part with env.sim_dt=0.005 (the default since commit 8e3d1b0)
 #   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, the default before 8e3d1b0)
 #   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
+#   <part>_steps      any training part with Table I's terrain steps (env.scene=steps env.randomization.terrain_steps=true),
+#                     e.g. horse_steps, dog_steps; evaluate the returned run folder in the C engine on the CPU with
+#                     python -m vian_jax.evaluate RUN_DIR engine=mujoco (docs/deploy.md)
 #   <part>_s<N>       any training part with seed=N (N = 0..9)
 #   playground_ppo    Playground's Go1 Brax PPO, 20 M steps (the throughput anchor, ~5 min)
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2.5 min; bench_* parts always run first)
@@ -66,6 +69,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
             *_5ms) extra+=(env.sim_dt=0.005); part=${part%_5ms} ;;
             *_4ms) extra+=(env.sim_dt=0.004); part=${part%_4ms} ;;
             *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
+            *_steps) extra+=(env.scene=steps env.randomization.terrain_steps=true); part=${part%_steps} ;;
             *_s[0-9]) extra+=(seed="${part##*_s}"); part=${part%_s[0-9]} ;;
             *) break ;;
         esac

@@ -22,6 +22,7 @@ geom touching the floor or a step). Trials run in ``workers`` processes.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -101,7 +102,11 @@ def sample_trials(model: mujoco.MjModel, rcfg, num_trials: int, seed: int, physi
     fields: dict[str, np.ndarray] = {}
     names = sorted({f for row, fs in randomize.MODEL_FIELDS.items() if rcfg.on(row) for f in fs})
     if names:
-        batched, _ = randomize.domain_randomize(mjx.put_model(model), jax.random.split(k_model, num_trials), rcfg)
+        # MJX lacks some of the full model's collision pairs (cylinder-box); no field drawn here depends on them
+        mjx_copy = copy.copy(model)
+        mjx_copy.geom_contype[:] = 0
+        mjx_copy.geom_conaffinity[:] = 0
+        batched, _ = randomize.domain_randomize(mjx.put_model(mjx_copy), jax.random.split(k_model, num_trials), rcfg)
         fields = {n: np.asarray(getattr(batched, n)) for n in names}
     episode = jax.vmap(lambda k: randomize.sample_episode_params(k, rcfg, physics_dt))(jax.random.split(k_episode, num_trials))
     return [
