@@ -170,3 +170,7 @@ def test_contradicting_gait_figures_are_warned_about(capsys):
     assert any("hind feet touch down 0.75 cycle apart" in w for w in g.warnings), g.warnings
     assert "warning: RL touches down" in R.describe(bad)
     assert R.gait_summary(ref).warnings == ()
+    from vian_jax import plots
+
+    fig = plots.gait_figure(bad)  # the gait diagram draws the warnings under the bars
+    assert any("warning: RL touches down" in t.get_text() for a in fig.axes for t in a.texts)

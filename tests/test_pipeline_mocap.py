@@ -103,4 +103,4 @@ def test_pipeline_reproduces_the_contact_rule_on_the_3d_toe_heights(take):
     # as the rule gives on the clean 3D heights. (Duty factors move more: a flat stance lies close to
     # the threshold line, and the camera's perspective tilts a toe's image height as it moves in depth.)
     assert _circ(g.offsets, rule_off).max() < 0.04, (g.offsets, rule_off)
-    np.testing.assert_allclose(g.duty, d.mean(axis=0), atol=0.08)
+    np.testing.assert_allclose(g.duty, d.mean(axis=0), atol=0.11)

@@ -129,6 +129,19 @@ def _rule_on_clean_heights(name: str, gamma: float = R.DEFAULT_GAMMA) -> np.ndar
     return d.mean(axis=0)
 
 
+def _speed_rule_on_clean_world(name: str) -> np.ndarray:
+    """The speed contact rule applied to the generator's clean forward foot positions relative to
+    the body (folded at the true period)."""
+    from vian_jax.examples.generate import simulate
+
+    clip = simulate(name)
+    truth = example_truth(name)
+    x = clip.world[:, 2:, 0] - 0.5 * (clip.world[:, 0:1, 0] + clip.world[:, 1:2, 0])
+    folded, _, _ = R.fold_cycles(x, truth["period_frames"], R.DEFAULT_GRID)
+    d, score = R.contact_from_speed(folded)
+    return R.single_swing_contact(d, score).mean(axis=0)
+
+
 @pytest.mark.parametrize("name", GAITS)
 def test_pipeline_recovers_the_generators_gait(built, name):
     truth = example_truth(name)
@@ -143,13 +156,15 @@ def test_pipeline_recovers_the_generators_gait(built, name):
     assert _circ(g.offsets, true_off).max() < 0.05, (g.offsets, true_off)
     expected_order = {"horse_walk": ("FR", "RL", "FL", "RR"), "dog_trot": ("FR+RL", "FL+RR")}[name]
     assert g.order == expected_order
-    # Duty factor: the paper's threshold rule counts the slow start and end of a swing (below
-    # gamma of the lift) as stance, so it reads higher than the generator's true duty factor; the
-    # pipeline (2D track, X-11, fold) reproduces the rule applied to the clean 3D heights.
+    # Duty factor: both rules count the slow start and end of a swing (below 0.3 of the body's speed,
+    # or below gamma of the lift) as stance, so they read higher than the generator's true duty
+    # factor; the pipeline (2D track, X-11, fold) reproduces each rule applied to the clean 3D motion.
     true_duty = np.array([truth["duty_factor"][f] for f in feet])
-    rule = _rule_on_clean_heights(name)
-    np.testing.assert_allclose(g.duty, rule, atol=0.03)
-    assert np.all(g.duty - true_duty > -0.02) and np.all(g.duty - true_duty < 0.1), (g.duty, true_duty)
+    np.testing.assert_allclose(g.duty, _speed_rule_on_clean_world(name), atol=0.03)
+    assert np.all(g.duty - true_duty > -0.02) and np.all(g.duty - true_duty < 0.14), (g.duty, true_duty)
+    g_h = R.gait_summary(R.build_reference(built[name]["kp"], contact="height"))
+    np.testing.assert_allclose(g_h.duty, _rule_on_clean_heights(name), atol=0.03)
+    assert np.all(g_h.duty - true_duty > -0.02) and np.all(g_h.duty - true_duty < 0.1), (g_h.duty, true_duty)
 
 
 @pytest.mark.parametrize("name", GAITS)
@@ -207,12 +222,12 @@ def test_raw_variant_differs_and_is_noisier(built, name):
 def test_level_and_body_frames_and_given_period(built):
     kp = built["horse_walk"]["kp"]
     truth = example_truth("horse_walk")
-    ref = R.build_reference(kp, use_x11=False, period=truth["period_s"])
+    ref = R.build_reference(kp, use_x11=False, period=truth["period_s"], contact="height")
     assert float(ref.period) == pytest.approx(truth["period_s"], rel=1e-6)
     assert dict(ref.meta)["period_given"] == "True"
     # The paper's literal body frame (rotated by beta) tilts the ground with the head carriage: the
     # stance feet no longer sit at a constant height, and the contact reference loses most of the stance.
-    body = R.build_reference(kp, use_x11=False, period=truth["period_s"], frame="body")
+    body = R.build_reference(kp, use_x11=False, period=truth["period_s"], frame="body", contact="height")
     assert dict(body.meta)["frame"] == "body"
     assert float(np.mean(body.contact)) < float(np.mean(ref.contact)) - 0.2
     with pytest.raises(ValueError, match="frame = 'world'"):
@@ -232,14 +247,19 @@ def test_build_reference_errors_name_the_file():
         R.build_reference(np.zeros((10, 4, 2)))
 
 
-def test_missing_frames_are_cut_with_a_warning():
+def test_missing_feet_are_filled_and_missing_bodies_cut_with_a_warning():
     track = body_frame(load_example("dog_trot"))
     feet = track.feet.copy()
     feet[:5, 2] = np.nan
     gappy = dataclasses.replace(track, feet=feet)
-    with pytest.warns(UserWarning, match=r"missing in 5 of 240 frames; using the longest complete span, frames 5\.\.239"):
+    with pytest.warns(UserWarning, match=r"feet missing in 1% of the foot samples \(FR 0%, FL 0%, RR 2%, RL 0%\); filled"):
         ref = R.build_reference(gappy, use_x11=False)
-    assert dict(ref.meta)["frames"] == "5..239"
+    assert dict(ref.meta)["frames"] == "0..239" and dict(ref.meta)["filled_fraction"] == f"{5 / 960:.4g}"
+    beta = track.beta.copy()
+    beta[:40] = np.nan  # head or rump lost at the start: those frames go
+    with pytest.warns(UserWarning, match=r"head or rump missing in 40 of 240 frames; using the longest span with both, frames 40\.\.239"):
+        ref = R.build_reference(dataclasses.replace(track, beta=beta), use_x11=False)
+    assert dict(ref.meta)["frames"] == "40..239"
 
 
 # --------------------------------------------------------------------------------------------- #
@@ -358,8 +378,8 @@ def test_load_reference_errors_name_the_file_and_field(tmp_path):
 @pytest.mark.parametrize(
     "name, figures",
     [
-        ("horse_walk", {"decomposition_x", "decomposition_z", "cycle", "contact", "motion"}),
-        ("dog_trot", {"decomposition_x", "decomposition_z", "cycle", "contact", "motion"}),
+        ("horse_walk", {"decomposition_x", "decomposition_z", "cycle", "gait", "contact", "motion"}),
+        ("dog_trot", {"decomposition_x", "decomposition_z", "cycle", "gait", "contact", "motion"}),
         ("backflip", {"keyframes", "contact", "motion"}),
     ],
 )
@@ -384,6 +404,6 @@ def test_cli_raw_variant_and_errors(tmp_path, capsys):
     out = tmp_path / "raw.npz"
     assert R.main(["dog_trot", "--no-x11", "--out", str(out), "--figures", str(tmp_path / "f")]) == 0
     assert dict(R.load_reference(out).meta)["variant"] == "raw"
-    assert {p.stem for p in (tmp_path / "f").glob("*.png")} == {"cycle", "contact", "motion"}
+    assert {p.stem for p in (tmp_path / "f").glob("*.png")} == {"cycle", "gait", "contact", "motion"}
     assert R.main([str(tmp_path / "nothing.csv"), "--out", str(out)]) == 2
     assert "no such file, and not a built-in clip" in capsys.readouterr().err

@@ -212,6 +212,60 @@ def cycle_figure(ref: Reference, details: ReferenceDetails) -> Figure:
     return fig
 
 
+def gait_figure(ref: Reference, details: ReferenceDetails | None = None, cycles: int = 2) -> Figure:
+    """Gait diagram (Hildebrand style) of a one-cycle reference over ``cycles`` cycles: stance bars
+    per foot, touch-downs by the contact (triangles) and by the end of the forward swing (crosses),
+    duty factor and touch-down phase per foot, the footfall order, and any contradiction that
+    :func:`vian_jax.reference.gait_checks` finds (in red). ``details`` is not needed (accepted for
+    the common signature)."""
+    if not ref.periodic:
+        raise ValueError("gait_figure: aperiodic reference")
+    from vian_jax.reference import forward_touchdowns, gait_summary
+
+    g = gait_summary(ref)
+    contact = np.asarray(ref.contact) > 0.5
+    n = contact.shape[0]
+    x = np.arange(n * cycles) / n
+    td_x = forward_touchdowns(np.asarray(ref.foot, dtype=np.float64)[..., 0])
+    fig = _figure(11, 3.6 + 0.3 * len(g.warnings))
+    gs = fig.add_gridspec(2, 1, height_ratios=[3.6, 0.3 * len(g.warnings) + 1e-3])
+    ax = fig.add_subplot(gs[0])
+    for i, name in enumerate(FOOT_NAMES):
+        row = 3 - i
+        _shade_rows(ax, x, np.tile(contact[:, i], cycles), row, f"C{i}")
+        for k in range(cycles):
+            if np.isfinite(g.touchdown[i]):
+                ax.plot(k + np.mod(g.touchdown[i] - g.touchdown[0], 1.0), row + 0.42, "v", color="k", ms=6)
+            ax.plot(k + np.mod(td_x[i] - g.touchdown[0], 1.0), row + 0.42, "x", color="C3", ms=6)
+        ax.text(cycles + 0.02, row, f"duty {g.duty[i]:.2f}\nphase {g.offsets[i]:.2f}", va="center", fontsize=8)
+    ax.set_yticks(range(4), FOOT_NAMES[::-1])
+    ax.set_ylim(-0.6, 3.8)
+    ax.set_xlim(0, cycles)
+    ax.set_xlabel("gait cycles (0: FR touch-down)")
+    ax.grid(axis="x", alpha=0.3)
+    ax.legend(
+        handles=[
+            Patch(color="0.5", label="stance (d_i = 1)"),
+            ax.plot([], [], "v", color="k", label="touch-down (contact)")[0],
+            ax.plot([], [], "x", color="C3", label="end of forward swing")[0],
+        ],
+        fontsize=8,
+        loc="lower right",
+        ncol=3,
+    )
+    m = _meta(ref)
+    fig.suptitle(
+        _title(ref, "Gait diagram")
+        + f"\nperiod {g.period:.3f} s, contact by {m.get('contact', 'height')}; footfalls "
+        + " -> ".join(g.order),
+        fontsize=10,
+    )
+    note = fig.add_subplot(gs[1])
+    note.axis("off")
+    note.text(0.0, 1.0, "\n".join("warning: " + w for w in g.warnings), color="C3", fontsize=8, va="top", transform=note.transAxes)
+    return fig
+
+
 def _shade_rows(ax, x: np.ndarray, mask: np.ndarray, row: float, colour: str) -> None:
     half = 0.5 * (x[1] - x[0])
     m = np.concatenate([[False], mask, [False]])
@@ -256,7 +310,8 @@ def reference_figures(ref: Reference, details: ReferenceDetails, out_dir: str | 
     """Writes the figures that apply to ``ref`` as PNGs into ``out_dir``; returns their paths.
 
     Gaits: decomposition_x.png, decomposition_z.png (X-11 only; paper Fig. 3), contact.png (Fig. 4),
-    motion.png (Fig. 5), cycle.png. Aperiodic clips: keyframes.png, contact.png, motion.png.
+    motion.png (Fig. 5), cycle.png, gait.png (gait diagram). Aperiodic clips: keyframes.png,
+    contact.png, motion.png.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -265,7 +320,7 @@ def reference_figures(ref: Reference, details: ReferenceDetails, out_dir: str | 
         if details.seasonal is not None:
             figs += [("decomposition_x", decomposition_figure(ref, details, 0))]
             figs += [("decomposition_z", decomposition_figure(ref, details, 1))]
-        figs += [("cycle", cycle_figure(ref, details))]
+        figs += [("cycle", cycle_figure(ref, details)), ("gait", gait_figure(ref, details))]
     else:
         figs += [("keyframes", keyframe_figure(ref, details))]
     figs += [("contact", contact_figure(ref, details)), ("motion", motion_figure(ref, details))]

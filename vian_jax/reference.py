@@ -697,9 +697,29 @@ def _finite_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
     )
 
 
+#: Gaps in head and rump up to this long [s] are bridged linearly for gaits (the body moves smoothly).
+MAX_BODY_GAP_S = 0.5
+
+
+def _bridge(y: np.ndarray, max_gap: int) -> np.ndarray:
+    """``y`` (T, ...) with interior runs of at most ``max_gap`` non-finite frames filled linearly."""
+    from vian_jax.period import finite_runs
+
+    y = np.array(y, dtype=np.float64, copy=True)
+    T = y.shape[0]
+    bad = ~np.isfinite(y.reshape(T, -1)).all(axis=1)
+    for a, b in finite_runs(bad):
+        if a > 0 and b < T and b - a <= max_gap:
+            w = ((np.arange(a, b) - (a - 1)) / (b - (a - 1))).reshape((-1,) + (1,) * (y.ndim - 1))
+            y[a:b] = (1.0 - w) * y[a - 1] + w * y[b]
+    return y
+
+
 def _body_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
-    """The longest run of frames where beta (head and rump) is finite; feet may have gaps there
-    (warns when frames are cut)."""
+    """The longest run of frames where beta and the origin (head and rump) are known, after gaps
+    of up to :data:`MAX_BODY_GAP_S` are bridged; feet may have gaps there (warns when frames are cut)."""
+    gap = int(round(MAX_BODY_GAP_S * float(track.fps)))
+    track = dataclasses.replace(track, beta=_bridge(track.beta, gap), origin=_bridge(track.origin, gap))
     ok = np.isfinite(track.beta) & np.isfinite(track.origin).all(axis=1)
     T = ok.size
     if ok.all():
