@@ -11,6 +11,14 @@ automatic decisions flip) and checks JAX float64 against X-13 on every series X-
     python experiments/bench_x11.py --out runs/bench_x11.json
 
 Runs on whatever device JAX picks (CPU here, GPU unchanged). Prints a table; writes JSON to --out.
+
+Scaling in the series length (the long-clip case of the reference pipeline: a few series of many
+samples, float64, s3x5 and Henderson P + 1 as ``vian_jax.period.decompose_on_frames`` runs it):
+
+    python experiments/bench_x11.py --scaling 1000,10000,100000 --out runs/bench_x11_scaling.json
+
+runs each length in its own process and reports wall time (compile + first run, then the median
+of steady runs) and that process's peak resident memory.
 """
 
 from __future__ import annotations
@@ -20,7 +28,9 @@ import concurrent.futures as cf
 import json
 import os
 import platform
+import resource
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -122,6 +132,46 @@ def time_x13(y: np.ndarray, options: dict, workers: int, binary: str) -> dict:
     return {"series": int(y.shape[0]), "sequential_s": seq_s, "pool_s": par_s, "workers": workers, "results": seq}
 
 
+def scaling_child(n: int, period: int, count: int, repeats: int) -> dict:
+    """One length of the scaling run, in this process: X-11 of ``count`` series x ``n`` samples (float64)."""
+    y = make_series(count, n, period, seed=n)
+    t0 = time.perf_counter()
+    with jax.enable_x64(True):
+        opts = dict(seasonal_ma="s3x5", trend_ma=period + 1 if period % 2 == 0 else period + 2)
+        res = jax.block_until_ready(x11.decompose(y, period, **opts).seasonal)
+        first_s = time.perf_counter() - t0
+        runs = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = jax.block_until_ready(x11.decompose(y, period, **opts).seasonal)
+            runs.append(time.perf_counter() - t0)
+    assert np.all(np.isfinite(np.asarray(res)))
+    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return {"n": n, "period": period, "series": count, "first_call_s": first_s,
+            "run_median_s": statistics.median(runs) if runs else None, "peak_rss_mib": peak_kib / 1024}
+
+
+def scaling(lengths: list[int], period: int, count: int, repeats: int) -> list[dict]:
+    """Run :func:`scaling_child` for every length in a fresh process (so peak memory is per length)."""
+    rows = []
+    for n in lengths:
+        cmd = [sys.executable, __file__, "--scaling-child", str(n), "--scaling-period", str(period),
+               "--scaling-series", str(count), "--repeats", str(repeats), "--out", os.devnull]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            tail = (proc.stderr.strip().splitlines() or ["?"])[-1]
+            rows.append({"n": n, "period": period, "series": count, "error": tail, "process_s": wall})
+        else:
+            rows.append({**json.loads(proc.stdout.strip().splitlines()[-1]), "process_s": wall})
+        r = rows[-1]
+        print(f"n={n:>7} " + (f"first call {r['first_call_s']:.2f} s, steady {r['run_median_s'] or float('nan'):.3f} s, "
+                              f"peak RSS {r['peak_rss_mib']:.0f} MiB" if "error" not in r else f"failed: {r['error']}"),
+              flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, help="JSON output path")
@@ -134,7 +184,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--workers", type=int, default=os.cpu_count(), help="concurrent X-13 processes")
     ap.add_argument("--no-x13", action="store_true", help="skip X-13")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scaling", default=None, help="comma-separated series lengths: run the scaling benchmark instead")
+    ap.add_argument("--scaling-period", type=int, default=26, help="P of the scaling run (26: the dog trot at 60 fps)")
+    ap.add_argument("--scaling-series", type=int, default=10, help="series per call in the scaling run")
+    ap.add_argument("--scaling-child", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.scaling_child is not None:
+        print(json.dumps(scaling_child(args.scaling_child, args.scaling_period, args.scaling_series, args.repeats)))
+        return {}
 
     dev = jax.devices()[0]
     binary = None if args.no_x13 else find_x13()
@@ -147,6 +204,16 @@ def main(argv: list[str] | None = None) -> dict:
                      "jaxlib": getattr(__import__("jaxlib"), "__version__", "?")},
         "n_series": args.n_series, "length": args.length, "x13_binary": binary, "cases": [],
     }
+    if args.scaling:
+        report.pop("cases")
+        report.update(n_series=args.scaling_series, length=None, period=args.scaling_period)
+        report["scaling"] = scaling([int(v) for v in args.scaling.split(",")], args.scaling_period,
+                                    args.scaling_series, args.repeats)
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=2))
+        print(f"wrote {out}")
+        return report
     rows = []
     for period in (int(p) for p in args.periods.split(",")):
         y = make_series(args.n_series, args.length, period, args.seed + period)

@@ -116,8 +116,8 @@ def test_seasonal_column_filters_by_hand():
 def test_extreme_weights_two_passes_by_hand():
     irr = jnp.asarray([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 2.0, 10.0, 0.0])
     window = np.array([0, 0, 0, 0, 0, 0, 0, 0, -1])  # the last sample is outside the range
-    masks = np.array([[True] * 8 + [False]])
-    w = np.asarray(jax.jit(x11.extreme_weights)(irr, window, masks, 1.5, 2.5))
+    years = np.arange(9)[None]  # one "year" of 9 samples; its sigma range is the 8 inside the range
+    w = np.asarray(jax.jit(x11.extreme_weights)(irr, window, years, np.array([[0]]), 1.5, 2.5))
     # Pass 1: sigma = sqrt(110/8); 10 is beyond 2.5 sigma. Pass 2: sigma = sqrt(10/7) without it.
     s2 = np.sqrt(10.0 / 7.0)
     np.testing.assert_allclose(w, [1, 1, 1, 1, 1, 1, 2.5 - 2.0 / s2, 0.0, 1.0], atol=1e-6)
@@ -126,8 +126,10 @@ def test_extreme_weights_two_passes_by_hand():
 def test_extreme_weights_zero_sigma_window_keeps_weights():
     irr = jnp.asarray([0.0, 0.0, 0.0, 0.0, 3.0, -3.0, 3.0, -3.0])
     window = np.array([0, 0, 0, 0, 1, 1, 1, 1])
-    masks = np.array([[1, 1, 1, 1, 0, 0, 0, 0], [0, 0, 0, 0, 1, 1, 1, 1]], dtype=bool)
-    np.testing.assert_array_equal(np.asarray(jax.jit(x11.extreme_weights)(irr, window, masks, 1.5, 2.5)), np.ones(8))
+    years = np.array([[0, 1, 2, 3], [4, 5, 6, 7]])
+    sigma_years = np.array([[0, 2], [1, 2]])  # year 2 = none: pads a window's years
+    w = jax.jit(x11.extreme_weights)(irr, window, years, sigma_years, 1.5, 2.5)
+    np.testing.assert_array_equal(np.asarray(w), np.ones(8))
 
 
 def test_replace_extremes_by_hand():
@@ -158,17 +160,21 @@ def test_replace_extremes_falls_back_to_the_column_mean():
     np.testing.assert_allclose(out, [7.5, 4.0, 9.0, 7.5], rtol=1e-6)
 
 
-def test_moving_seasonality_ratio_matches_a_direct_loop():
+@pytest.mark.parametrize("n, start", [(96, 1), (131, 4)])
+def test_moving_seasonality_ratio_matches_a_direct_loop(n, start):
     with jax.enable_x64(True):
-        y, _, _ = _series(96, 12, 3, noise=0.5)
-        cfg = x11._resolve_config(96, 12, "msr", 13, (1.5, 2.5), 1, None, False)
-        layout = x11._msr_layout(cfg)
-        got = np.asarray(jax.jit(x11.moving_seasonality_ratio)(jnp.asarray(y), *layout))
-    idx, count, _, _ = layout
-    for k in range(idx.shape[0]):
+        y, _, _ = _series(n, 12, 3, noise=0.5)
+        cfg = x11._resolve_config(n, 12, "msr", 13, (1.5, 2.5), start, None, False)
+        got = np.asarray(jax.jit(x11.moving_seasonality_ratio)(jnp.asarray(y), *x11._msr_layout(cfg)))
+    # Truncation k spans [0, e_k]: e_0 is the last sample that ends a calendar year, e_k = e_0 - 12 k,
+    # as long as the span holds 5 years (down to columns of 5 values).
+    e0 = max(t for t in range(n) if (t + start) % 12 == 0)
+    spans = [e for e in range(e0, -1, -12) if e + 1 >= 60]
+    assert len(spans) >= 4 and got.shape[0] >= len(spans)
+    for k, e in enumerate(spans):
         a = b = 0.0
         for j in range(12):
-            v = y[idx[k, j, : count[k, j]]]
+            v = y[np.arange(j, e + 1, 12)]
             ext = np.r_[[v[:3].mean()] * 3, v, [v[-3:].mean()] * 3]
             s7 = np.convolve(ext, np.ones(7) / 7, "valid")
             big_n = v.size - 1
@@ -180,6 +186,7 @@ def test_moving_seasonality_ratio_matches_a_direct_loop():
             a += fis * np.abs(np.diff(v - s7)).sum()
             b += cs * np.abs(np.diff(s7)).sum()
         assert abs(got[k] - a / b) < 1e-12 * a / b
+    np.testing.assert_array_equal(got[len(spans) :], 999.99)  # padding for other starts
 
 
 # ------------------------------------------------------------------------------------------------
@@ -316,3 +323,135 @@ def test_bad_input_raises_a_clear_value_error(kwargs, match):
         y[5] = kwargs.pop("bad")
     with pytest.raises(ValueError, match=match):
         x11.decompose(y, period, **kwargs)
+
+
+# ------------------------------------------------------------------------------------------------
+# Linear cost in n (long clips): no n x n operator, banded operators equal the dense ones
+# ------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("options", [dict(seasonal_ma="s3x5", trend_ma=13), dict(seasonal_ma="msr", trend_ma=None)])
+def test_operator_sizes_grow_linearly_with_n(options):
+    def nbytes(n):
+        cfg = x11._resolve_config(n, 12, options["seasonal_ma"], options["trend_ma"], (1.5, 2.5), 1, None, False)
+        return sum(np.asarray(v).nbytes for v in x11._operators(cfg).values())
+
+    small, large = nbytes(600), nbytes(1200)
+    assert large < 2.2 * small, f"operators of n = 1200 take {large / small:.2f}x the bytes of n = 600"
+
+
+def _as_matrix(apply, n: int) -> np.ndarray:
+    """The n x n matrix of a linear map of (n,) series, column by column (vmapped over the identity)."""
+    return np.asarray(jax.vmap(apply)(jnp.eye(n))).T
+
+
+@pytest.mark.parametrize(
+    "n, period, seasonal, start",
+    [
+        (720, 12, "s3x5", 1),  # 60-year columns: end blocks read at the reference length
+        (300, 12, "s3x15", 7),
+        (144, 12, ("s3x3", "s3x5", "s3x9", "stable", "s3x1", "x11default", "s3x3", "s3x5", "s3x9", "stable",
+                   "s3x15", "msr"), 1),
+        (90, 12, "s3x9", 4),  # 7-8 values per column: s3x9's rows fall back to the column mean
+        (50, 12, "s3x5", 1),  # under 5 years: stable
+        (69, 4, ("s3x1", "s3x3", "stable", "s3x9"), 3),
+        (119, 17, "s3x5", 5),
+    ],
+)
+def test_banded_seasonal_filters_equal_the_dense_matrices(n, period, seasonal, start):
+    import x11_dense
+
+    with jax.enable_x64(True):
+        cfg = x11._resolve_config(n, period, seasonal, 13 if n >= 13 else 3, (1.5, 2.5), start, None, False)
+        ops = x11._device_operators(cfg, "float64")
+        h = cfg.h
+        cases = [("sf1", "sf1_src", h, n - 1 - h, 1, None), ("sf2", "sf2_src", 0, n - 1, 2, None)]
+        if cfg.has_msr:
+            cases += [("msr", "sf2_src", 0, n - 1, 2, (i, c)) for i, c in enumerate(("s3x3", "s3x5", "s3x9"))]
+        for prefix, src, lo, hi, stage, choice in cases:
+            cols = x11._columns(ops, prefix)
+            if choice is not None:
+                cols = {k: v[choice[0]] for k, v in cols.items()}
+            got = _as_matrix(lambda x: x11._seasfilt(x, ops, cols, ops[src], lo, hi, period), n)
+            want = x11_dense.seasfilt_matrix(cfg, lo, hi, stage, None if choice is None else choice[1])
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-14, err_msg=f"{prefix} {choice}")
+        np.testing.assert_array_equal(np.eye(n)[ops["extend_src"]], x11_dense.extend_matrix(cfg))
+        got = _as_matrix(lambda x: x11._centred(x, ops["ma"]), n)
+        np.testing.assert_allclose(got, x11_dense.ma_matrix(cfg), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("n, period", [(12, 4), (25, 4), (36, 12), (61, 12), (200, 12)])
+def test_banded_henderson_trends_equal_the_dense_matrices(n, period):
+    import x11_dense
+
+    with jax.enable_x64(True):
+        for trend_ma, tic, true7term in [(3, 1.0, False), (5, 0.001, False), (7, 1.0, False), (7, 4.5, True),
+                                         (9, 1.0, False), (13, 3.5, False), (13, 4.5, False), (23, 4.5, False)]:
+            if trend_ma > n:
+                continue
+            cfg = x11._resolve_config(n, period, "s3x5", trend_ma, (1.5, 2.5), 1, tic, true7term)
+            ops = x11._device_operators(cfg, "float64")
+            got = _as_matrix(lambda x: x11._banded(x, ops["trend_kernel"], ops["trend_head"], ops["trend_tail"])[0], n)
+            want = x11_dense.henderson_matrix(n, trend_ma, tic, true7term)
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-15, err_msg=f"H{trend_ma} {tic} {true7term}")
+        if period != 12:
+            return
+        # The automatic rule's candidates (N0 = 13 with four Tic states, H9, H23).
+        cfg = x11._resolve_config(n, 12, "s3x5", None, (1.5, 2.5), 1, None, False)
+        ops = x11._device_operators(cfg, "float64")
+        for c, (length, tic) in enumerate([(13, 3.5), (13, 1.0), (13, 4.5), (13, 0.001), (9, 1.0), (23, 4.5)]):
+            got = _as_matrix(lambda x: x11._banded(x, ops["trend_kernel"], ops["trend_head"], ops["trend_tail"])[c], n)
+            np.testing.assert_allclose(got, x11_dense.henderson_matrix(n, length, tic, False), rtol=0, atol=1e-15)
+
+
+def _replace_loop(x: np.ndarray, w: np.ndarray, columns: list[np.ndarray]) -> np.ndarray:
+    """Spec section 6.3 written as a loop over each column's values (an independent reference)."""
+    out = x.copy()
+    for col in columns:
+        v, wt = x[col], w[col]
+        k = v.size
+        full = np.flatnonzero(wt >= 1)
+        for i in np.flatnonzero(wt < 1):
+            if i <= 1:
+                pick = full[:4]
+            elif i >= k - 2:
+                pick = full[-4:]
+            else:
+                before, after = full[full < i], full[full > i]
+                nb = min(before.size, max(2, 4 - after.size))
+                pick = np.r_[before[before.size - nb :], after[: 4 - nb]]
+            out[col[i]] = (wt[i] * v[i] + v[pick].sum()) / (4 + wt[i]) if pick.size == 4 else v.mean()
+    return out
+
+
+def test_replace_extremes_equals_a_loop_with_many_extremes():
+    rng = np.random.default_rng(5)
+    n, p = 240, 12
+    x = rng.normal(size=n)
+    w = np.where(rng.random(n) < 0.35, rng.choice([0.0, 0.3, 0.9], n), 1.0)  # runs of extremes in a column too
+    w[np.arange(3, n, p)[:9]] = 0.0  # a column with no full value among its first nine
+    idx, counts = x11._column_layout(n, p, 0, n - 1)
+    with jax.enable_x64(True):
+        got = np.asarray(x11.replace_extremes(jnp.asarray(x), jnp.asarray(w), idx, counts))
+    want = _replace_loop(x, w, [np.arange(j, n, p) for j in range(p)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+
+
+def test_a_long_series_equals_its_pieces_away_from_their_ends():
+    # 19,992 samples (1,666 years of 12). With fixed filters every step is local (column filters,
+    # Henderson, 5-year sigma windows, replacement by neighbours: influence reaches about 370
+    # samples here), so 480 samples or more from a piece's cut ends, a calendar-aligned piece gives
+    # the same tables as the whole series; the pieces' own ends are X-11's end treatment (checked
+    # against X-13 by the oracle tests) and the whole series' ends are the first and last piece's.
+    n, m, margin = 19_992, 1_200, 480
+    y, seasonal, _ = _series(n, 12, 21, noise=0.5, outliers=40)
+    opts = dict(seasonal_ma="s3x5", trend_ma=13)
+    starts = (0, 9_600, n - m)  # multiples of 12: every piece starts in period 1
+    with jax.enable_x64(True):
+        whole = {k: np.asarray(v) for k, v in x11.decompose(y, 12, **opts).tables.items()}
+        pieces = x11.decompose(np.stack([y[a : a + m] for a in starts]), 12, **opts)
+        pieces = {k: np.asarray(v) for k, v in pieces.tables.items()}
+    for i, a in enumerate(starts):
+        lo = 0 if a == 0 else margin
+        hi = m if a + m == n else m - margin
+        for k in ("b10", "b17", "c17", "d10", "d11", "d12", "d13"):
+            np.testing.assert_allclose(pieces[k][i, lo:hi], whole[k][a + lo : a + hi], rtol=0, atol=1e-9, err_msg=k)
+    assert np.sqrt(np.mean((whole["d10"] - seasonal) ** 2)) < 0.3

@@ -8,8 +8,10 @@ end weights (the 7-term rule, the Tic class values and their persistence), the a
 choice (``trend_ma=None``) and the automatic seasonal filter (``seasonal_ma="msr"``).
 
 Layout. Everything linear depends only on the static configuration (n, P, start, filters, Tic), so
-it is built once per configuration as dense n x n matrices in float64 numpy (cached) and cast to
-the dtype of the series. The nonlinear parts (extreme weights, replacement, MSR choice, automatic
+it is built once per configuration in float64 numpy (cached) and cast to the dtype of the series.
+No operator is an n x n matrix: each moving average is one interior kernel (a convolution) plus a
+fixed number of end rows at each end, and the seasonal filters run per column (stride P), so
+memory and time grow linearly with n. The nonlinear parts (extreme weights, replacement, MSR choice, automatic
 Henderson choice, Tic persistence) are written with masks and ``jnp.where`` on static index
 layouts, so :func:`decompose` jits and vmaps over any leading batch axes.
 
@@ -268,56 +270,85 @@ def _stage_filter(name: str, stage: int, msr_choice: str | None = None) -> str:
     return name
 
 
-def _ma_matrix(cfg: X11Config) -> np.ndarray:
-    """n x n centred MA M_P; rows outside Omega1 = [h, n-1-h] are zero (spec section 2)."""
-    n, h = cfg.n, cfg.h
-    w = centred_ma_weights(cfg.period)
-    mat = np.zeros((n, n))
-    for t in range(h, n - h):
-        mat[t, t - h : t + h + 1] = w
-    return mat
+# Banded operators: every linear step is one interior kernel plus a fixed number of end rows, so
+# its storage and cost grow linearly with n (a moving average is never an n x n matrix).
+#: End rows of a seasonal column filter (s3x15 has 8), and how many values at that end they read.
+_COL_ENDS = 8
+_COL_SPAN = 2 * _COL_ENDS
+#: Column length from which every filter's end rows no longer depend on the length.
+_COL_REF = 48
 
 
-def _seasfilt_matrix(cfg: X11Config, lo: int, hi: int, stage: int, msr_choice: str | None = None) -> np.ndarray:
-    """n x n matrix of SeasFilt(X; [lo, hi]; stage): column filters then centring (spec section 3)."""
-    n, p, h = cfg.n, cfg.period, cfg.h
+@functools.lru_cache(maxsize=256)
+def _column_blocks(k: int, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """One column filter of spec section 3.1 for a column of k values as (kernel, head, tail, stable).
+
+    Row i < 8 of the k x k filter is ``head[i] @ s[:16]``, row i >= max(8, k - 8) is
+    ``tail[i - k + 8] @ s[k-16:]`` (positions before 0 weigh nothing) and the rows between are the
+    central ``kernel`` (17 taps, centred, zero-padded); a stable column is the column mean. The
+    blocks are read off :func:`seasonal_column_matrix` at min(k, _COL_REF) values.
+    """
+    kernel = np.zeros(2 * _COL_ENDS + 1)
+    head = np.zeros((_COL_ENDS, _COL_SPAN))
+    tail = np.zeros((_COL_ENDS, _COL_SPAN))
+    if name == "stable" or (name == "s3x15" and k < 20):
+        return kernel, head, tail, True
+    ref = seasonal_column_matrix(_COL_REF, name)
+    mid = _COL_REF // 2
+    kernel[:] = ref[mid, mid - _COL_ENDS : mid + _COL_ENDS + 1]
+    if k >= _COL_REF:
+        return kernel, ref[:_COL_ENDS, :_COL_SPAN].copy(), ref[-_COL_ENDS:, -_COL_SPAN:].copy(), False
+    mat = seasonal_column_matrix(k, name)
+    r, m = min(_COL_ENDS, k), min(_COL_SPAN, k)
+    head[:r, :m] = mat[:r, :m]
+    r0, m0 = max(0, k - _COL_ENDS), max(0, k - _COL_SPAN)
+    tail[r0 - k + _COL_ENDS :, m0 - k + _COL_SPAN :] = mat[r0:, m0:]
+    return kernel, head, tail, False
+
+
+def _seasfilt_columns(cfg: X11Config, lo: int, hi: int, stage: int, msr_choice: str | None = None):
+    """Per-column filter data of SeasFilt(X; [lo, hi]; stage) (spec 3.1, 3.2): kernels (P, 17),
+    heads and tails (P, 8, 16), stable flags (P,), column j starting at sample lo + j."""
+    p = cfg.period
     names = [_stage_filter(s, stage, msr_choice) for s in cfg.seasonal]
     short = hi - lo + 1 < 5 * p
-    filt = np.zeros((n, n))
+    blocks = []
     for j in range(lo, lo + p):
-        idx = np.arange(j, hi + 1, p)
-        name = "stable" if short else names[_period_of(cfg, j)]
-        filt[np.ix_(idx, idx)] = seasonal_column_matrix(idx.size, name)
+        k = (hi - j) // p + 1
+        blocks.append(_column_blocks(k, "stable" if short else names[_period_of(cfg, j)]))
+    kernel, head, tail, stable = (np.stack(v) for v in zip(*blocks))
+    return {"kernel": kernel, "head": head, "tail": tail, "stable": stable}
+
+
+def _centring_source(cfg: X11Config, lo: int, hi: int) -> np.ndarray:
+    """Row of the centred MA each t in [lo, hi] takes its centring value from (spec section 3.3)."""
+    n, p, h = cfg.n, cfg.period, cfg.h
+    src = np.arange(n, dtype=np.int32)
     stable_fill = [s == "stable" for s in cfg.seasonal]
-    ma = np.zeros((n, n))
-    w = centred_ma_weights(p)
-    for t in range(lo + h, hi - h + 1):
-        ma[t, t - h : t + h + 1] = w
     for i in range(1, h + 1):
         t = lo + h - i
-        ma[t] = ma[t + p] if stable_fill[_period_of(cfg, t)] else ma[lo + h]
+        src[t] = t + p if stable_fill[_period_of(cfg, t)] else lo + h
         t = hi - h + i
-        ma[t] = ma[t - p] if stable_fill[_period_of(cfg, t)] else ma[hi - h]
-    ident = np.zeros((n, n))
-    ident[lo : hi + 1, lo : hi + 1] = np.eye(hi - lo + 1)
-    return (ident - ma) @ filt
+        src[t] = t - p if stable_fill[_period_of(cfg, t)] else hi - h
+    return src
 
 
-def _extend_matrix(cfg: X11Config) -> np.ndarray:
-    """n x n copy matrix of spec section 3.4: Omega1 values kept, ends copied one period inwards."""
-    n, p, h = cfg.n, cfg.period, cfg.h
-    src = np.arange(n)
+def _extend_source(n: int, p: int) -> np.ndarray:
+    """Sample each t copies when stage-1 seasonals extend to the full span (spec section 3.4)."""
+    h = p // 2
+    src = np.arange(n, dtype=np.int32)
     for t in range(n - h, n):
         src[t] = src[t - p]
     for t in range(h - 1, -1, -1):
         src[t] = src[t + p]
-    mat = np.zeros((n, n))
-    mat[np.arange(n), src] = 1.0
-    return mat
+    return src
 
 
 def _henderson_matrix(n: int, length: int, tic: float, true7term: bool) -> np.ndarray:
-    """n x n Henderson trend with Musgrave end weights (spec sections 4, 5.1, 5.2)."""
+    """n x n Henderson trend with Musgrave end weights (spec sections 4, 5.1, 5.2).
+
+    Built only at a small n, to read off the end blocks of :func:`_henderson_blocks`.
+    """
     mat = np.zeros((n, n))
     if length == 7 and not true7term:
         sym7, sym5 = henderson_weights(7), henderson_weights(5)
@@ -340,13 +371,16 @@ def _henderson_matrix(n: int, length: int, tic: float, true7term: bool) -> np.nd
     return mat
 
 
-def _symmetric_henderson_matrix(n: int, length: int) -> np.ndarray:
-    """Symmetric H_N only, rows outside [N//2, n-1-N//2] zero (the C0 of spec section 5.4)."""
-    sym, half = henderson_weights(length), length // 2
-    mat = np.zeros((n, n))
-    for t in range(half, n - half):
-        mat[t, t - half : t + half + 1] = sym
-    return mat
+def _henderson_blocks(length: int, tic: float, true7term: bool, r: int) -> tuple[np.ndarray, ...]:
+    """Henderson trend (any n >= 2r + 1) as (kernel (2r+1,), head (r, 2r), tail (r, 2r)), r >= length // 2.
+
+    Rows t < r are ``head[t] @ x[:2r]``, rows t >= n - r are ``tail[t - n + r] @ x[n-2r:]``, the
+    rows between the centred kernel (zero-padded to 2r + 1 taps).
+    """
+    size = 4 * r + 3
+    mat = _henderson_matrix(size, length, tic, true7term)
+    mid = size // 2
+    return mat[mid, mid - r : mid + r + 1], mat[:r, : 2 * r], mat[size - r :, size - 2 * r :]
 
 
 def _xw_window_list(n: int, p: int, start: int, lo: int, hi: int) -> list[tuple[int, int, int, int]]:
@@ -373,26 +407,36 @@ def _xw_window_list(n: int, p: int, start: int, lo: int, hi: int) -> list[tuple[
 
 
 @functools.lru_cache(maxsize=64)
-def _max_windows(n: int, p: int, lo: int, hi: int) -> int:
-    return max(len(_xw_window_list(n, p, s, lo, hi)) for s in range(1, p + 1))
+def _max_windows(n: int, p: int, lo: int, hi: int) -> tuple[int, int]:
+    """(most windows, most calendar years in one sigma range) of the extreme-value routine on [lo, hi], any start."""
+    lists = [_xw_window_list(n, p, s, lo, hi) for s in range(1, p + 1)]
+    return max(len(w) for w in lists), max((s1 - 1) // p - (s0 - 1) // p + 1 for w in lists for _, _, s0, s1 in w)
 
 
-def _xw_windows(cfg: X11Config, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
-    """(window index per sample, sigma masks) of the extreme-value routine on [lo, hi] (spec section 6.1).
+def _xw_windows(cfg: X11Config, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(window per sample, calendar years, sigma years) of the extreme-value routine on [lo, hi] (spec 6.1).
 
-    The index is -1 outside [lo, hi]; masks is (windows, n) bool over the sigma ranges, padded with
-    empty windows to the most any ``start`` needs (so that ``start`` does not change shapes).
+    The window index is -1 outside [lo, hi]. Every sigma range is a run of whole calendar years cut
+    to [lo, hi], so it is given as year numbers: years (Y, P) holds the samples of each year (n:
+    none), sigma years (windows, M) the years of each window's range (Y: none). Shapes are padded to
+    what any ``start`` needs (so that ``start`` does not change them).
     """
-    s = cfg.start
-    windows = _xw_window_list(cfg.n, cfg.period, s, lo, hi)
-    index = np.full(cfg.n, -1, dtype=np.int32)
-    masks = np.zeros((_max_windows(cfg.n, cfg.period, lo, hi), cfg.n), dtype=bool)
+    n, p, s = cfg.n, cfg.period, cfg.start
+    windows = _xw_window_list(n, p, s, lo, hi)
+    index = np.full(n, -1, dtype=np.int32)
+    count, most = _max_windows(n, p, lo, hi)
+    n_years = (n + p - 2) // p + 1
+    t = np.arange(n_years)[:, None] * p + np.arange(p) - (s - 1)
+    years = np.where((t >= 0) & (t < n), t, n).astype(np.int32)
+    sigma_years = np.full((count, most), n_years, dtype=np.int32)
     for w, (a0, a1, s0, s1) in enumerate(windows):
         assert np.all(index[a0 - s : a1 - s + 1] == -1), "assign ranges overlap"
         index[a0 - s : a1 - s + 1] = w
-        masks[w, s0 - s : s1 - s + 1] = True
+        y0, y1 = (s0 - 1) // p, (s1 - 1) // p
+        assert max(lo, y0 * p + 1 - s) == s0 - s and min(hi, y1 * p + p - s) == s1 - s, "not whole years"
+        sigma_years[w, : y1 - y0 + 1] = np.arange(y0, y1 + 1)
     assert np.all(index[lo : hi + 1] >= 0) and np.all(index[:lo] == -1) and np.all(index[hi + 1 :] == -1)
-    return index, masks
+    return index, years, sigma_years
 
 
 @functools.lru_cache(maxsize=64)
@@ -407,37 +451,36 @@ def _column_layout(n: int, p: int, lo: int, hi: int) -> tuple[np.ndarray, np.nda
 
 
 def _msr_spans(n: int, p: int, start: int) -> list[int]:
-    ends = [t for t in range(n) if (t + start) % p == 0]
-    e = ends[-1] if ends else -1
-    spans = []
-    while e + 1 >= 5 * p:
-        spans.append(e)
-        e -= p
-    return spans
+    """Last samples e_0 > e_1 > ... of the MSR truncations: e_0 ends the last calendar year, spans of >= 5P."""
+    e = ((n - 1 + start) // p) * p - start  # the last t < n with (t + start) % p == 0
+    return list(range(e, 5 * p - 2, -p))
 
 
 def _msr_layout(cfg: X11Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Layout of the MSR truncations (spec section 7).
 
-    Returns (idx, count, fis, cs): idx is (T, P, K) sample indices of each column of span [0, e_k]
-    (padded with n), count its length, fis / cs the correction factors; truncation k ends at
-    e_0 - k P where e_0 is the last sample that ends a calendar year; only spans of >= 5P samples.
-    T is padded (count 0) to the most any ``start`` needs.
+    Returns (idx, count, fis, cs): idx is (P, K) sample indices of the columns of the longest span
+    [0, e_0] (padded with n), e_0 the last sample that ends a calendar year; truncation k ends at
+    e_0 - k P (only spans of >= 5P samples), so its column j is the first count[k, j] = count[0, j] - k
+    values of column j; fis / cs (T, P) are the correction factors. T is padded (count 0) to the
+    most any ``start`` needs.
     """
     n, p = cfg.n, cfg.period
     spans = _msr_spans(n, p, cfg.start)
     t_count = max(1, max(len(_msr_spans(n, p, s)) for s in range(1, p + 1)))
     kmax = max(1, (n + p - 1) // p)
-    idx = np.full((t_count, p, kmax), n, dtype=np.int32)
+    idx = np.full((p, kmax), n, dtype=np.int32)
     count = np.zeros((t_count, p), dtype=np.int32)
     fis = np.zeros((t_count, p))
     cs = np.zeros((t_count, p))
+    if spans:
+        for j in range(p):
+            col = np.arange(j, spans[0] + 1, p)
+            idx[j, : col.size] = col
     for k, e in enumerate(spans):
         for j in range(p):
-            col = np.arange(j, e + 1, p)
-            idx[k, j, : col.size] = col
-            count[k, j] = col.size
-            big_n = col.size - 1
+            count[k, j] = (e - j) // p + 1
+            big_n = int(count[k, j]) - 1
             if big_n >= 6:
                 cs[k, j] = 1.732051 * big_n / (8.485281 + 1.732051 * (big_n - 6))
                 fis[k, j] = 12.247449 * big_n / (73.239334 + 12.247449 * (big_n - 6))
@@ -451,35 +494,36 @@ _AUTO_TICS = (None, 1.0, 4.5, 0.001)
 
 
 def _trend_operators(cfg: X11Config) -> dict[str, np.ndarray]:
-    """Henderson candidates (m, n, n) and the tables of the automatic rule (spec sections 5.3-5.5).
+    """Henderson candidates and the tables of the automatic rule (spec sections 5.3-5.5).
 
+    Each candidate is a kernel (2r+1,) with end blocks (r, 2r) (:func:`_henderson_blocks`), r the
+    largest half length, at least 11 where n allows (so every trend_ma <= 23 shares one shape).
     Fixed trend_ma: one candidate. Automatic: candidates 0..3 are N0 with Tic state 0..3
     (initial, 1.0, 4.5, 0.001), then (P = 12) H9 with Tic 1.0, then the high choice (23, or 7 for
     P = 4) with Tic 4.5; ``after_n0`` / ``after_high`` give the Tic state after those branches.
     """
-    n = cfg.n
     if cfg.trend_ma is not None:
-        return {
-            "trend": _henderson_matrix(n, cfg.trend_ma, cfg.tic, cfg.true7term)[None],
-            "trend_len": np.array([cfg.trend_ma], dtype=np.int32),
-        }
-    n0, seven = cfg.n0, not cfg.true7term
-    tics = (cfg.tic,) + _AUTO_TICS[1:]
-    mats = [_henderson_matrix(n, n0, t, cfg.true7term) for t in tics]
-    lengths = [n0] * 4
-    if cfg.period == 12:
-        mats.append(_henderson_matrix(n, 9, 1.0, cfg.true7term))
-        lengths.append(9)
-    high_len = 7 if cfg.period == 4 else 23
-    mats.append(_henderson_matrix(n, high_len, 4.5, cfg.true7term))
-    lengths.append(high_len)
-    return {
-        "trend": np.stack(mats),
-        "trend_len": np.array(lengths, dtype=np.int32),
-        "c0": _symmetric_henderson_matrix(n, n0),
-        "after_n0": np.full(4, 3, np.int32) if (n0 == 7 and seven) else np.arange(4, dtype=np.int32),
-        "after_high": np.array(3 if (high_len == 7 and seven) else 2, dtype=np.int32),
+        cands = [(cfg.trend_ma, cfg.tic)]
+    else:
+        cands = [(cfg.n0, t) for t in (cfg.tic,) + _AUTO_TICS[1:]]
+        if cfg.period == 12:
+            cands.append((9, 1.0))
+        high_len = 7 if cfg.period == 4 else 23
+        cands.append((high_len, 4.5))
+    r = max(max(length for length, _ in cands) // 2, min(11, (cfg.n - 1) // 2))
+    kernel, head, tail = (np.stack(v) for v in zip(*(_henderson_blocks(m, t, cfg.true7term, r) for m, t in cands)))
+    ops = {
+        "trend_kernel": kernel,
+        "trend_head": head,
+        "trend_tail": tail,
+        "trend_len": np.array([length for length, _ in cands], dtype=np.int32),
     }
+    if cfg.trend_ma is None:
+        seven = not cfg.true7term
+        ops["c0"] = henderson_weights(cfg.n0)
+        ops["after_n0"] = np.full(4, 3, np.int32) if (cfg.n0 == 7 and seven) else np.arange(4, dtype=np.int32)
+        ops["after_high"] = np.array(3 if (high_len == 7 and seven) else 2, dtype=np.int32)
+    return ops
 
 
 @dataclasses.dataclass(frozen=True)
@@ -492,28 +536,39 @@ class _Static:
     msr: bool
 
 
+def _prefixed(prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {f"{prefix}_{k}": v for k, v in arrays.items()}
+
+
 @functools.lru_cache(maxsize=8)
 def _operators(cfg: X11Config) -> dict[str, np.ndarray]:
-    """All operators of one configuration as float64 / int numpy arrays (cached per configuration)."""
+    """All operators of one configuration as float64 / int / bool numpy arrays (cached per configuration).
+
+    Sizes grow linearly with n: kernels and end blocks are fixed-size, index arrays are O(n).
+    """
     n, h = cfg.n, cfg.h
     lo1, hi1 = h, n - 1 - h
-    sf1 = _seasfilt_matrix(cfg, lo1, hi1, 1)
     xw1, xw = _xw_windows(cfg, lo1, hi1), _xw_windows(cfg, 0, n - 1)
     ops: dict[str, np.ndarray] = {
-        "ma": _ma_matrix(cfg),
-        "sf1": sf1,
-        "sf1_ext": _extend_matrix(cfg) @ sf1,
-        "sf2": _seasfilt_matrix(cfg, 0, n - 1, 2),
+        "ma": centred_ma_weights(cfg.period),
+        **_prefixed("sf1", _seasfilt_columns(cfg, lo1, hi1, 1)),
+        "sf1_src": _centring_source(cfg, lo1, hi1),
+        "extend_src": _extend_source(n, cfg.period),
+        **_prefixed("sf2", _seasfilt_columns(cfg, 0, n - 1, 2)),
+        "sf2_src": _centring_source(cfg, 0, n - 1),
         "xw1_win": xw1[0],
-        "xw1_mask": xw1[1],
+        "xw1_years": xw1[1],
+        "xw1_sig": xw1[2],
         "xw_win": xw[0],
-        "xw_mask": xw[1],
+        "xw_years": xw[1],
+        "xw_sig": xw[2],
         "sig_lo": np.array(cfg.sigma_limits[0]),
         "sig_hi": np.array(cfg.sigma_limits[1]),
         **_trend_operators(cfg),
     }
     if cfg.has_msr:
-        ops["sf2_msr"] = np.stack([_seasfilt_matrix(cfg, 0, n - 1, 2, c) for c in _MSR_FILTERS])
+        choices = [_seasfilt_columns(cfg, 0, n - 1, 2, c) for c in _MSR_FILTERS]
+        ops.update(_prefixed("msr", {k: np.stack([c[k] for c in choices]) for k in choices[0]}))
         ops["msr_idx"], ops["msr_count"], ops["msr_fis"], ops["msr_cs"] = _msr_layout(cfg)
     return ops
 
@@ -521,37 +576,125 @@ def _operators(cfg: X11Config) -> dict[str, np.ndarray]:
 # ------------------------------------------------------------------------------------------------
 # Nonlinear parts (jnp; one series of shape (n,), vmapped by decompose)
 # ------------------------------------------------------------------------------------------------
-def _mv(mat: jax.Array, x: jax.Array) -> jax.Array:
-    return jnp.matmul(mat, x, precision=_HI)
+def _correlate(x: jax.Array, kernels: jax.Array) -> jax.Array:
+    """Valid correlation of x (n,) with kernels (C, L): out[c, t] = sum_q kernels[c, q] x[t + q], (C, n - L + 1)."""
+    out = jax.lax.conv_general_dilated(x[None, None, :], kernels[:, None, :], (1,), "VALID", precision=_HI)
+    return out[0]
 
 
-def extreme_weights(irr: jax.Array, window: Any, sigma_masks: Any, lo: Any, hi: Any) -> jax.Array:
+def _centred(x: jax.Array, kernel: jax.Array) -> jax.Array:
+    """A centred symmetric MA of odd length 2a+1 on [a, n-1-a]; zero outside (no end weights)."""
+    a = kernel.shape[-1] // 2
+    return jnp.pad(_correlate(x, kernel[None])[0], (a, a))
+
+
+def _banded(x: jax.Array, kernels: jax.Array, heads: jax.Array, tails: jax.Array) -> jax.Array:
+    """Banded operators with end blocks (:func:`_henderson_blocks`) applied to x (n,): (C, n)."""
+    r = heads.shape[-2]
+    n = x.shape[-1]
+    head = jnp.einsum("crm,m->cr", heads, x[: 2 * r], precision=_HI)
+    tail = jnp.einsum("crm,m->cr", tails, x[n - 2 * r :], precision=_HI)
+    return jnp.concatenate([head, _correlate(x, kernels), tail], axis=-1)
+
+
+@functools.lru_cache(maxsize=16)
+def _column_gathers(n: int, p: int, lo: int, hi: int) -> tuple[np.ndarray, ...]:
+    """Static gathers of the columns of [lo, hi]: (idx (P, K), counts (P,), tail positions (P, 16), inverse (n,))."""
+    idx, counts = _column_layout(n, p, lo, hi)
+    tail_pos = np.maximum(counts[:, None] - _COL_SPAN + np.arange(_COL_SPAN) + _COL_ENDS, 0)
+    return idx, counts, tail_pos, _inverse(idx, n)
+
+
+def _inverse(columns: np.ndarray, n: int) -> np.ndarray:
+    """For each sample, its position in ``columns.reshape(-1)`` (columns.size: not in any column)."""
+    inv = np.full(n, columns.size, dtype=np.int32)
+    flat = columns.reshape(-1)
+    inv[flat[flat < n]] = np.nonzero(flat < n)[0]
+    return inv
+
+
+def _to_series(values: jax.Array, inv: np.ndarray, outside: jax.Array) -> jax.Array:
+    """Column values (P, K) back onto the series through a static inverse index; ``outside`` elsewhere."""
+    padded = jnp.concatenate([values.reshape(-1), jnp.zeros((1,), values.dtype)])
+    return jnp.where(jnp.asarray(inv < values.size), padded[jnp.asarray(inv)], outside)
+
+
+def _column_filter(x: jax.Array, gathers: tuple[np.ndarray, ...], cols: dict[str, jax.Array]) -> jax.Array:
+    """The column filters of spec section 3.1 (data of :func:`_seasfilt_columns`) on x; zero outside the range."""
+    idx, counts, tail_pos, inv = gathers
+    k_max = idx.shape[1]
+    xc = jnp.concatenate([x, jnp.zeros((1,), x.dtype)])[jnp.asarray(idx)]  # (P, K), zeros past each column
+    width = max(k_max, _COL_SPAN)
+    xz = jnp.pad(xc, ((0, 0), (_COL_ENDS, _COL_ENDS + width - k_max)))
+    kernel = cols["kernel"]
+    mid = kernel[:, :1] * xz[:, :k_max]
+    for q in range(1, 2 * _COL_ENDS + 1):  # 17 taps, whatever n is
+        mid = mid + kernel[:, q : q + 1] * xz[:, q : q + k_max]
+    head = jnp.einsum("prm,pm->pr", cols["head"], xz[:, _COL_ENDS : _COL_ENDS + _COL_SPAN], precision=_HI)
+    tail_x = jnp.take_along_axis(xz, jnp.asarray(tail_pos), axis=1)
+    tail = jnp.einsum("prm,pm->pr", cols["tail"], tail_x, precision=_HI)
+    pos = np.arange(k_max)[None, :]
+    from_tail = pos - (counts[:, None] - _COL_ENDS)
+    out = jnp.where(
+        jnp.asarray(pos < _COL_ENDS),
+        head[:, np.minimum(pos[0], _COL_ENDS - 1)],
+        jnp.where(jnp.asarray(from_tail >= 0), jnp.take_along_axis(tail, jnp.asarray(np.clip(from_tail, 0, _COL_ENDS - 1)), axis=1), mid),
+    )
+    mean = xc.sum(axis=1, keepdims=True) / jnp.asarray(counts[:, None], x.dtype)
+    out = jnp.where(cols["stable"][:, None], mean, out)
+    return _to_series(out, inv, jnp.zeros_like(x))
+
+
+def _seasfilt(x: jax.Array, ops: dict[str, jax.Array], cols: dict[str, jax.Array], src: jax.Array,
+              lo: int, hi: int, period: int) -> jax.Array:
+    """SeasFilt(X; [lo, hi]): column filters, then minus their centred MA with its end fill (spec 3.1, 3.3)."""
+    n = x.shape[-1]
+    s = _column_filter(x, _column_gathers(n, period, lo, hi), cols)
+    centre = _centred(s, ops["ma"])[src]
+    inside = jnp.asarray((np.arange(n) >= lo) & (np.arange(n) <= hi))
+    return jnp.where(inside, s - centre, 0)
+
+
+def _columns(ops: dict[str, jax.Array], prefix: str) -> dict[str, jax.Array]:
+    return {k: ops[f"{prefix}_{k}"] for k in ("kernel", "head", "tail", "stable")}
+
+
+def extreme_weights(irr: jax.Array, window: Any, years: Any, sigma_years: Any, lo: Any, hi: Any) -> jax.Array:
     """Extreme-value weights of an additive irregular (spec section 6.2), one series of shape (n,).
 
-    ``window`` (n,) int is each sample's assign window (-1: outside the range, weight 1) and
-    ``sigma_masks`` (windows, n) bool the sigma ranges. Sigma is the RMS about 0; pass 2 drops the
-    pass-1 zeros; weights fall linearly from 1 at ``lo`` sigma to 0 at ``hi`` sigma; a window whose
-    sigma is 0 keeps its weights. All arguments may be traced.
+    ``window`` (n,) int is each sample's assign window (-1: outside the range, weight 1).
+    ``years`` (Y, P) int holds the samples of each calendar year (padding n) and ``sigma_years``
+    (windows, M) int the years of each window's sigma range (padding Y); a sigma range is those
+    years' samples inside the range. Sigma is the RMS about 0; pass 2 drops the pass-1 zeros;
+    weights fall linearly from 1 at ``lo`` sigma to 0 at ``hi`` sigma; a window whose sigma is 0
+    keeps its weights. All arguments may be traced.
     """
     window = jnp.asarray(window)
     in_range = window >= 0
     win = jnp.maximum(window, 0)
-    smask = jnp.asarray(sigma_masks).astype(irr.dtype)
+    years = jnp.asarray(years)
+    sigma_years = jnp.asarray(sigma_years)
     lo = jnp.asarray(lo, irr.dtype)
     hi = jnp.asarray(hi, irr.dtype)
     d2 = irr * irr
     absd = jnp.abs(irr)
+    zero = jnp.zeros((1,), irr.dtype)
 
-    def sigma(mask: jax.Array) -> jax.Array:
-        cnt = mask.sum(axis=1)
-        tot = _mv(mask, d2)
+    def window_sums(v: jax.Array) -> jax.Array:
+        per_year = jnp.concatenate([v, zero])[years].sum(axis=1)
+        return jnp.concatenate([per_year, zero])[sigma_years].sum(axis=1)
+
+    def sigma(keep: jax.Array) -> jax.Array:
+        keep = jnp.where(in_range, keep, 0).astype(irr.dtype)
+        cnt = window_sums(keep)
+        tot = window_sums(d2 * keep)
         return jnp.where(cnt > 0, jnp.sqrt(tot / jnp.maximum(cnt, 1)), 0.0)
 
-    s1 = sigma(smask)[win]
+    s1 = sigma(jnp.ones_like(irr))[win]
     ok1 = in_range & (s1 > 0)
     t1 = absd / jnp.where(ok1, s1, 1.0)
     w1 = jnp.where(ok1 & (t1 > hi), 0.0, 1.0).astype(irr.dtype)
-    s2 = sigma(smask * (w1 != 0))[win]
+    s2 = sigma(w1 != 0)[win]
     ok2 = in_range & (s2 > 0)
     t2 = absd / jnp.where(ok2, s2, 1.0)
     span = jnp.where(hi > lo, hi - lo, 1.0)
@@ -565,70 +708,86 @@ def replace_extremes(x: jax.Array, weights: jax.Array, columns: np.ndarray, coun
     Each value with weight < 1 becomes (w x + sum of 4 nearest full-weight values of its column) /
     (4 + w): 2 on each side (more from one side when the other lacks), the first / last 4 of the
     column for its first / last two elements; the column mean (extremes included) when 4 are not
-    found. ``columns`` (padding index n) and ``counts`` are static numpy arrays.
+    found. ``columns`` (padding index n) and ``counts`` are static numpy arrays. The nearest
+    full-weight values are read from each column's full values in rank order (linear in n).
     """
+    columns = np.asarray(columns)
     n = x.shape[-1]
     k_max = columns.shape[1]
-    idx = jnp.asarray(columns)
     valid = jnp.asarray(columns < n)
     kcol = jnp.asarray(counts)[:, None]
-    xc = jnp.concatenate([x, jnp.zeros((1,), x.dtype)])[idx]
-    wc = jnp.concatenate([weights, jnp.ones((1,), x.dtype)])[idx]
+    xc = jnp.concatenate([x, jnp.zeros((1,), x.dtype)])[jnp.asarray(columns)]
+    wc = jnp.concatenate([weights, jnp.ones((1,), x.dtype)])[jnp.asarray(columns)]
     full = valid & (wc >= 1)
     ave = jnp.where(valid, xc, 0).sum(axis=1, keepdims=True) / kcol.astype(x.dtype)
+    # Each column's full values in order (rank 0, 1, ...), 4 empty slots on either side, flat.
+    rows, width = xc.shape[0], k_max + 8
     fi = full.astype(jnp.int32)
-    cf = jnp.cumsum(fi, axis=1)
-    cb = cf[:, -1:] - cf + fi
-    before = cf - fi
-    after = cb - fi
-    j = jnp.arange(k_max)[None, :]
-    first = j <= 1
-    last = (j >= kcol - 2) & (j >= 2)
+    before = jnp.cumsum(fi, axis=1) - fi  # full values before each position
+    total = fi.sum(axis=1, keepdims=True)
+    after = total - before - fi
+    base = jnp.arange(rows)[:, None] * width + 4
+    slot = jnp.where(full, base + before, rows * width).reshape(-1)
+    ranked = jnp.zeros(rows * width + 1, x.dtype).at[slot].set(xc.reshape(-1))
+
+    def at_rank(rank: jax.Array) -> jax.Array:
+        return ranked[(base + rank).reshape(-1)].reshape(rank.shape)
+
     nb = jnp.minimum(before, jnp.maximum(2, 4 - after))
     nf = 4 - nb
-    fk = full[:, None, :]
-    jj, kk = j[:, :, None], j[:, None, :]
-    pick_first = fk & (cf[:, None, :] <= 4)
-    pick_last = fk & (cb[:, None, :] <= 4)
-    pick_before = fk & (kk < jj) & (before[:, :, None] - cf[:, None, :] + 1 <= nb[:, :, None])
-    pick_after = fk & (kk > jj) & (cf[:, None, :] - cf[:, :, None] <= nf[:, :, None])
-    pick = jnp.where(first[:, :, None], pick_first, jnp.where(last[:, :, None], pick_last, pick_before | pick_after))
-    cnt = pick.sum(axis=2)
-    tot = jnp.where(pick, xc[:, None, :], 0).sum(axis=2)
+    mid_tot = sum(jnp.where(m <= nb, at_rank(before - m), 0) for m in range(4, 0, -1))
+    mid_tot = mid_tot + sum(jnp.where((m <= nf) & (m <= after), at_rank(before + fi + m - 1), 0) for m in range(1, 5))
+    mid_cnt = nb + jnp.minimum(nf, after)
+    first_tot = sum(jnp.where(m < total, at_rank(jnp.full_like(total, m)), 0) for m in range(4))
+    last_tot = sum(jnp.where(total - m >= 0, at_rank(total - m), 0) for m in range(4, 0, -1))
+    first_cnt = last_cnt = jnp.minimum(total, 4)
+    pos = jnp.arange(k_max)[None, :]
+    first = pos <= 1
+    last = (pos >= kcol - 2) & (pos >= 2)
+    tot = jnp.where(first, first_tot, jnp.where(last, last_tot, mid_tot))
+    cnt = jnp.where(first, first_cnt, jnp.where(last, last_cnt, mid_cnt))
     rep = jnp.where(cnt == 4, (wc * xc + tot) / (4 + wc), ave)
     new = jnp.where(valid & ~full, rep, xc)
-    # Scatter back through a static inverse index (a gather): samples outside the range keep x.
-    inv = np.full(n, columns.size, dtype=np.int64)
-    flat = columns.reshape(-1)
-    inv[flat[flat < n]] = np.nonzero(flat < n)[0]
-    padded = jnp.concatenate([new.reshape(-1), jnp.zeros((1,), x.dtype)])
-    return jnp.where(jnp.asarray(inv < columns.size), padded[jnp.asarray(inv)], x)
+    return _to_series(new, _inverse(columns, n), x)
 
 
 def moving_seasonality_ratio(si: jax.Array, idx: Any, count: Any, fis: Any, cs: Any) -> jax.Array:
     """Global moving seasonality ratio of every MSR truncation (spec section 7); returns (T,).
 
-    ``idx`` (T, P, K), ``count`` (T, P), ``fis`` / ``cs`` (T, P) as built by ``_msr_layout``
-    (they may be traced); truncations with no columns give 999.99.
+    ``idx`` (P, K) holds the columns of the longest span, ``count`` (T, P) how many values of each
+    column truncation k keeps, ``fis`` / ``cs`` (T, P) the correction factors, as built by
+    ``_msr_layout`` (they may be traced); truncations with no columns give 999.99. A truncation's
+    |diff| sums are a prefix sum over the part its end does not reach plus its last three terms,
+    so all truncations together cost O(n).
     """
-    k_max = idx.shape[-1]
-    v = jnp.concatenate([si, jnp.zeros((1,), si.dtype)])[jnp.asarray(idx)]  # (T, P, K)
-    c = jnp.asarray(count)[..., None]
-    pos = np.arange(k_max)
-    cm = jnp.maximum(c, 3)
-    m1 = v[..., :3].sum(axis=-1, keepdims=True) / 3.0
-    tail = jnp.clip(cm - 3 + jnp.arange(3), 0, k_max - 1)
-    m2 = jnp.take_along_axis(v, tail, axis=-1).sum(axis=-1, keepdims=True) / 3.0
-    s7 = jnp.zeros_like(v)
-    for off in range(-3, 4):
-        q = pos + off
-        shifted = v[..., np.clip(q, 0, k_max - 1)]
-        s7 = s7 + jnp.where(jnp.asarray(q < 0), m1, jnp.where(q >= c, m2, shifted))
-    s7 = s7 / 7.0
-    irr = v - s7
-    dmask = pos[:-1] < (c - 1)
-    di = jnp.where(dmask, jnp.abs(jnp.diff(irr, axis=-1)), 0).sum(axis=-1)
-    ds = jnp.where(dmask, jnp.abs(jnp.diff(s7, axis=-1)), 0).sum(axis=-1)
+    p, k_max = idx.shape
+    v = jnp.concatenate([si, jnp.zeros((1,), si.dtype)])[jnp.asarray(idx)]  # (P, K)
+    c = jnp.asarray(count)
+    m1 = v[:, :3].sum(axis=-1, keepdims=True) / 3.0
+
+    def ma7(ext: jax.Array, width: int) -> jax.Array:
+        s7 = jnp.zeros(ext.shape[:-1] + (width,), si.dtype)
+        for off in range(7):
+            s7 = s7 + ext[..., off : off + width]
+        return s7 / 7.0
+
+    # The 7-term MA with the m1 fill at the start and no end yet (valid up to 4 before a column's end).
+    s7 = ma7(jnp.concatenate([jnp.broadcast_to(m1, (p, 3)), v, jnp.zeros((p, 3), si.dtype)], axis=1), k_max)
+    cum_i = jnp.cumsum(jnp.abs(jnp.diff(v - s7, axis=-1)), axis=-1)
+    cum_s = jnp.cumsum(jnp.abs(jnp.diff(s7, axis=-1)), axis=-1)
+    # The end of truncation k: values c-7 .. c+2 with the m1 / m2 fills, MA at c-4 .. c-1.
+    q = c[..., None] - 7 + jnp.arange(10)  # (T, P, 10)
+    rows = jnp.arange(p)[None, :, None]
+    near = v[rows, jnp.clip(q, 0, k_max - 1)]
+    m2 = near[..., 4:7].sum(axis=-1, keepdims=True) / 3.0
+    ext = jnp.where(q < 0, m1[None], jnp.where(q >= c[..., None], m2, near))
+    s7_end = ma7(ext, 4)
+    irr_end = near[..., 3:7] - s7_end
+    ok = c >= 5
+    at = jnp.clip(c - 5, 0, max(k_max - 2, 0))
+    rows2 = jnp.arange(p)[None, :]
+    di = jnp.where(ok, cum_i[rows2, at] + jnp.abs(jnp.diff(irr_end, axis=-1)).sum(axis=-1), 0)
+    ds = jnp.where(ok, cum_s[rows2, at] + jnp.abs(jnp.diff(s7_end, axis=-1)).sum(axis=-1), 0)
     a = (di * jnp.asarray(fis, si.dtype)).sum(axis=-1)
     b = (ds * jnp.asarray(cs, si.dtype)).sum(axis=-1)
     bad = (b == 0) | (a > 999.0 * b)
@@ -649,14 +808,14 @@ def _msr_choice(si: jax.Array, ops: dict[str, jax.Array]) -> tuple[jax.Array, ja
 
 def _trend(x: jax.Array, ops: dict[str, jax.Array], st: _Static, part: str, tic_state: jax.Array):
     """Trend(X; part) of spec section 5 with Tic persistence; returns (trend, length, I/C ratio, new Tic state)."""
-    cands = jnp.einsum("kij,j->ki", ops["trend"], x, precision=_HI)
+    cands = _banded(x, ops["trend_kernel"], ops["trend_head"], ops["trend_tail"])
     lengths = ops["trend_len"]
     if not st.auto_trend:
         return cands[0], lengths[0], jnp.asarray(jnp.nan, x.dtype), tic_state
     n, p = st.n, st.period
     n0 = p + 1 if p % 2 == 0 else p
     a = n0 // 2
-    c0 = _mv(ops["c0"], x)
+    c0 = _centred(x, ops["c0"])
     i0 = x - c0
     num = jnp.abs(jnp.diff(i0[a : n - a])).sum()
     den = jnp.abs(jnp.diff(c0[a : n - a])).sum()
@@ -681,8 +840,8 @@ def _x11_single(y: jax.Array, ops: dict[str, jax.Array], st: _Static) -> dict[st
     n, h = st.n, st.period // 2
     lo, hi = ops["sig_lo"], ops["sig_hi"]
     omega1 = jnp.asarray((np.arange(n) >= h) & (np.arange(n) <= n - 1 - h))
-    xw1 = (ops["xw1_win"], ops["xw1_mask"])
-    xw = (ops["xw_win"], ops["xw_mask"])
+    xw1 = (ops["xw1_win"], ops["xw1_years"], ops["xw1_sig"])
+    xw = (ops["xw_win"], ops["xw_years"], ops["xw_sig"])
     col1 = _column_layout(n, st.period, h, n - 1 - h)
     col = _column_layout(n, st.period, 0, n - 1)
     tic = jnp.asarray(0, jnp.int32)
@@ -699,43 +858,52 @@ def _x11_single(y: jax.Array, ops: dict[str, jax.Array], st: _Static) -> dict[st
     def omega1_only(x):
         return jnp.where(omega1, x, 0)
 
+    def sf1(x):  # stage 1 on Omega1
+        return _seasfilt(x, ops, _columns(ops, "sf1"), ops["sf1_src"], h, n - 1 - h, st.period)
+
+    def sf1_ext(x):  # stage 1, extended to the full span (spec section 3.4)
+        return sf1(x)[ops["extend_src"]]
+
+    def sf2(x, cols=None):  # stage 2 on the full span
+        return _seasfilt(x, ops, cols or _columns(ops, "sf2"), ops["sf2_src"], 0, n - 1, st.period)
+
     # Part B
     t["b1"] = y
-    t["b2"] = _mv(ops["ma"], y)
+    t["b2"] = _centred(y, ops["ma"])
     t["b3"] = omega1_only(y - t["b2"])
-    s_pre = _mv(ops["sf1"], t["b3"])
+    s_pre = sf1(t["b3"])
     w = extreme_weights(omega1_only(t["b3"] - s_pre), *xw1, lo, hi)
     t["b4"] = replace_extremes(t["b3"], w, *col1)
-    t["b5"] = _mv(ops["sf1_ext"], t["b4"])
+    t["b5"] = sf1_ext(t["b4"])
     t["b6"] = y - t["b5"]
     t["b7"] = trend(t["b6"], "B")
     t["b8"] = y - t["b7"]
-    s_pre = _mv(ops["sf2"], t["b8"])
+    s_pre = sf2(t["b8"])
     w = extreme_weights(t["b8"] - s_pre, *xw, lo, hi)
     t["b9"] = replace_extremes(t["b8"], w, *col)
-    t["b10"] = _mv(ops["sf2"], t["b9"])
+    t["b10"] = sf2(t["b9"])
     t["b11"] = y - t["b10"]
     t["b13"] = t["b11"] - t["b7"]
     t["b17"] = extreme_weights(t["b13"], *xw, lo, hi)
     t["b20"] = t["b13"] * (1 - t["b17"])
     t["c1"] = y - t["b20"]
     # Part C
-    t["c2"] = _mv(ops["ma"], t["c1"])
+    t["c2"] = _centred(t["c1"], ops["ma"])
     t["c4"] = omega1_only(t["c1"] - t["c2"])
-    t["c5"] = _mv(ops["sf1_ext"], t["c4"])
+    t["c5"] = sf1_ext(t["c4"])
     t["c6"] = t["c1"] - t["c5"]
     t["c7"] = trend(t["c6"], "C")
     t["c9"] = t["c1"] - t["c7"]
-    t["c10"] = _mv(ops["sf2"], t["c9"])
+    t["c10"] = sf2(t["c9"])
     t["c11"] = y - t["c10"]
     t["c13"] = t["c11"] - t["c7"]
     t["c17"] = extreme_weights(t["c13"], *xw, lo, hi)
     t["c20"] = t["c13"] * (1 - t["c17"])
     t["d1"] = y - t["c20"]
     # Part D
-    t["d2"] = _mv(ops["ma"], t["d1"])
+    t["d2"] = _centred(t["d1"], ops["ma"])
     t["d4"] = omega1_only(t["d1"] - t["d2"])
-    t["d5"] = _mv(ops["sf1_ext"], t["d4"])
+    t["d5"] = sf1_ext(t["d4"])
     t["d6"] = t["d1"] - t["d5"]
     t["d7"] = trend(t["d6"], "D")
     si = t["d1"] - t["d7"]
@@ -743,10 +911,10 @@ def _x11_single(y: jax.Array, ops: dict[str, jax.Array], st: _Static) -> dict[st
     t["d9"] = jnp.where(t["c20"] != 0, si, jnp.nan)
     if st.msr:
         code, msr = _msr_choice(si, ops)
-        t["d10"] = jnp.einsum("kij,j->ki", ops["sf2_msr"], si, precision=_HI)[code]
+        t["d10"] = sf2(si, {k: v[code] for k, v in _columns(ops, "msr").items()})
     else:
         code, msr = jnp.asarray(-1, jnp.int32), jnp.asarray(jnp.nan, y.dtype)
-        t["d10"] = _mv(ops["sf2"], si)
+        t["d10"] = sf2(si)
     t["d12"] = trend(t["d1"] - t["d10"], "D")
     t["d11"] = y - t["d10"]
     t["d13"] = t["d11"] - t["d12"]
