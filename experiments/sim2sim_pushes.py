@@ -3,7 +3,7 @@
     python experiments/sim2sim_pushes.py RUN_DIR [--forces 0 50 100 150 200] [--slippery 0.2] [--payload 3] [--trials 20]
 
 Each row is the C-engine 10 m protocol (vian_jax.sim2sim: full-collision model, Table I, the deployed
-controller) with one perturbation: a lateral push of F newtons for 0.1 s at t = 3 s (impulse 0.1 F N s),
+controller) with one perturbation: a lateral push of F newtons for 0.1 s at t = 3 s (--push-time) (impulse 0.1 F N s),
 the feet's friction set to mu on x in [2, 4] m, or a mass on the trunk. Rows go to
 RUN_DIR/sim2sim_perturbations.json and .md, success against push size to RUN_DIR/sim2sim_pushes.png.
 """
@@ -22,6 +22,7 @@ def main() -> None:
     parser.add_argument("--forces", type=float, nargs="*", default=[0.0, 50.0, 100.0, 150.0, 200.0], help="push sizes [N]")
     parser.add_argument("--slippery", type=float, nargs="*", default=[0.2], help="friction of the slippery patch")
     parser.add_argument("--payload", type=float, nargs="*", default=[3.0], help="trunk payloads [kg]")
+    parser.add_argument("--push-time", type=float, default=3.0, help="when the push starts [s]")
     parser.add_argument("--trials", type=int, default=None, help="trials per row (default: the run's eval.num_trials)")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
@@ -33,7 +34,7 @@ def main() -> None:
     ensure_brax_compat()
     run_dir = Path(args.run_dir)
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
-    perts = ([sim2sim.Perturbation(push_force=f) for f in args.forces]
+    perts = ([sim2sim.Perturbation(push_force=f, push_time=args.push_time) for f in args.forces]
              + [sim2sim.Perturbation(slippery_friction=mu) for mu in args.slippery]
              + [sim2sim.Perturbation(payload=kg) for kg in args.payload])
     rows = []
