@@ -7,6 +7,7 @@ coordinate is NaN. `load_keypoints` applies, in this order: `apply_likelihood_cu
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -89,6 +90,20 @@ def interpolate_gaps(
     return xy, filled, tuple(gaps)
 
 
+def _swap_gains(xy: np.ndarray, a: int, b: int, L: int, starts: np.ndarray, min_px: float, ratio: float) -> np.ndarray:
+    """Gain (distance as labelled minus swapped) of undoing the L-frame runs at ``starts``; NaN: not a candidate."""
+    lo, hi = starts - 1, starts + L
+    ends = np.stack([xy[lo][:, [a, b]], xy[hi][:, [a, b]]], axis=1)  # (N, 2, 2 points, 2)
+    seg = xy[starts[:, None] + np.arange(L)][:, :, [a, b]]  # (N, L, 2 points, 2)
+    ok = np.isfinite(ends).all(axis=(1, 2, 3)) & np.isfinite(seg).all(axis=(1, 2, 3))
+    w = (np.arange(L) + 1) / (L + 1)  # = (frame - lo) / (hi - lo)
+    pred = (1.0 - w)[None, :, None, None] * ends[:, :1] + w[None, :, None, None] * ends[:, 1:]
+    keep = np.linalg.norm(seg - pred, axis=-1).reshape(len(starts), -1).sum(axis=-1)
+    swap = np.linalg.norm(seg[:, :, ::-1] - pred, axis=-1).reshape(len(starts), -1).sum(axis=-1)
+    good = ok & (keep > min_px * L) & (swap < ratio * keep)
+    return np.where(good, keep - swap, np.nan)
+
+
 def fix_pair_swaps(
     xy: np.ndarray,
     pairs: Sequence[tuple[int, int]],
@@ -103,8 +118,10 @@ def fix_pair_swaps(
     have both points is a candidate: the straight line between the neighbours predicts both
     points, and exchanging the run's labels must bring its total distance to the prediction below
     `ratio` times the distance as labelled, which itself must exceed `min_px` per frame. The
-    candidate that gains most is undone first, then the candidates are scored again, until none
-    is left (so a swap next to another run is judged with correct neighbours).
+    candidate that gains most is undone first (ties: the shorter, then the earlier run), then the
+    candidates are scored again, until none is left (so a swap next to another run is judged with
+    correct neighbours). Only the candidates that touch an undone run change, so they alone are
+    scored again (a heap of the rest): O(T log T) for T frames.
 
     Returns (xy with the swaps undone, the swaps undone, in frame order).
     """
@@ -112,33 +129,33 @@ def fix_pair_swaps(
     T = xy.shape[0]
     names = list(roles) if roles is not None else [str(k) for k in range(xy.shape[1])]
     found: list[Swap] = []
-
-    def best(a: int, b: int, done: np.ndarray) -> tuple[float, int, int] | None:
-        top = None
-        for L in range(1, max_len + 1):
-            for t in range(1, T - L):
-                lo, hi = t - 1, t + L
-                if done[t:hi].any():
-                    continue
-                ends = xy[[lo, hi]][:, [a, b]]
-                seg = xy[t:hi][:, [a, b]]
-                if not (np.isfinite(ends).all() and np.isfinite(seg).all()):
-                    continue
-                w = (np.arange(t, hi) - lo) / (hi - lo)
-                pred = (1.0 - w)[:, None, None] * ends[0] + w[:, None, None] * ends[1]
-                keep = np.linalg.norm(seg - pred, axis=-1).sum()
-                swap = np.linalg.norm(seg[:, ::-1] - pred, axis=-1).sum()
-                if keep > min_px * L and swap < ratio * keep and (top is None or keep - swap > top[0]):
-                    top = (keep - swap, t, hi)
-        return top
-
+    lengths = range(1, max_len + 1)
     for a, b in pairs:
         done = np.zeros(T, dtype=bool)
-        while (cand := best(a, b, done)) is not None:
-            _, t, hi = cand
+        gain = {L: np.full(T, np.nan) for L in lengths}  # current gain of the run starting at t
+        heap: list[tuple[float, int, int]] = []
+
+        def score(L: int, starts: np.ndarray) -> None:
+            starts = starts[(starts >= 1) & (starts < T - L)]
+            starts = starts[[not done[t : t + L].any() for t in starts]] if done.any() else starts
+            g = _swap_gains(xy, a, b, L, starts, min_px, ratio) if starts.size else np.zeros(0)
+            gain[L][starts] = g
+            for t in starts[np.isfinite(g)]:
+                heapq.heappush(heap, (-gain[L][t], L, int(t)))
+
+        for L in lengths:
+            score(L, np.arange(1, max(T - L, 1)))
+        while heap:
+            neg, L, t = heapq.heappop(heap)
+            hi = t + L
+            if done[t:hi].any() or gain[L][t] != -neg:
+                continue  # overlaps an undone run, or scored again since
             xy[t:hi, a], xy[t:hi, b] = xy[t:hi, b].copy(), xy[t:hi, a].copy()
             done[t:hi] = True
             found.append(Swap((names[a], names[b]), t, hi))
+            for m in lengths:  # runs whose neighbours or frames lie in [t, hi)
+                gain[m][max(t - m, 0) : hi + 1] = np.nan
+                score(m, np.arange(t - m, hi + 1))
     found.sort(key=lambda s: (s.start, s.roles))
     return xy, tuple(found)
 
