@@ -126,7 +126,7 @@ def test_resume_skips_a_corrupt_newest_checkpoint_keeps_it_and_falls_back(resume
     newest, before = info["newest"], info["before"]
     moved = run_dir / "checkpoints_skipped" / newest.name
     line = next(line for line in proc.stdout.splitlines() if "skipped" in line)
-    assert f"checkpoint {newest} skipped: {newest / info['cut']}: " in line and f"moved to {moved}" in line, line
+    assert f"checkpoint {newest} skipped: {newest / info['cut']}: cut short (" in line and f"moved to {moved}" in line, line
     assert (moved / info["cut"]).stat().st_size == info["size"]  # kept as it was, not deleted
     assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
     resumed_from = before["steps"][-2] // 1024  # the previous checkpoint's epoch (1024 env steps each)

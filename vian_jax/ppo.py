@@ -222,7 +222,10 @@ def _why_unreadable(step_dir: Path, err: Exception) -> str:
     import json
     import re
 
-    text = re.sub(r"\s*\[tensorstore_spec=.*", "", " ".join(str(err).split()))
+    texts, cause = [], err
+    while cause is not None and len(texts) < 8:  # orbax wraps tensorstore's error
+        texts.append(re.sub(r"\s*(\[tensorstore_spec=|See full TensorStore details).*", "", " ".join(str(cause).split())))
+        cause = cause.__cause__ or cause.__context__
     if isinstance(err, json.JSONDecodeError):
         for path in sorted(step_dir.rglob("*METADATA*")):
             try:
@@ -231,10 +234,12 @@ def _why_unreadable(step_dir: Path, err: Exception) -> str:
                 return f"{path}: not valid JSON ({err})"
             except OSError:
                 continue
-    files = re.findall(r'local file "([^"]+)"', text)
-    if files:
-        return f"{files[-1]}: {text.rsplit(': ', 1)[-1]}"
-    return f"{type(err).__name__}: {text[:300]}"
+    short = re.search(r"(Requested byte range \S+ \S+ is not valid for value of size (\d+))", " ".join(texts))
+    if short:  # a data file cut short: name the file of that size
+        cut = [p for p in step_dir.rglob("*") if p.is_file() and p.stat().st_size == int(short[2])]
+        if len(cut) == 1:
+            return f"{cut[0]}: cut short ({short[1]})"
+    return f"{type(err).__name__}: {texts[0][:300]}"
 
 
 @dataclass
