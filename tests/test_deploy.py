@@ -172,3 +172,29 @@ def test_missing_deploy_files_are_named(tmp_path):
     (tmp_path / "policy.onnx").write_bytes(b"")
     with pytest.raises(DeployFileError, match="field 'history' missing"):
         Controller.load(tmp_path)
+
+
+@pytest.mark.parametrize("distribution", ["tanh_normal", "normal"])
+def test_onnx_export_of_both_action_distributions(tmp_path, distribution):
+    import jax
+    import onnxruntime
+    from brax.envs.fast import Fast
+    from brax.training.acme import running_statistics
+
+    from vian_jax import export
+    from vian_jax.config import PPOConfig, TrainConfig
+
+    class FastEnv(Fast):
+        dt = 0.02
+
+    env = FastEnv()
+    cfg = TrainConfig(ppo=PPOConfig(policy_hidden=[16, 8], value_hidden=[8], policy_distribution=distribution, init_noise_std=0.3))
+    _, (norm, policy, value) = export._template(env, cfg)
+    policy = jax.tree.map(lambda x: x + 0.3 * jax.random.normal(jax.random.PRNGKey(3), x.shape), policy)
+    obs = np.asarray(jax.random.normal(jax.random.PRNGKey(1), (64, env.observation_size)) * 3.0)
+    params = (running_statistics.update(norm, obs), policy, value)
+    path = export.export_onnx_policy(tmp_path, params, env, cfg)
+    got = onnxruntime.InferenceSession(str(path)).run(["action"], {"observation": obs})[0]
+    want = np.asarray(export.onnx_policy_fn(params, env, cfg)(obs))
+    assert np.abs(got - want).max() <= 1e-5 and np.abs(got).max() <= 1.0
+    assert np.ptp(got) > 0.1  # a policy that moves, not a constant graph

@@ -200,7 +200,7 @@ def export_onnx_policy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig
     # jax2onnx imports all its plugins; those for other libraries (dm_pix) warn on this JAX version
     logging.getLogger("jax2onnx.plugins.plugin_system").setLevel(logging.ERROR)
     sizes = obs_size_of(env)
-    n = (sizes["state"] if isinstance(sizes, dict) else sizes)[0]
+    n = sizes["state"][0] if isinstance(sizes, dict) else int(sizes)
     model = to_onnx(onnx_policy_fn(params, env, cfg), [("batch", n)], model_name="vian_jax_policy")
     graph = model.graph
     rename = {graph.input[0].name: ONNX_INPUT, graph.output[0].name: ONNX_OUTPUT}
