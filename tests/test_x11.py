@@ -428,7 +428,7 @@ def test_replace_extremes_equals_a_loop_with_many_extremes():
     x = rng.normal(size=n)
     w = np.where(rng.random(n) < 0.35, rng.choice([0.0, 0.3, 0.9], n), 1.0)  # runs of extremes in a column too
     w[np.arange(3, n, p)[:9]] = 0.0  # a column with no full value among its first nine
-    idx, counts = x11._column_layout(n, p, 0, n - 1)
+    idx, counts = np.stack([np.arange(j, n, p) for j in range(p)]), np.full(p, n // p)
     with jax.enable_x64(True):
         got = np.asarray(x11.replace_extremes(jnp.asarray(x), jnp.asarray(w), idx, counts))
     want = _replace_loop(x, w, [np.arange(j, n, p) for j in range(p)])

@@ -27,7 +27,7 @@ import dataclasses
 import functools
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import flax.struct
 import jax
@@ -439,17 +439,6 @@ def _xw_windows(cfg: X11Config, lo: int, hi: int) -> tuple[np.ndarray, np.ndarra
     return index, years, sigma_years
 
 
-@functools.lru_cache(maxsize=64)
-def _column_layout(n: int, p: int, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
-    """Columns of [lo, hi]: (P, K) sample indices (n = padding) and their counts (spec section 6.3)."""
-    cols = [np.arange(j, hi + 1, p) for j in range(lo, lo + p)]
-    kmax = max(c.size for c in cols)
-    idx = np.full((p, kmax), n, dtype=np.int32)
-    for r, c in enumerate(cols):
-        idx[r, : c.size] = c
-    return idx, np.array([c.size for c in cols], dtype=np.int32)
-
-
 def _msr_spans(n: int, p: int, start: int) -> list[int]:
     """Last samples e_0 > e_1 > ... of the MSR truncations: e_0 ends the last calendar year, spans of >= 5P."""
     e = ((n - 1 + start) // p) * p - start  # the last t < n with (t + start) % p == 0
@@ -597,12 +586,24 @@ def _banded(x: jax.Array, kernels: jax.Array, heads: jax.Array, tails: jax.Array
     return jnp.concatenate([head, _correlate(x, kernels), tail], axis=-1)
 
 
-@functools.lru_cache(maxsize=16)
-def _column_gathers(n: int, p: int, lo: int, hi: int) -> tuple[np.ndarray, ...]:
-    """Static gathers of the columns of [lo, hi]: (idx (P, K), counts (P,), tail positions (P, 16), inverse (n,))."""
-    idx, counts = _column_layout(n, p, lo, hi)
-    tail_pos = np.maximum(counts[:, None] - _COL_SPAN + np.arange(_COL_SPAN) + _COL_ENDS, 0)
-    return idx, counts, tail_pos, _inverse(idx, n)
+class _Layout(NamedTuple):
+    """The columns of a range: idx (P, K) sample indices (n past a column's end), counts (P,) static,
+    inv (n,) each sample's position in idx.reshape(-1) (P K: outside the range)."""
+
+    idx: jax.Array
+    counts: np.ndarray
+    inv: jax.Array
+
+
+def _layout(n: int, p: int, lo: int, hi: int) -> _Layout:
+    """Columns of [lo, hi] (spec section 3.1), computed from iotas (no n-sized constant in the program)."""
+    k_max = (hi - lo) // p + 1
+    counts = np.array([(hi - lo - j) // p + 1 for j in range(p)], dtype=np.int32)
+    t = lo + jnp.arange(p, dtype=jnp.int32)[:, None] + p * jnp.arange(k_max, dtype=jnp.int32)[None, :]
+    rel = jnp.arange(n, dtype=jnp.int32) - lo
+    inside = (rel >= 0) & (rel <= hi - lo)
+    inv = jnp.where(inside, (rel % p) * k_max + rel // p, p * k_max)
+    return _Layout(jnp.where(t <= hi, t, n), counts, inv)
 
 
 def _inverse(columns: np.ndarray, n: int) -> np.ndarray:
@@ -613,17 +614,17 @@ def _inverse(columns: np.ndarray, n: int) -> np.ndarray:
     return inv
 
 
-def _to_series(values: jax.Array, inv: np.ndarray, outside: jax.Array) -> jax.Array:
-    """Column values (P, K) back onto the series through a static inverse index; ``outside`` elsewhere."""
+def _to_series(values: jax.Array, inv: jax.Array, outside: jax.Array) -> jax.Array:
+    """Column values (P, K) back onto the series through the inverse index; ``outside`` elsewhere."""
     padded = jnp.concatenate([values.reshape(-1), jnp.zeros((1,), values.dtype)])
-    return jnp.where(jnp.asarray(inv < values.size), padded[jnp.asarray(inv)], outside)
+    return jnp.where(inv < values.size, padded[jnp.minimum(inv, values.size)], outside)
 
 
-def _column_filter(x: jax.Array, gathers: tuple[np.ndarray, ...], cols: dict[str, jax.Array]) -> jax.Array:
+def _column_filter(x: jax.Array, layout: _Layout, cols: dict[str, jax.Array]) -> jax.Array:
     """The column filters of spec section 3.1 (data of :func:`_seasfilt_columns`) on x; zero outside the range."""
-    idx, counts, tail_pos, inv = gathers
-    k_max = idx.shape[1]
-    xc = jnp.concatenate([x, jnp.zeros((1,), x.dtype)])[jnp.asarray(idx)]  # (P, K), zeros past each column
+    counts = layout.counts
+    k_max = layout.idx.shape[1]
+    xc = jnp.concatenate([x, jnp.zeros((1,), x.dtype)])[layout.idx]  # (P, K), zeros past each column
     width = max(k_max, _COL_SPAN)
     xz = jnp.pad(xc, ((0, 0), (_COL_ENDS, _COL_ENDS + width - k_max)))
     kernel = cols["kernel"]
@@ -631,27 +632,27 @@ def _column_filter(x: jax.Array, gathers: tuple[np.ndarray, ...], cols: dict[str
     for q in range(1, 2 * _COL_ENDS + 1):  # 17 taps, whatever n is
         mid = mid + kernel[:, q : q + 1] * xz[:, q : q + k_max]
     head = jnp.einsum("prm,pm->pr", cols["head"], xz[:, _COL_ENDS : _COL_ENDS + _COL_SPAN], precision=_HI)
-    tail_x = jnp.take_along_axis(xz, jnp.asarray(tail_pos), axis=1)
-    tail = jnp.einsum("prm,pm->pr", cols["tail"], tail_x, precision=_HI)
-    pos = np.arange(k_max)[None, :]
-    from_tail = pos - (counts[:, None] - _COL_ENDS)
-    out = jnp.where(
-        jnp.asarray(pos < _COL_ENDS),
-        head[:, np.minimum(pos[0], _COL_ENDS - 1)],
-        jnp.where(jnp.asarray(from_tail >= 0), jnp.take_along_axis(tail, jnp.asarray(np.clip(from_tail, 0, _COL_ENDS - 1)), axis=1), mid),
-    )
+    tail_pos = np.maximum(counts[:, None] - _COL_SPAN + np.arange(_COL_SPAN) + _COL_ENDS, 0)
+    tail = jnp.einsum("prm,pm->pr", cols["tail"], jnp.take_along_axis(xz, jnp.asarray(tail_pos), axis=1),
+                      precision=_HI)
+    pos = jnp.arange(k_max)[None, :]
+    from_tail = pos - jnp.asarray(counts[:, None] - _COL_ENDS)
+    tail_rows = jnp.take_along_axis(tail, jnp.clip(from_tail, 0, _COL_ENDS - 1), axis=1)
+    head_rows = head[:, jnp.minimum(pos[0], _COL_ENDS - 1)]
+    out = jnp.where(pos < _COL_ENDS, head_rows, jnp.where(from_tail >= 0, tail_rows, mid))
     mean = xc.sum(axis=1, keepdims=True) / jnp.asarray(counts[:, None], x.dtype)
     out = jnp.where(cols["stable"][:, None], mean, out)
-    return _to_series(out, inv, jnp.zeros_like(x))
+    return _to_series(out, layout.inv, jnp.zeros_like(x))
 
 
 def _seasfilt(x: jax.Array, ops: dict[str, jax.Array], cols: dict[str, jax.Array], src: jax.Array,
               lo: int, hi: int, period: int) -> jax.Array:
     """SeasFilt(X; [lo, hi]): column filters, then minus their centred MA with its end fill (spec 3.1, 3.3)."""
     n = x.shape[-1]
-    s = _column_filter(x, _column_gathers(n, period, lo, hi), cols)
+    s = _column_filter(x, _layout(n, period, lo, hi), cols)
     centre = _centred(s, ops["ma"])[src]
-    inside = jnp.asarray((np.arange(n) >= lo) & (np.arange(n) <= hi))
+    t = jnp.arange(n)
+    inside = (t >= lo) & (t <= hi)
     return jnp.where(inside, s - centre, 0)
 
 
@@ -712,12 +713,18 @@ def replace_extremes(x: jax.Array, weights: jax.Array, columns: np.ndarray, coun
     full-weight values are read from each column's full values in rank order (linear in n).
     """
     columns = np.asarray(columns)
+    layout = _Layout(jnp.asarray(columns), np.asarray(counts), jnp.asarray(_inverse(columns, x.shape[-1])))
+    return _replace(x, weights, layout)
+
+
+def _replace(x: jax.Array, weights: jax.Array, layout: _Layout) -> jax.Array:
+    """:func:`replace_extremes` on a :class:`_Layout`."""
     n = x.shape[-1]
-    k_max = columns.shape[1]
-    valid = jnp.asarray(columns < n)
-    kcol = jnp.asarray(counts)[:, None]
-    xc = jnp.concatenate([x, jnp.zeros((1,), x.dtype)])[jnp.asarray(columns)]
-    wc = jnp.concatenate([weights, jnp.ones((1,), x.dtype)])[jnp.asarray(columns)]
+    k_max = layout.idx.shape[1]
+    valid = layout.idx < n
+    kcol = jnp.asarray(layout.counts)[:, None]
+    xc = jnp.concatenate([x, jnp.zeros((1,), x.dtype)])[layout.idx]
+    wc = jnp.concatenate([weights, jnp.ones((1,), x.dtype)])[layout.idx]
     full = valid & (wc >= 1)
     ave = jnp.where(valid, xc, 0).sum(axis=1, keepdims=True) / kcol.astype(x.dtype)
     # Each column's full values in order (rank 0, 1, ...), 4 empty slots on either side, flat.
@@ -748,7 +755,7 @@ def replace_extremes(x: jax.Array, weights: jax.Array, columns: np.ndarray, coun
     cnt = jnp.where(first, first_cnt, jnp.where(last, last_cnt, mid_cnt))
     rep = jnp.where(cnt == 4, (wc * xc + tot) / (4 + wc), ave)
     new = jnp.where(valid & ~full, rep, xc)
-    return _to_series(new, _inverse(columns, n), x)
+    return _to_series(new, layout.inv, x)
 
 
 def moving_seasonality_ratio(si: jax.Array, idx: Any, count: Any, fis: Any, cs: Any) -> jax.Array:
@@ -839,11 +846,11 @@ def _x11_single(y: jax.Array, ops: dict[str, jax.Array], st: _Static) -> dict[st
     """The B, C, D table sequence of spec section 8 for one series (additive)."""
     n, h = st.n, st.period // 2
     lo, hi = ops["sig_lo"], ops["sig_hi"]
-    omega1 = jnp.asarray((np.arange(n) >= h) & (np.arange(n) <= n - 1 - h))
+    omega1 = (jnp.arange(n) >= h) & (jnp.arange(n) <= n - 1 - h)
     xw1 = (ops["xw1_win"], ops["xw1_years"], ops["xw1_sig"])
     xw = (ops["xw_win"], ops["xw_years"], ops["xw_sig"])
-    col1 = _column_layout(n, st.period, h, n - 1 - h)
-    col = _column_layout(n, st.period, 0, n - 1)
+    col1 = _layout(n, st.period, h, n - 1 - h)
+    col = _layout(n, st.period, 0, n - 1)
     tic = jnp.asarray(0, jnp.int32)
     t: dict[str, jax.Array] = {}
     lens, ratios = [], []
@@ -873,14 +880,14 @@ def _x11_single(y: jax.Array, ops: dict[str, jax.Array], st: _Static) -> dict[st
     t["b3"] = omega1_only(y - t["b2"])
     s_pre = sf1(t["b3"])
     w = extreme_weights(omega1_only(t["b3"] - s_pre), *xw1, lo, hi)
-    t["b4"] = replace_extremes(t["b3"], w, *col1)
+    t["b4"] = _replace(t["b3"], w, col1)
     t["b5"] = sf1_ext(t["b4"])
     t["b6"] = y - t["b5"]
     t["b7"] = trend(t["b6"], "B")
     t["b8"] = y - t["b7"]
     s_pre = sf2(t["b8"])
     w = extreme_weights(t["b8"] - s_pre, *xw, lo, hi)
-    t["b9"] = replace_extremes(t["b8"], w, *col)
+    t["b9"] = _replace(t["b8"], w, col)
     t["b10"] = sf2(t["b9"])
     t["b11"] = y - t["b10"]
     t["b13"] = t["b11"] - t["b7"]
