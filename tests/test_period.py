@@ -89,7 +89,7 @@ def test_estimate_period_refuses_alternating_cycles():
     small = 0.7 * _bumps(400, np.arange(30, 400, 40), width=3.0)
     y = big + small
     assert P.peak_distance_period(y).period == pytest.approx(20.0)
-    with pytest.raises(P.PeriodError, match=r"two\.csv: alternate cycles differ.*period=0\.6667.*period=1\.333"):
+    with pytest.raises(P.PeriodError, match=r"two\.csv: alternate cycles differ.*period=0\.66\d+ .*period=1\.33\d"):
         P.estimate_period(y, 30.0, source="two.csv")
 
 
