@@ -4,7 +4,7 @@ For each length (default 1,000, 10,000 and 100,000 frames) the script writes a g
 DeepLabCut CSV of a steady walk (the built-in horse walk of ``vian_jax.examples.generate``, filmed at
 60 fps, made as long as asked, with its occlusions and left/right swaps scaled to the length), then
 runs the reference CLI on it in a fresh process and reads that process's wall time and peak
-resident memory (``os.wait4``). With ``--period measured`` (default) the CLI measures the period
+resident memory (``os.wait4``); the left/right swap repair is also timed alone on the written tracks. With ``--period measured`` (default) the CLI measures the period
 itself; when it refuses the clip's period the run is repeated with ``--period`` set to the
 generator's period, and the row says so. ``--period given`` always passes it.
 
@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from vian_jax.examples import generate
-from vian_jax.keypoints import write_dlc_csv
+from vian_jax.keypoints import fix_pair_swaps, write_dlc_csv
+from vian_jax.keypoints.mapping import BUILTIN_MAPPINGS, FEET
 
 FPS = 60.0
 
@@ -46,14 +47,20 @@ def walk_params(frames: int) -> generate.GaitParams:
     return dataclasses.replace(base, fps=FPS, duration_s=frames / FPS, corruption=corr)
 
 
-def write_walk(path: Path, frames: int) -> tuple[Path, float]:
-    """Write the walk of ``frames`` frames as a DeepLabCut CSV; returns (path, period in seconds)."""
+def write_walk(path: Path, frames: int) -> tuple[Path, float, float]:
+    """Write the walk of ``frames`` frames as a DeepLabCut CSV; returns (path, period [s], swap repair [s]).
+
+    The last is the time :func:`fix_pair_swaps` takes on the clip's tracks as written (both foot pairs).
+    """
     p = walk_params(frames)
     world, _, _ = generate.gait_kinematics(p)
     clean = generate.project(world, p.camera, p.facing, p.fps)
     xy, lik, _ = generate.corrupt(clean, world, p.corruption)
     write_dlc_csv(path, xy[:frames], lik[:frames], generate.BODYPARTS, fps=p.fps, image_size=p.camera.image_size)
-    return path, p.period_s
+    feet = [generate.BODYPARTS.index(BUILTIN_MAPPINGS["vian"][f][0]) for f in FEET]
+    t0 = time.perf_counter()
+    fix_pair_swaps(xy[:frames, feet], [(0, 1), (2, 3)], min_px=10.0)
+    return path, p.period_s, time.perf_counter() - t0
 
 
 def run_cli(args: list[str]) -> dict:
@@ -73,10 +80,10 @@ def run_cli(args: list[str]) -> dict:
 def measure(frames: int, workdir: Path, period: str) -> dict:
     """One row: write the clip, run the CLI (repeating with the given period if refused and allowed)."""
     t0 = time.perf_counter()
-    csv, period_s = write_walk(workdir / f"walk_{frames}.csv", frames)
-    gen_s = time.perf_counter() - t0
+    csv, period_s, swaps_s = write_walk(workdir / f"walk_{frames}.csv", frames)
+    gen_s = time.perf_counter() - t0 - swaps_s
     npz = str(workdir / f"walk_{frames}.npz")
-    row = {"frames": frames, "fps": FPS, "period_s": period_s, "generate_s": gen_s}
+    row = {"frames": frames, "fps": FPS, "period_s": period_s, "generate_s": gen_s, "fix_pair_swaps_s": swaps_s}
     if period == "given":
         res, row["period"] = run_cli([str(csv), "--out", npz, "--period", repr(period_s)]), "given"
     else:
@@ -119,11 +126,11 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"{frames:>8} frames: {row['wall_s']:7.1f} s, peak RSS {row['peak_rss_mib'] or float('nan'):7.0f} MiB, "
                   f"period {row['period']}, {state}", flush=True)
     report["load_average_after"] = os.getloadavg()
-    print(f"\n| frames | minutes at {FPS:g} fps | period | wall [s] | peak RSS [MiB] | exit |")
-    print("|---|---|---|---|---|---|")
+    print(f"\n| frames | minutes at {FPS:g} fps | period | wall [s] | peak RSS [MiB] | exit | fix_pair_swaps alone [s] |")
+    print("|---|---|---|---|---|---|---|")
     for r in report["rows"]:
         print(f"| {r['frames']:,} | {r['frames'] / FPS / 60:.1f} | {r['period']} | {r['wall_s']:.1f} | "
-              f"{r['peak_rss_mib']:.0f} | {r['rc']} |")
+              f"{r['peak_rss_mib']:.0f} | {r['rc']} | {r['fix_pair_swaps_s']:.2f} |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2))
