@@ -4,8 +4,8 @@ For each length (default 1,000, 10,000 and 100,000 frames) the script writes a g
 DeepLabCut CSV of a steady walk (the built-in horse walk of ``vian_jax.examples.generate``, filmed at
 60 fps, made as long as asked, with its occlusions and left/right swaps scaled to the length), then
 runs the reference CLI on it in a fresh process and reads that process's wall time and peak
-resident memory (``os.wait4``); the left/right swap repair is also timed alone on the written tracks. With ``--period measured`` (default) the CLI measures the period
-itself; when it refuses the clip's period the run is repeated with ``--period`` set to the
+resident memory (``os.wait4``); the left/right swap repair is also timed alone on the written
+tracks. With ``--period measured`` (default) the CLI measures the period itself; when it refuses the clip's period the run is repeated with ``--period`` set to the
 generator's period, and the row says so. ``--period given`` always passes it.
 
     python experiments/bench_reference_scaling.py --out runs/bench_reference_scaling.json
@@ -90,7 +90,8 @@ def measure(frames: int, workdir: Path, period: str) -> dict:
         res, row["period"] = run_cli([str(csv), "--out", npz]), "measured"
         if res["rc"] == 1 and "period" in " ".join(res["stderr"]).lower():
             row["refused"] = res["stderr"][-1]
-            res, row["period"] = run_cli([str(csv), "--out", npz, "--period", repr(period_s)]), "given (measured refused)"
+            res = run_cli([str(csv), "--out", npz, "--period", repr(period_s)])
+            row["period"] = "given (measured refused)"
     row.update(res)
     return row
 
@@ -123,10 +124,11 @@ def main(argv: list[str] | None = None) -> dict:
             row = measure(frames, workdir, args.period)
             report["rows"].append(row)
             state = "ok" if row["rc"] == 0 else f"exit {row['rc']}: {' '.join(row['stderr'])}"
-            print(f"{frames:>8} frames: {row['wall_s']:7.1f} s, peak RSS {row['peak_rss_mib'] or float('nan'):7.0f} MiB, "
+            print(f"{frames:>8} frames: {row['wall_s']:7.1f} s, peak RSS {row['peak_rss_mib']:7.0f} MiB, "
                   f"period {row['period']}, {state}", flush=True)
     report["load_average_after"] = os.getloadavg()
-    print(f"\n| frames | minutes at {FPS:g} fps | period | wall [s] | peak RSS [MiB] | exit | fix_pair_swaps alone [s] |")
+    print(f"\n| frames | minutes at {FPS:g} fps | period | wall [s] | peak RSS [MiB] | exit "
+          "| fix_pair_swaps alone [s] |")
     print("|---|---|---|---|---|---|---|")
     for r in report["rows"]:
         print(f"| {r['frames']:,} | {r['frames'] / FPS / 60:.1f} | {r['period']} | {r['wall_s']:.1f} | "

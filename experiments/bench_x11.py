@@ -166,9 +166,12 @@ def scaling(lengths: list[int], period: int, count: int, repeats: int) -> list[d
         else:
             rows.append({**json.loads(proc.stdout.strip().splitlines()[-1]), "process_s": wall})
         r = rows[-1]
-        print(f"n={n:>7} " + (f"first call {r['first_call_s']:.2f} s, steady {r['run_median_s'] or float('nan'):.3f} s, "
-                              f"peak RSS {r['peak_rss_mib']:.0f} MiB" if "error" not in r else f"failed: {r['error']}"),
-              flush=True)
+        if "error" in r:
+            print(f"n={n:>7} failed: {r['error']}", flush=True)
+        else:
+            steady = r["run_median_s"] if r["run_median_s"] is not None else float("nan")
+            print(f"n={n:>7} first call {r['first_call_s']:.2f} s, steady {steady:.3f} s, "
+                  f"peak RSS {r['peak_rss_mib']:.0f} MiB", flush=True)
     return rows
 
 
