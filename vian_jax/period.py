@@ -352,7 +352,7 @@ def fold_period(
     # Refine on the whole clip around it, bin count held fixed: the centre of the top of the peak
     # (scores within 30 % of the peak's height over the fine grid's minimum, weighted by their excess).
     nb = max(2, int(round(bins * grid[k] / lo)))
-    fine = grid[k] * (1.0 + step / 4.0) ** np.arange(-24, 25)
+    fine = grid[k] * (1.0 + step / 4.0) ** np.arange(-40, 41)
     score = np.array([_coherence(z, p, nb, window) for p in fine])
     score = np.where(np.isfinite(score), score, -np.inf)
     k = int(np.argmax(score))
