@@ -409,8 +409,8 @@ def time_reference(ref: Reference, details: ReferenceDetails) -> Reference:
     or raw minus its mean without X-11) is sampled by :func:`unfold_cycles` at the fold's times
     (phase 0 at FR's touch-down t0, ``ref.n`` samples per cycle) over the K = :func:`whole_cycles`
     cycles inside the clip, instead of averaged over them. Then, over the K cycles, as for the fold:
-    x zero-mean, heights shifted to minimum 0, contact d_i by :func:`contact_from_height` (one
-    threshold line per foot), velocity by :func:`foot_velocity` (periodic: the grid wraps from the
+    x zero-mean, heights shifted to minimum 0, contact d_i by the one-cycle reference's rule
+    (:func:`contact_from_speed`, or :func:`contact_from_height` with one threshold line per foot), velocity by :func:`foot_velocity` (periodic: the grid wraps from the
     end of cycle K to the start of cycle 1, both at FR's touch-down), beta minus its mean. The result
     has K n samples, ``cycles = K`` and ``period`` = K cycles [s]; the frames before t0 and after the
     K-th cycle (less than two cycles) are left out.
@@ -430,7 +430,10 @@ def time_reference(ref: Reference, details: ReferenceDetails) -> Reference:
     f = unfold_cycles(details.scaled, p, n, t0=t0, cycles=K)
     f[..., 0] -= f[..., 0].mean(axis=0)
     f[..., 1] -= f[..., 1].min(axis=0)
-    d, _ = contact_from_height(f[..., 1], float(meta.get("gamma", DEFAULT_GAMMA)))
+    if meta.get("contact", "height") == "speed":  # the one-cycle reference's rule, over the K cycles
+        d, _ = contact_from_speed(f[..., 0], float(meta.get("stance_speed", DEFAULT_STANCE_SPEED)))
+    else:
+        d, _ = contact_from_height(f[..., 1], float(meta.get("gamma", DEFAULT_GAMMA)))
     beta = unfold_cycles(details.beta, p, n, t0=t0, cycles=K)
     period_s = K * p / fps
     meta.update(index="time", cycles=str(K), time_frames=f"{t0:.6g}..{t0 + K * p:.6g}")
