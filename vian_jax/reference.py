@@ -675,9 +675,14 @@ def _as_track(track_or_keypoints: Any) -> tuple[Any, str, str]:
     )
 
 
-def _finite_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
-    """The longest run of frames where beta and all feet are finite (warns when frames are cut)."""
-    ok = np.isfinite(track.beta) & np.isfinite(track.feet).all(axis=(1, 2))
+def _longest_span(
+    track: Any, ok: np.ndarray, source: str, needed: str, missing: str, span: str
+) -> tuple[Any, tuple[int, int]]:
+    """`track` cut to the longest run of frames where `ok` holds (warns when frames are cut).
+
+    The messages name what the frames must show (`needed`), what is missing (`missing`) and the
+    span kept (`span`).
+    """
     T = ok.size
     if ok.all():
         return track, (0, T)
@@ -685,11 +690,10 @@ def _finite_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
 
     a, b = longest_true_run(ok)
     if b - a < 2:
-        raise ReferenceBuildError(f"{source}: no two consecutive frames with head, rump and all four feet present")
+        raise ReferenceBuildError(f"{source}: no two consecutive frames with {needed} present")
     warnings.warn(
-        f"{source}: keypoints missing in {int((~ok).sum())} of {T} frames; using the longest complete span, "
-        f"frames {a}..{b - 1}",
-        stacklevel=3,
+        f"{source}: {missing} in {int((~ok).sum())} of {T} frames; using {span}, frames {a}..{b - 1}",
+        stacklevel=4,
     )
     sl = slice(a, b)
     return (
@@ -697,6 +701,14 @@ def _finite_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
             track, beta=track.beta[sl], feet=track.feet[sl], t=track.t[sl] - track.t[a], origin=track.origin[sl]
         ),
         (a, b),
+    )
+
+
+def _finite_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
+    """The longest run of frames where beta and all feet are finite (warns when frames are cut)."""
+    ok = np.isfinite(track.beta) & np.isfinite(track.feet).all(axis=(1, 2))
+    return _longest_span(
+        track, ok, source, "head, rump and all four feet", "keypoints missing", "the longest complete span"
     )
 
 
@@ -724,26 +736,7 @@ def _body_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
     gap = int(round(MAX_BODY_GAP_S * float(track.fps)))
     track = dataclasses.replace(track, beta=_bridge(track.beta, gap), origin=_bridge(track.origin, gap))
     ok = np.isfinite(track.beta) & np.isfinite(track.origin).all(axis=1)
-    T = ok.size
-    if ok.all():
-        return track, (0, T)
-    from vian_jax.keypoints.core import longest_true_run
-
-    a, b = longest_true_run(ok)
-    if b - a < 2:
-        raise ReferenceBuildError(f"{source}: no two consecutive frames with head and rump present")
-    warnings.warn(
-        f"{source}: head or rump missing in {int((~ok).sum())} of {T} frames; using the longest span with both, "
-        f"frames {a}..{b - 1}",
-        stacklevel=3,
-    )
-    sl = slice(a, b)
-    return (
-        dataclasses.replace(
-            track, beta=track.beta[sl], feet=track.feet[sl], t=track.t[sl] - track.t[a], origin=track.origin[sl]
-        ),
-        (a, b),
-    )
+    return _longest_span(track, ok, source, "head and rump", "head or rump missing", "the longest span with both")
 
 
 def _meta(pairs: dict) -> tuple:
