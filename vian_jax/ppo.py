@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -194,6 +196,7 @@ class Checkpointer:
                 payload = self.restore(template, step)
             except Exception as err:  # noqa: BLE001 - a damaged checkpoint fails in many ways (JSON, tensorstore, OS)
                 failed.append((step, _why_unreadable(self.directory / str(step), err)))
+                _quiet_abandoned_orbax_reads()
                 continue
             for bad, why in failed:
                 moved = self._set_aside(bad)
@@ -215,6 +218,46 @@ class Checkpointer:
             n += 1
         (self.directory / str(step)).rename(target)
         return target
+
+
+def _quiet_abandoned_orbax_reads() -> None:
+    """After a failed restore, orbax's other reads of that checkpoint are left as coroutines that
+    raise when they are collected, and Python prints each one ("Exception ignored in: <coroutine
+    ...>") with a traceback, and tensorstore finishes some of those reads after orbax closed its
+    event loop, each printing "RuntimeError: Event loop is closed" with a traceback. The failure is
+    already reported in one line, so from now on this process's unraisable-exception, exception and
+    thread-exception hooks drop those two kinds and pass every other one on to the hooks they had
+    (installed once)."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_vian_orbax_filter", False):
+        return
+
+    def hook(unraisable) -> None:
+        code = getattr(unraisable.object, "cr_code", None)
+        if code is not None and "orbax" in code.co_filename:
+            return
+        if _loop_closed(unraisable.exc_value):
+            return  # tensorstore finishing one of those reads after orbax closed its event loop
+        previous(unraisable)
+
+    hook._vian_orbax_filter = True
+    sys.unraisablehook = hook
+
+    printed, threaded = sys.excepthook, threading.excepthook
+
+    def excepthook(exc_type, exc, tb) -> None:  # tensorstore's callbacks report through PyErr_Print
+        if not _loop_closed(exc):
+            printed(exc_type, exc, tb)
+
+    def thread_hook(args) -> None:
+        if not _loop_closed(args.exc_value):
+            threaded(args)
+
+    sys.excepthook, threading.excepthook = excepthook, thread_hook
+
+
+def _loop_closed(exc: BaseException | None) -> bool:
+    return isinstance(exc, RuntimeError) and str(exc) == "Event loop is closed"
 
 
 def _why_unreadable(step_dir: Path, err: Exception) -> str:
