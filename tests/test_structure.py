@@ -1,0 +1,168 @@
+"""The package's module import graph has no cycle (read from the source with `ast`, nothing imported).
+
+Every `import` and `from ... import` counts, at any depth: a function-local import is still an
+arrow from the module that holds it to the one it names (such imports only hide a cycle until the
+function runs). `from P import name` points at the submodule `P.name` where that is a module, else
+at `P` itself. Importing `P.sub` also runs `P/__init__.py`, but that implicit arrow is not counted:
+a package's `__init__` gathering its submodules is the ordinary shape, not a cycle to untangle.
+Imports under `if TYPE_CHECKING:` are skipped (never run).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = "vian_jax"
+ROOT = Path(__file__).resolve().parent.parent / PACKAGE
+
+
+def module_files(root: Path = ROOT, package: str = PACKAGE) -> dict[str, Path]:
+    """Dotted module name -> source file, for every .py file of the package."""
+    out = {}
+    for path in sorted(root.rglob("*.py")):
+        parts = path.relative_to(root).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join((package, *parts))] = path
+    return out
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _imports(tree: ast.AST):
+    """Every Import/ImportFrom node of `tree` at any depth, except those under `if TYPE_CHECKING:`."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            stack.extend(node.orelse)
+            continue
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        stack.extend(ast.iter_child_nodes(node))
+
+
+def import_graph(root: Path = ROOT, package: str = PACKAGE) -> dict[str, set[str]]:
+    """module -> the package's modules it imports (see module docstring for the rules)."""
+    files = module_files(root, package)
+    graph: dict[str, set[str]] = {m: set() for m in files}
+
+    def target(name: str) -> str | None:
+        # the longest module of the package that `name` is or lies in
+        while name and name not in files:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    for mod, path in files.items():
+        is_pkg = path.name == "__init__.py"
+        for node in _imports(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                base = node.module or ""
+                if node.level:
+                    anchor = mod.split(".") if is_pkg else mod.split(".")[:-1]
+                    anchor = anchor[: len(anchor) - (node.level - 1)]
+                    base = ".".join([*anchor, *([base] if base else [])])
+                names = [f"{base}.{a.name}" if f"{base}.{a.name}" in files else base for a in node.names]
+            for name in names:
+                if name == package or name.startswith(package + "."):
+                    t = target(name)
+                    if t is not None and t != mod:
+                        graph[mod].add(t)
+    return graph
+
+
+def knots(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted: the sets of
+    modules that reach each other through imports."""
+    index, low, on, stack, comps = {}, {}, set(), [], []
+
+    def visit(v):  # recursive; the package has well under 1000 modules
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                comps.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(comps)
+
+
+def shortest_cycle(graph: dict[str, set[str]], knot: list[str]) -> list[str]:
+    """A shortest cycle [a, b, ..., a] through the knot's first module, along the graph's arrows."""
+    start, members = knot[0], set(knot)
+    prev, frontier = {start: None}, [start]
+    while frontier:
+        nxt = []
+        for v in frontier:
+            for w in sorted(graph[v] & members):
+                if w == start:
+                    path = [v]
+                    while prev[path[-1]] is not None:
+                        path.append(prev[path[-1]])
+                    return [*reversed(path), start]
+                if w not in prev:
+                    prev[w] = v
+                    nxt.append(w)
+        frontier = nxt
+    raise AssertionError(f"{knot} is not a knot")
+
+
+def describe(graph: dict[str, set[str]], knot: list[str], package: str = PACKAGE) -> str:
+    """One knot as text: a shortest cycle, then every arrow between its modules (the ones to cut)."""
+    short = lambda m: m.removeprefix(package + ".")  # noqa: E731
+    members = set(knot)
+    arrows = "; ".join(f"{short(m)} -> {', '.join(map(short, sorted(graph[m] & members)))}" for m in knot)
+    return f"{' -> '.join(map(short, shortest_cycle(graph, knot)))}   [arrows inside: {arrows}]"
+
+
+@pytest.mark.xfail(strict=True, reason="train/evaluate/video/backflip_eval/export/sim2sim/cli and reference/plots still import"
+                   " each other; the mark goes when the run-folder module lands")
+def test_the_package_has_no_import_cycle():
+    graph = import_graph()
+    found = knots(graph)
+    assert not found, "import cycles among vian_jax's modules (function-local imports count):\n" + "\n".join(
+        describe(graph, k) for k in found)
+
+
+def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("def f():\n    from pkg import b\n")        # function-local
+    (pkg / "b.py").write_text("from .sub.c import thing\n")                # relative, a name in c
+    (pkg / "sub" / "__init__.py").write_text("from . import c\n")          # package gathering (fine)
+    (pkg / "sub" / "c.py").write_text("import pkg.a\nthing = 1\n"
+                                      "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import pkg.d\n")
+    (pkg / "d.py").write_text("import pkg.sub.c\n")                          # only reached under TYPE_CHECKING
+    graph = import_graph(pkg, "pkg")
+    assert graph["pkg.a"] == {"pkg.b"} and graph["pkg.b"] == {"pkg.sub.c"}
+    assert graph["pkg.sub"] == {"pkg.sub.c"} and graph["pkg.sub.c"] == {"pkg.a"}
+    assert knots(graph) == [["pkg.a", "pkg.b", "pkg.sub.c"]]
+    assert describe(graph, knots(graph)[0], "pkg") == "a -> b -> sub.c -> a   [arrows inside: a -> b; b -> sub.c; sub.c -> a]"
+    graph["pkg.d"].discard("pkg.sub.c")
+    graph["pkg.sub.c"].discard("pkg.a")
+    assert knots(graph) == []
