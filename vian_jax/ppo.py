@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -172,7 +172,12 @@ class Checkpointer:
         return self.manager.latest_step()
 
     def save(self, env_steps: int, payload: dict) -> None:
+        """Starts saving `payload` as step `env_steps`; the files are written in the background
+        (`wait_until_finished` waits for them; the next save waits for the previous one)."""
         self.manager.save(env_steps, args=self._ocp.args.StandardSave(payload))
+
+    def wait_until_finished(self) -> None:
+        """Returns when every started save is complete on disk."""
         self.manager.wait_until_finished()
 
     def restore(self, template: dict, step: int | None = None) -> dict:
@@ -292,47 +297,68 @@ class TrainResult:
     networks: ppo_networks.PPONetworks
     env_steps: int
     history: list[EpochReport]
+    timings: dict[str, float] = field(default_factory=dict)
+    """Wall seconds of `train`'s steps: setup (env reset, randomized models, networks; compiles the
+    reset), restore, compile (the training epoch), epochs (sum), checkpoints (time the loop waited on
+    saves), total."""
 
 
-def train(
-    env: envs.Env,
-    cfg: PPOConfig,
-    *,
-    seed: int = 0,
-    randomization_fn: Callable | None = None,
-    checkpoint_dir: str | Path | None = None,
-    resume: bool = False,
-    on_epoch: Callable[[EpochReport], None] | None = None,
-    on_compile: Callable[[float], None] | None = None,
-) -> TrainResult:
-    """Trains `env` with Brax PPO. `randomization_fn(model, rng) -> (model, in_axes)` is Brax's form."""
-    local_devices = jax.local_devices()
-    lay = layout(cfg, len(local_devices), jax.process_count())
-
+def _split_keys(seed: int):
+    """(local key, env key, policy key, value key) of a run, as Brax's `ppo.train` splits them."""
     key = jax.random.PRNGKey(seed)
     global_key, local_key = jax.random.split(key)
     local_key = jax.random.fold_in(local_key, jax.process_index())
     local_key, key_env = jax.random.split(local_key)
     key_policy, key_value = jax.random.split(global_key)
+    return local_key, key_env, key_policy, key_value
 
+
+def _wrap_env(env: envs.Env, cfg: PPOConfig, lay: BatchLayout, key_env, randomization_fn: Callable | None):
+    """Brax's training wrappers (episode length, auto-reset, one randomized model per env) and the
+    first env state, `lay.envs_per_device` envs on each local device."""
     v_randomization_fn = None
     if randomization_fn is not None:
         v_randomization_fn = functools.partial(randomization_fn, rng=jax.random.split(key_env, lay.envs_per_device))
     wrapped = envs.training.wrap(
         env, episode_length=cfg.episode_length, action_repeat=1, randomization_fn=v_randomization_fn
     )
-
-    reset_fn = jax.pmap(wrapped.reset, axis_name=AXIS)
     key_envs = jax.random.split(key_env, lay.envs_per_device * lay.local_device_count)
     key_envs = jnp.reshape(key_envs, (lay.local_device_count, lay.envs_per_device, -1))
-    env_state = reset_fn(key_envs)
+    env_state = jax.pmap(wrapped.reset, axis_name=AXIS)(key_envs)
+    return wrapped, env_state
+
+
+def _obs_size(env_state):
     obs_size = jax.tree.map(lambda x: x.shape[2:], env_state.obs)
     if isinstance(obs_size, tuple) and len(obs_size) == 1:
         obs_size = obs_size[0]
+    return obs_size
 
-    network = make_networks(obs_size, env.action_size, cfg)
+
+def _optimizer(cfg: PPOConfig):
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+
+
+def _initial_state(network, obs_size, cfg: PPOConfig, key_policy, key_value) -> TrainingState:
+    """Fresh network parameters, Adam state and observation statistics."""
+    init_params = ppo_losses.PPONetworkParams(
+        policy=network.policy_network.init(key_policy), value=network.value_network.init(key_value)
+    )
+    obs_spec = jax.tree.map(lambda s: specs.Array(s, jnp.dtype("float32")), obs_size, is_leaf=lambda x: isinstance(x, tuple))
+    return TrainingState(
+        optimizer_state=_optimizer(cfg).init(init_params),
+        params=init_params,
+        normalizer_params=running_statistics.init_state(obs_spec),
+    )
+
+
+def _make_training_epoch(wrapped, network, cfg: PPOConfig, lay: BatchLayout):
+    """The pmapped training epoch `(state, env_state, keys) -> (state, env_state, loss metrics, episode sums)`:
+    `lay.training_steps_per_epoch` training steps, each `lay.unrolls_per_step` unrolls of
+    `cfg.unroll_length` steps, then `cfg.num_updates_per_batch` passes of `cfg.num_minibatches` Adam steps
+    on Brax's PPO loss."""
     make_policy = ppo_networks.make_inference_fn(network)
-    optimizer = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+    optimizer = _optimizer(cfg)
     loss_fn = functools.partial(
         ppo_losses.compute_ppo_loss,
         ppo_network=network,
@@ -411,82 +437,138 @@ def train(
         episode = jax.lax.psum(jax.tree.map(jnp.sum, episode), AXIS)
         return ts, state, loss_metrics, episode
 
-    training_epoch = jax.pmap(training_epoch, axis_name=AXIS, donate_argnums=(0, 1))
+    return jax.pmap(training_epoch, axis_name=AXIS, donate_argnums=(0, 1))
 
-    init_params = ppo_losses.PPONetworkParams(
-        policy=network.policy_network.init(key_policy), value=network.value_network.init(key_value)
+
+def _restore(checkpointer: Checkpointer | None, ts: TrainingState, local_key):
+    """(state, key, env steps, epoch) from the newest checkpoint that restores, or the fresh ones."""
+    if checkpointer is None:
+        raise ValueError("resume requested without a checkpoint_dir (or on a process other than 0)")
+    latest = checkpointer.restore_latest({"state": ts, "key": local_key, "env_steps": np.int64(0), "epoch": np.int64(0)})
+    if latest is None:
+        print(f"[vian_jax] no checkpoint in {checkpointer.directory} yet: training from the start", flush=True)
+        return ts, local_key, 0, 0
+    restored = latest[1]
+    return restored["state"], restored["key"], int(restored["env_steps"]), int(restored["epoch"])
+
+
+def _check_finite(host_ts: TrainingState, checkpointer: Checkpointer | None, epoch: int, env_steps: int,
+                  lay: BatchLayout) -> None:
+    """TrainingDivergedError when the epoch's parameters or statistics are not all finite."""
+    if _all_finite((host_ts.params, host_ts.normalizer_params)):
+        return
+    if checkpointer is not None:
+        checkpointer.wait_until_finished()
+    last = checkpointer.latest_step() if checkpointer else None
+    where = f"the last good checkpoint (step {last}) is in {checkpointer.directory}" if last is not None else "no checkpoint had been written yet"
+    raise TrainingDivergedError(
+        f"training produced non-finite parameters in epoch {epoch + 1} (env steps {env_steps}-"
+        f"{env_steps + lay.env_steps_per_epoch}); stopped without saving them; {where}. "
+        "Lower ppo.learning_rate or check the environment's rewards for NaN."
     )
-    obs_spec = jax.tree.map(lambda s: specs.Array(s, jnp.dtype("float32")), obs_size, is_leaf=lambda x: isinstance(x, tuple))
-    ts = TrainingState(
-        optimizer_state=optimizer.init(init_params),
-        params=init_params,
-        normalizer_params=running_statistics.init_state(obs_spec),
-    )
+
+
+def _epoch_metrics(loss_metrics: dict, episode: dict, lay: BatchLayout) -> dict[str, float]:
+    """An epoch's logged metrics: mean losses, episodes ended, reward per step, per-episode means."""
+    metrics = {f"loss/{k}": float(v) for k, v in loss_metrics.items()}
+    episode = dict(episode)
+    count = float(episode.pop("count"))
+    metrics["episode/count"] = count
+    metrics["rollout/reward_per_step"] = float(episode.pop("_reward_sum")) / lay.env_steps_per_epoch
+    if count > 0:
+        length = float(episode["length"])
+        for k, v in episode.items():
+            name = "episode/sum_reward" if k == "sum_reward" else f"episode/{k}"
+            metrics[name] = float(v) / count if k in ("sum_reward", "length") else float(v) / max(length, 1.0)
+    return metrics
+
+
+def train(
+    env: envs.Env,
+    cfg: PPOConfig,
+    *,
+    seed: int = 0,
+    randomization_fn: Callable | None = None,
+    checkpoint_dir: str | Path | None = None,
+    resume: bool = False,
+    on_epoch: Callable[[EpochReport], None] | None = None,
+    on_compile: Callable[[float], None] | None = None,
+) -> TrainResult:
+    """Trains `env` with Brax PPO. `randomization_fn(model, rng) -> (model, in_axes)` is Brax's form.
+
+    Steps: split the seed's keys; wrap the env and reset it on every local device; make the networks
+    and their fresh state (or restore the newest checkpoint); compile the training epoch ahead of
+    time; run the epochs, each checked for non-finite parameters, reported and checkpointed (saves
+    run in the background while the next epoch trains). `TrainResult.timings` says where the time went.
+    """
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    local_devices = jax.local_devices()
+    lay = layout(cfg, len(local_devices), jax.process_count())
+    local_key, key_env, key_policy, key_value = _split_keys(seed)
+
+    wrapped, env_state = _wrap_env(env, cfg, lay, key_env, randomization_fn)
+    network = make_networks(_obs_size(env_state), env.action_size, cfg)
+    ts = _initial_state(network, _obs_size(env_state), cfg, key_policy, key_value)
+    jax.block_until_ready(env_state)
+    timings["setup_s"] = time.perf_counter() - t_start
 
     checkpointer = Checkpointer(checkpoint_dir) if checkpoint_dir is not None and jax.process_index() == 0 else None
     env_steps, start_epoch = 0, 0
     if resume:
-        if checkpointer is None:
-            raise ValueError("resume requested without a checkpoint_dir (or on a process other than 0)")
-        latest = checkpointer.restore_latest({"state": ts, "key": local_key, "env_steps": np.int64(0), "epoch": np.int64(0)})
-        if latest is None:
-            print(f"[vian_jax] no checkpoint in {checkpointer.directory} yet: training from the start", flush=True)
-        else:
-            restored = latest[1]
-            ts, local_key = restored["state"], restored["key"]
-            env_steps, start_epoch = int(restored["env_steps"]), int(restored["epoch"])
+        t0 = time.perf_counter()
+        ts, local_key, env_steps, start_epoch = _restore(checkpointer, ts, local_key)
+        timings["restore_s"] = time.perf_counter() - t0
 
     ts = device_put_replicated(ts, local_devices)
+    training_epoch = _make_training_epoch(wrapped, network, cfg, lay)
     if jax.process_count() == 1:
         # Compile ahead of time so that the first epoch's steps/s is a true rate. (Across
         # processes an AOT-compiled pmap expects global shapes, so there it compiles on first call.)
         t0 = time.perf_counter()
         epoch_keys = jax.random.split(local_key, lay.local_device_count)
         training_epoch = training_epoch.lower(ts, env_state, epoch_keys).compile()
+        timings["compile_s"] = time.perf_counter() - t0
         if on_compile is not None:
-            on_compile(time.perf_counter() - t0)
+            on_compile(timings["compile_s"])
     history: list[EpochReport] = []
-    train_seconds = 0.0
-    for epoch in range(start_epoch, lay.num_epochs):
-        local_key, epoch_key = jax.random.split(local_key)
-        t0 = time.perf_counter()
-        ts, env_state, loss_metrics, episode = training_epoch(
-            ts, env_state, jax.random.split(epoch_key, lay.local_device_count)
-        )
-        loss_metrics, episode = jax.device_get(_unreplicate((loss_metrics, episode)))
-        seconds = time.perf_counter() - t0
-        host_ts = _unreplicate(ts)
-        if not _all_finite((host_ts.params, host_ts.normalizer_params)):
-            last = checkpointer.latest_step() if checkpointer else None
-            where = f"the last good checkpoint (step {last}) is in {checkpointer.directory}" if last is not None else "no checkpoint had been written yet"
-            raise TrainingDivergedError(
-                f"training produced non-finite parameters in epoch {epoch + 1} (env steps {env_steps}-"
-                f"{env_steps + lay.env_steps_per_epoch}); stopped without saving them; {where}. "
-                "Lower ppo.learning_rate or check the environment's rewards for NaN."
+    train_seconds = checkpoint_seconds = 0.0
+    try:
+        for epoch in range(start_epoch, lay.num_epochs):
+            local_key, epoch_key = jax.random.split(local_key)
+            t0 = time.perf_counter()
+            ts, env_state, loss_metrics, episode = training_epoch(
+                ts, env_state, jax.random.split(epoch_key, lay.local_device_count)
             )
-        env_steps += lay.env_steps_per_epoch
-        train_seconds += seconds
-        metrics = {f"loss/{k}": float(v) for k, v in loss_metrics.items()}
-        count = float(episode.pop("count"))
-        metrics["episode/count"] = count
-        metrics["rollout/reward_per_step"] = float(episode.pop("_reward_sum")) / lay.env_steps_per_epoch
-        if count > 0:
-            length = float(episode["length"])
-            for k, v in episode.items():
-                name = "episode/sum_reward" if k == "sum_reward" else f"episode/{k}"
-                metrics[name] = float(v) / count if k in ("sum_reward", "length") else float(v) / max(length, 1.0)
-        sps = lay.env_steps_per_epoch / seconds
-        rate = (len(history) + 1) * lay.env_steps_per_epoch / train_seconds
-        eta = (lay.num_epochs - epoch - 1) * lay.env_steps_per_epoch / rate
-        report = EpochReport(epoch + 1, env_steps, lay.total_env_steps, seconds, sps, eta, metrics)
-        history.append(report)
-        if checkpointer is not None:
-            checkpointer.save(
-                env_steps, {"state": host_ts, "key": local_key, "env_steps": np.int64(env_steps), "epoch": np.int64(epoch + 1)}
-            )
-        if on_epoch is not None:
-            on_epoch(report)
+            loss_metrics, episode = jax.device_get(_unreplicate((loss_metrics, episode)))
+            seconds = time.perf_counter() - t0
+            host_ts = _unreplicate(ts)
+            _check_finite(host_ts, checkpointer, epoch, env_steps, lay)
+            env_steps += lay.env_steps_per_epoch
+            train_seconds += seconds
+            sps = lay.env_steps_per_epoch / seconds
+            rate = (len(history) + 1) * lay.env_steps_per_epoch / train_seconds
+            eta = (lay.num_epochs - epoch - 1) * lay.env_steps_per_epoch / rate
+            report = EpochReport(epoch + 1, env_steps, lay.total_env_steps, seconds, sps, eta,
+                                 _epoch_metrics(loss_metrics, episode, lay))
+            history.append(report)
+            if checkpointer is not None:
+                t0 = time.perf_counter()
+                checkpointer.save(
+                    env_steps, {"state": host_ts, "key": local_key, "env_steps": np.int64(env_steps), "epoch": np.int64(epoch + 1)}
+                )
+                checkpoint_seconds += time.perf_counter() - t0
+            if on_epoch is not None:
+                on_epoch(report)
+    finally:
+        if checkpointer is not None:  # the last save (also after Ctrl-C in on_epoch) is complete on disk
+            t0 = time.perf_counter()
+            checkpointer.wait_until_finished()
+            checkpoint_seconds += time.perf_counter() - t0
+    timings["epochs_s"] = train_seconds
+    timings["checkpoints_s"] = checkpoint_seconds
+    timings["total_s"] = time.perf_counter() - t_start
 
     host_ts = _unreplicate(ts)
     params = (host_ts.normalizer_params, host_ts.params.policy, host_ts.params.value)
-    return TrainResult(make_policy, params, network, env_steps, history)
+    return TrainResult(ppo_networks.make_inference_fn(network), params, network, env_steps, history, timings)
