@@ -37,6 +37,7 @@ from brax.training.agents.ppo import networks as ppo_networks
 
 from vian_jax._compat import device_put_replicated
 from vian_jax.config import PPOConfig
+from vian_jax.envs.wrappers import reset_keys, wrap_for_training
 
 AXIS = "devices"
 
@@ -314,16 +315,15 @@ def _split_keys(seed: int):
 
 
 def _wrap_env(env: envs.Env, cfg: PPOConfig, lay: BatchLayout, key_env, randomization_fn: Callable | None):
-    """Brax's training wrappers (episode length, auto-reset, one randomized model per env) and the
-    first env state, `lay.envs_per_device` envs on each local device."""
-    v_randomization_fn = None
-    if randomization_fn is not None:
-        v_randomization_fn = functools.partial(randomization_fn, rng=jax.random.split(key_env, lay.envs_per_device))
-    wrapped = envs.training.wrap(
-        env, episode_length=cfg.episode_length, action_repeat=1, randomization_fn=v_randomization_fn
-    )
+    """Brax's training wrappers (episode length, auto-reset, one randomized model per env, made in the
+    traced reset: `envs.wrappers.RandomizedVmap`) and the first env state, `lay.envs_per_device` envs
+    on each local device."""
+    wrapped = wrap_for_training(env, cfg.episode_length, randomization_fn)
     key_envs = jax.random.split(key_env, lay.envs_per_device * lay.local_device_count)
     key_envs = jnp.reshape(key_envs, (lay.local_device_count, lay.envs_per_device, -1))
+    if randomization_fn is not None:  # env i's model on every device from the same key, as Brax's ppo.train
+        model_keys = jax.random.split(key_env, lay.envs_per_device)
+        key_envs = jax.vmap(lambda k: reset_keys(k, model_keys))(key_envs)
     env_state = jax.pmap(wrapped.reset, axis_name=AXIS)(key_envs)
     return wrapped, env_state
 
