@@ -14,16 +14,19 @@ import sys
 from pathlib import Path
 
 
-def smoke_run_dir(tmp_path_factory) -> Path:
-    """The run folder (config.yaml, reference.npz, policy/, policy.onnx, policy_deploy.json, ...)."""
+def smoke_run_dir(tmp_path_factory, task: str = "gait") -> Path:
+    """The run folder (config.yaml, reference.npz, policy/, policy.onnx, policy_deploy.json, ...);
+    ``task="backflip"``: a smoke-trained backflip run (``task=backflip preset=smoke``) instead."""
     base = tmp_path_factory.getbasetemp()
     shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
-    run_dir = shared / "deploy_smoke_run"
-    with open(shared / "deploy_smoke_run.lock", "w") as lock:
+    name = "deploy_smoke_run" if task == "gait" else f"deploy_smoke_run_{task}"
+    run_dir = shared / name
+    task_args = ["gait=horse"] if task == "gait" else [f"task={task}"]
+    with open(shared / f"{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (run_dir / "policy_deploy.json").exists():
             env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
-            proc = subprocess.run([sys.executable, "-m", "vian_jax.train", "gait=horse", "preset=smoke", "video=false",
+            proc = subprocess.run([sys.executable, "-m", "vian_jax.train", *task_args, "preset=smoke", "video=false",
                                    f"run_dir={run_dir}"], capture_output=True, text=True, timeout=1200, env=env)
             assert proc.returncode == 0, f"smoke training failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     return run_dir

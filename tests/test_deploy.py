@@ -198,3 +198,115 @@ def test_onnx_export_of_both_action_distributions(tmp_path, distribution):
     want = np.asarray(export.onnx_policy_fn(params, env, cfg)(obs))
     assert np.abs(got - want).max() <= 1e-5 and np.abs(got).max() <= 1.0
     assert np.ptp(got) > 0.1  # a policy that moves, not a constant graph
+
+
+# --------------------------------------------------------------------------------------------
+# The backflip controller (BackflipController) against the MJX backflip env, on a smoke-trained
+# task=backflip run. Tolerances: no IK here, so the joint targets agree as closely as the
+# observation (1e-5); the key-frame index exactly, the segment progress to 1e-5 (float32 sums).
+
+FLIP_ENVS, FLIP_STEPS = 3, 170  # the whole protocol's 3.34 s
+
+
+@pytest.fixture(scope="module")
+def flip_run_dir(tmp_path_factory):
+    return smoke_run_dir(tmp_path_factory, task="backflip")
+
+
+@pytest.fixture(scope="module")
+def flip_rollout(flip_run_dir):
+    import jax
+
+    from vian_jax import config as config_lib
+    from vian_jax import export, train
+    from vian_jax._compat import ensure_brax_compat
+    from vian_jax.reference import load_reference
+
+    ensure_brax_compat()
+    cfg = config_lib.from_yaml(flip_run_dir / "config.yaml")
+    env = train.make_env(cfg, load_reference(flip_run_dir / "reference.npz"), randomize=False)
+    policy = export.make_jax_policy(export.load_params(flip_run_dir / "policy", env, cfg), env, cfg, deterministic=True)
+
+    @jax.jit
+    def run(key):
+        first = jax.vmap(env.reset)(jax.random.split(key, FLIP_ENVS))
+
+        def step(s, k):
+            action, _ = policy(s.obs, k)
+            nxt = jax.vmap(env.step)(s, action)
+            rec = {"qpos": s.pipeline_state.qpos, "qvel": s.pipeline_state.qvel, "obs": s.obs["state"], "action": action,
+                   "q_des": nxt.info["targets"], "seg": nxt.info["seg"], "s": nxt.info["s"], "done": nxt.done,
+                   "rotation": nxt.metrics["max_rotation"]}
+            return nxt, rec
+
+        return jax.lax.scan(step, first, jax.random.split(key, FLIP_STEPS))[1]
+
+    return {k: np.asarray(v) for k, v in run(jax.random.PRNGKey(0)).items()}
+
+
+def test_backflip_export_writes_the_controller_file_set(flip_run_dir):
+    from vian_jax.deploy import BackflipController, Controller
+
+    spec = json.loads((flip_run_dir / "policy_deploy.json").read_text())
+    assert spec["task"] == "backflip" and spec["action_size"] == 13
+    assert spec["plan"]["roles"] == ["stand", "crouch", "push", "tuck", "reach", "land", "finish"]
+    assert len(spec["plan"]["intervals"]) == len(spec["plan"]["poses"]) - 1
+    ctrl = Controller.load(flip_run_dir)
+    assert isinstance(ctrl, BackflipController) and ctrl.obs_size == spec["observation_size"] == 12 * 3 + 33 + 7 + 1 + 13
+
+
+def test_backflip_controller_agrees_with_the_jax_env_step_by_step(flip_run_dir, flip_rollout):
+    from vian_jax.deploy import Controller
+
+    rec = flip_rollout
+    assert rec["rotation"].max() > 3.0  # the rollouts turn over: the clock runs through the whole plan
+    ctrl = Controller.load(flip_run_dir)
+    checked, keyframes = 0, set()
+    for j in range(FLIP_ENVS):
+        ctrl.reset()
+        for t in range(FLIP_STEPS):
+            cmd = ctrl.step(_reading(rec, t, j))
+            where = f"env {j} step {t}"
+            np.testing.assert_allclose(cmd.observation, rec["obs"][t, j], atol=1e-5, err_msg=f"observation, {where}")
+            # the normal policy's mean is unbounded: the env and the ONNX graph clip it to [-1, 1]
+            np.testing.assert_allclose(cmd.action, np.clip(rec["action"][t, j], -1, 1), atol=1e-5, err_msg=f"action, {where}")
+            assert cmd.keyframe == int(rec["seg"][t, j]), (where, cmd.keyframe, rec["seg"][t, j])
+            assert abs(cmd.segment_progress - float(rec["s"][t, j])) < 1e-5, (where, cmd.segment_progress, rec["s"][t, j])
+            np.testing.assert_allclose(cmd.q, rec["q_des"][t, j], atol=1e-5, err_msg=f"joint targets, {where}")
+            keyframes.add(cmd.keyframe)
+            checked += 1
+            if rec["done"][t, j]:
+                break
+    assert checked >= FLIP_STEPS and keyframes >= set(range(1, 7)), (checked, keyframes)  # every segment of the plan
+
+
+def test_backflip_controller_outputs_bounds_and_clock(flip_run_dir, flip_rollout):
+    from vian_jax.deploy import Controller
+
+    ctrl = Controller.load(flip_run_dir)
+    spec = json.loads((flip_run_dir / "policy_deploy.json").read_text())
+    lo, hi = np.asarray(spec["joint_target_range"]).T
+    intervals = np.asarray(spec["plan"]["intervals"])
+    np.testing.assert_allclose(ctrl.initial_targets(), spec["plan"]["poses"][0])
+    seg, s = 1, 0.0
+    for t in range(40):
+        r = _reading(flip_rollout, t, 0)
+        r.time = 0.01 * t  # a faster loop than 50 Hz: the clock follows the readings' time
+        cmd = ctrl.step(r)
+        assert cmd.q.shape == cmd.kp.shape == cmd.kd.shape == (12,) and cmd.action.shape == (13,)
+        assert np.all(np.isfinite(cmd.q)) and np.all((cmd.q >= lo) & (cmd.q <= hi)) and np.all(np.abs(cmd.action) <= 1.0)
+        a = cmd.action[12]
+        factor = 1.0 + a * (1.0 if a >= 0 else 0.5)  # interval_range (0.5, 2.0), a = 0 -> 1
+        s += (0.02 if t == 0 else 0.01) / (intervals[seg - 1] * factor)
+        if s >= 1.0 - 1e-4:
+            seg, s = seg + 1, s - 1.0
+        assert cmd.keyframe == seg and cmd.segment_progress == pytest.approx(s, abs=1e-9), (t, cmd.keyframe, seg)
+    assert seg >= 2  # the clock passed a key frame
+    # after the last key frame the action sets the final pose directly: nominal + offset, clipped
+    ctrl.seg, ctrl.s = ctrl.num_keys, 0.0
+    r = _reading(flip_rollout, 40, 0)
+    r.time = 0.40
+    cmd = ctrl.step(r)
+    offsets = cmd.action[:12] * np.tile([0.1, 0.3, 0.3], 4)  # action.joint_range
+    np.testing.assert_allclose(cmd.q, np.clip(np.asarray(spec["plan"]["poses"][-1]) + offsets, lo, hi), atol=1e-12)
+    assert cmd.keyframe == ctrl.num_keys and cmd.segment_progress == 0.0

@@ -110,3 +110,33 @@ def test_terrain_steps_reach_the_full_collision_model():
     heights, widths = 2 * model.geom_size[ids, 2], 2 * model.geom_size[ids, 0]
     assert np.all((heights >= 0.02) & (heights <= 0.06)) and np.all((widths >= 0.18) & (widths <= 0.23))
     assert np.ptp(heights) > 0  # one draw per step
+
+
+@pytest.fixture(scope="module")
+def flip_run_dir(tmp_path_factory):
+    return smoke_run_dir(tmp_path_factory, task="backflip")
+
+
+def test_backflip_c_engine_evaluation_end_to_end(flip_run_dir):
+    """The backflip protocol (vian_jax/backflip_eval.py) through the controller in the C engine: the MJX
+    evaluation's measures and trial length, from the CLI."""
+    from vian_jax.evaluate import results_path
+
+    proc = _cli("vian_jax.evaluate", str(flip_run_dir), "engine=mujoco", "--trials", "2")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    path = results_path(flip_run_dir, ["engine=mujoco"])
+    assert f"results: {path}" in proc.stdout and "land tilt" in proc.stdout  # the backflip table
+    results = json.loads(path.read_text())
+    mjx = json.loads((flip_run_dir / "eval.json").read_text())
+    assert results["task"] == "backflip" and results["engine"]["name"] == "mujoco"
+    assert results["engine"]["physics_dt_s"] == 0.002 and "BackflipController" in results["engine"]["policy"]
+    assert results["protocol"]["duration_s"] == pytest.approx(mjx["protocol"]["duration_s"])
+    assert set(mjx) - {"protocol"} <= set(results)  # every summary measure of the MJX evaluation
+    assert results["num_trials"] == len(results["trials"]) == 2
+    for t in results["trials"]:
+        assert set(mjx["trials"][0]) <= set(t)
+        assert np.isfinite(t["max_rotation"]) and t["max_rotation"] > 0.5  # the plan's crouch and push turn it
+        assert 1 <= t["steps"] <= round(results["protocol"]["duration_s"] / 0.02)
+        assert t["crashed"] == (t["min_body_clearance"] < 0.0)  # the env's crash rule, measured in the C engine
+        if t["success"]:
+            assert t["landed"] and not t["crashed"] and t["max_rotation"] >= 2 * np.pi - 0.5

@@ -14,6 +14,11 @@ to the corridor command, FK foot positions, gait phase, last action), the policy
 clock (advanced by the elapsed time and the policy's phase-rate action), the foot targets, the
 inverse kinematics (:mod:`vian_jax.legs`, the environment's own definition) and the joint-target
 range. ``reset()`` starts a new walk: the next reading becomes the start (phase, history, heading).
+
+A backflip run folder (task=backflip) gets :class:`BackflipController` from the same
+``Controller.load(run_dir)``: it repeats vian_jax/envs/backflip.py instead (joint history, gravity and
+gyro, FK feet, the unwrapped pitch from the IMU, the key-frame clock, the next nominal pose, last
+action), and maps the 13 actions to the next key frame's joint targets and the segment's interval.
 """
 
 from __future__ import annotations
@@ -172,7 +177,10 @@ class Controller:
         onnx_path = run_dir / _field(spec, "onnx", spec_path)["file"]
         if not onnx_path.exists():
             raise FileNotFoundError(f"{onnx_path}: the policy named by {spec_path} is missing")
-        return cls(spec, onnx_path, spec_path)
+        task = spec.get("task", "gait")
+        if task not in _CONTROLLERS:
+            raise DeployFileError(f"{spec_path}: field 'task' is {task!r}, expected one of {sorted(_CONTROLLERS)}")
+        return _CONTROLLERS[task](spec, onnx_path, spec_path)
 
     # ---- state -----------------------------------------------------------------------------
 
@@ -184,8 +192,12 @@ class Controller:
         self.last_time: float | None = None
         self.yaw0 = 0.0
 
+    def initial_targets(self) -> np.ndarray:
+        """(12,) joint targets the robot stands in before the first period (the zero action at the initial phase)."""
+        return self.targets(np.zeros(self.action_size), self.init_phase)[0]
+
     def policy(self, obs: np.ndarray) -> np.ndarray:
-        """The ONNX policy: observation (..., obs_size) -> action (..., 21) in [-1, 1]."""
+        """The ONNX policy: observation (..., obs_size) -> action (..., action_size) in [-1, 1]."""
         obs = np.asarray(obs, np.float32)
         batch = obs.reshape(-1, obs.shape[-1])
         out = self.session.run(None, {self.input_name: batch})[0]
@@ -251,3 +263,177 @@ class Controller:
         if not np.all(np.isfinite(x)):
             raise ValueError(f"Reading.{name}: non-finite values {x.tolist()}")
         return x
+
+
+# --------------------------------------------------------------------------------------------
+# The backflip controller (vian_jax/envs/backflip.py).
+
+TWO_PI = 2.0 * np.pi
+_CLOCK_EPS = 1e-4  #: vian_jax.envs.backflip._CLOCK_EPS (slack on reaching a key frame)
+
+
+@dataclasses.dataclass
+class FlipCommand:
+    """What the backflip controller sends to the motors, with its clock for logs."""
+
+    q: np.ndarray
+    """(12,) joint position targets [rad], inside the joint-target range."""
+    kp: np.ndarray
+    """(12,) position gains [N m/rad]."""
+    kd: np.ndarray
+    """(12,) velocity gains [N m s/rad] (target velocity 0)."""
+    action: np.ndarray
+    """(13,) the policy's action in [-1, 1]."""
+    keyframe: int
+    """Index of the key frame being approached after this period (K once the last one is reached)."""
+    segment_progress: float
+    """Progress in that segment [-] (0 after the last key frame)."""
+    pitch: float
+    """Unwrapped pitch the observation used [rad] (nose up > 0; a full backward turn reads 2 pi)."""
+    observation: np.ndarray
+    """The policy's input this period."""
+
+
+def pitch_angle(quat: np.ndarray) -> float:
+    """Angle of the trunk's x axis above the horizon in the world x-z plane, nose up > 0 [rad]
+    (backflip.pitch_angle: atan2(R[2, 0], R[0, 0]) of a (w, x, y, z) quaternion)."""
+    w, x, y, z = np.asarray(quat, np.float64) / np.linalg.norm(quat)
+    return float(np.arctan2(2 * (x * z - w * y), 1 - 2 * (y * y + z * z)))
+
+
+def unwrap_step(beta_cum: float, beta_now: float) -> float:
+    """beta_cum plus the change to beta_now taken in (-pi, pi] (backflip.unwrap_step)."""
+    return float(beta_cum + (np.mod(beta_now - beta_cum + np.pi, TWO_PI) - np.pi))
+
+
+def advance_clock(seg: int, s: float, dt: float, interval: float, num_keys: int) -> tuple[int, float, bool]:
+    """One period of the key-frame clock (backflip.advance_clock): (seg, s, reached)."""
+    if seg >= num_keys:
+        return seg, 0.0, False
+    s = s + dt / interval
+    if s < 1.0 - _CLOCK_EPS:
+        return seg, s, False
+    seg += 1
+    return seg, (s - 1.0 if seg < num_keys else 0.0), True
+
+
+class BackflipController(Controller):
+    """The exported backflip policy with its joint history, pitch unwrapping, key-frame clock and bounds.
+
+    Per period: observation (history, gravity, gyro, FK feet, pitch, clock, next nominal pose, last
+    action) -> policy -> the next key frame's joint targets (nominal pose + offset, clipped) and the
+    segment's interval (nominal x factor) -> the clock advances by the elapsed time / interval ->
+    joint targets interpolated from the pose in force at the last key frame. ``reset()`` starts a
+    new flip from the standing key frame.
+    """
+
+    def __init__(self, spec: dict, onnx_path: str | Path, spec_path: str | Path = DEPLOY_FILE):
+        import onnxruntime
+
+        path = Path(spec_path)
+        if spec.get("format_version") != DEPLOY_VERSION:
+            raise DeployFileError(f"{path}: format_version {spec.get('format_version')!r}, expected {DEPLOY_VERSION}")
+        self.history = int(_field(spec, "history", path))
+        self.obs_size = int(_field(spec, "observation_size", path))
+        self.action_size = int(_field(spec, "action_size", path))
+        self.dt = float(_field(spec, "control_dt_s", path))
+        plan = _field(spec, "plan", path)
+        self.poses = np.asarray(plan["poses"], np.float64)
+        self.intervals = np.asarray(plan["intervals"], np.float64)
+        self.num_keys = int(self.poses.shape[0])
+        if self.poses.ndim != 2 or self.poses.shape[1] != 12 or self.intervals.shape != (self.num_keys - 1,):
+            raise DeployFileError(f"{path}: field 'plan' must hold poses (K, 12) and intervals (K - 1,), got"
+                                  f" {self.poses.shape} and {self.intervals.shape}")
+        expected = 12 * self.history + 33 + self.num_keys + 1 + 13
+        if self.obs_size != expected or self.action_size != 13:
+            raise DeployFileError(f"{path}: observation_size {self.obs_size} / action_size {self.action_size} do not match"
+                                  f" the backflip layout with history {self.history} and {self.num_keys} key frames"
+                                  f" (expected {expected} / 13)")
+        action = _field(spec, "action", path)
+        self.joint_range = np.tile(np.asarray(action["joint_range"], np.float64), 4)
+        self.interval_range = tuple(action["interval_range"])
+        self.nominal_q = _field(spec, "nominal_joints", path, (12,))
+        self.geometry = legs.LegGeometry.from_json(_field(spec, "legs", path))
+        rng = _field(spec, "joint_target_range", path, (12, 2))
+        self.q_lo, self.q_hi = rng[:, 0], rng[:, 1]
+        self.kp = _field(spec, "kp", path, (12,))
+        self.kd = _field(spec, "kd", path, (12,))
+        self.torque_limit = _field(spec, "torque_limit", path, (12,))
+        self.session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        self.input_name = spec["onnx"]["input"]
+        self.reset()
+
+    def reset(self) -> None:
+        """Starts a new flip: key frame 1 next, the standing pose in force, pitch 0, empty history."""
+        self.seg, self.s = 1, 0.0
+        self.q_from = np.clip(self.poses[0], self.q_lo, self.q_hi)
+        self.beta = 0.0
+        self.last_action = np.zeros(self.action_size)
+        self.q_hist: np.ndarray | None = None
+        self.last_time: float | None = None
+
+    def initial_targets(self) -> np.ndarray:
+        """(12,) the standing key frame's pose (the robot stands in it before the first period)."""
+        return np.clip(self.poses[0], self.q_lo, self.q_hi)
+
+    def next_nominal(self, seg: int) -> np.ndarray:
+        """Nominal pose (12,) of key frame ``seg`` (the last one once all are reached)."""
+        return self.poses[min(max(seg, 0), self.num_keys - 1)]
+
+    def clock_features(self) -> np.ndarray:
+        """One-hot of the key frame being approached (zeros after the last) and the segment progress."""
+        onehot = np.zeros(self.num_keys)
+        if self.seg < self.num_keys:
+            onehot[self.seg] = 1.0
+        return np.concatenate([onehot, [np.clip(self.s, 0.0, 1.0)]])
+
+    def observation(self, r: Reading) -> np.ndarray:
+        """The policy's observation for reading ``r`` (updates the joint history and the unwrapped pitch)."""
+        q = self._checked(r.q, (12,), "q")
+        self._checked(r.dq, (12,), "dq")
+        gyro = self._checked(r.gyro, (3,), "gyro")
+        quat = self._checked(r.quat, (4,), "quat")
+        gravity, _ = quat_gravity_yaw(quat)
+        if self.q_hist is None:
+            self.q_hist = np.tile(q, (self.history, 1))
+        else:
+            self.q_hist = np.concatenate([q[None], self.q_hist[:-1]])
+        self.beta = unwrap_step(self.beta, pitch_angle(quat))
+        return np.concatenate([
+            (self.q_hist - self.nominal_q).reshape(-1), gravity, gyro, self.feet_fk(q).reshape(-1),
+            [self.beta / TWO_PI, np.sin(self.beta), np.cos(self.beta)], self.clock_features(),
+            self.next_nominal(self.seg) - self.nominal_q, self.last_action,
+        ])
+
+    def map_action(self, action: np.ndarray) -> tuple[np.ndarray, float]:
+        """Joint offsets (12,) [rad] and the interval factor of an action (13,) (backflip.map_action)."""
+        action = np.clip(action, -1.0, 1.0)
+        return action[:12] * self.joint_range, float(unit_interval_map(action[12], self.interval_range, 1.0))
+
+    def step(self, r: Reading) -> FlipCommand:
+        """One control period: reading -> observation -> policy -> key-frame targets and clock -> joint targets."""
+        elapsed = self.dt if self.last_time is None else float(r.time) - self.last_time
+        if not 0.0 < elapsed <= _MAX_STEP_GAP * self.dt:
+            raise ValueError(f"Reading.time: {r.time} is {elapsed:.4f} s after the last reading; expected (0,"
+                             f" {_MAX_STEP_GAP * self.dt}] s (call reset() after a pause)")
+        obs = self.observation(r)
+        action = self.policy(obs)
+        action = np.clip(np.where(np.isfinite(action), action, 0.0), -1.0, 1.0).astype(np.float64)
+        offsets, factor = self.map_action(action)
+        interval = self.intervals[min(max(self.seg - 1, 0), self.num_keys - 2)] * factor
+        q_next = np.clip(self.next_nominal(self.seg) + offsets, self.q_lo, self.q_hi)
+        in_plan = self.seg < self.num_keys
+        seg, s, reached = advance_clock(self.seg, self.s, elapsed, interval, self.num_keys)
+        if in_plan:
+            q = self.q_from + np.clip(1.0 if reached else s, 0.0, 1.0) * (q_next - self.q_from)
+        else:
+            q = q_next
+        if reached:
+            self.q_from = q_next
+        self.seg, self.s = seg, s
+        self.last_action, self.last_time = action, float(r.time)
+        return FlipCommand(q=q, kp=self.kp.copy(), kd=self.kd.copy(), action=action, keyframe=seg, segment_progress=s,
+                           pitch=self.beta, observation=obs)
+
+
+_CONTROLLERS = {"gait": Controller, "backflip": BackflipController}

@@ -1,7 +1,8 @@
 """Saving, loading and exporting trained policies.
 
 * `policy/params.msgpack` + `policy/network.json`: the Brax PPO parameters (normalizer, policy,
-  value) for `vian_jax.evaluate` and for continuing work in JAX.
+  value) for `vian_jax.evaluate` and for continuing work in JAX (written and read by
+  `vian_jax.policy`, whose functions this module also offers under their old names).
 * `policy_export.npz` + `policy_export.json`: a NumPy-only deterministic policy for the robot's
   computer (no JAX needed): observation normalization, the MLP weights, and the layout of the
   observation and action vectors. `NumpyPolicy(path)(obs)` returns the action in [-1, 1]; the
@@ -13,63 +14,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import flax.serialization
 import jax
 import jax.numpy as jnp
 import numpy as np
-from brax.training.acme import running_statistics, specs
-from brax.training.agents.ppo import networks as ppo_networks
 
-from vian_jax import ppo
-from vian_jax.deploy import DEPLOY_FILE, DEPLOY_VERSION
 from vian_jax.config import TrainConfig
+from vian_jax.deploy import DEPLOY_FILE, DEPLOY_VERSION
+from vian_jax.policy import _template, load_params, make_jax_policy, obs_size_of, save_params  # noqa: F401  (their home before)
 
 EXPORT_VERSION = 1
-
-
-def obs_size_of(env):
-    """Observation size(s) of `env` without running it (dict obs give a dict of shapes)."""
-    obs = jax.eval_shape(env.reset, jax.random.PRNGKey(0)).obs
-    size = jax.tree.map(lambda x: x.shape, obs)
-    return size[0] if isinstance(size, tuple) and len(size) == 1 else size
-
-
-def _template(env, cfg):
-    obs_size = obs_size_of(env)
-    net = ppo.make_networks(obs_size, env.action_size, cfg.ppo)
-    spec = jax.tree.map(lambda s: specs.Array(s, jnp.dtype("float32")), obs_size, is_leaf=lambda x: isinstance(x, tuple))
-    return net, (
-        running_statistics.init_state(spec),
-        net.policy_network.init(jax.random.PRNGKey(0)),
-        net.value_network.init(jax.random.PRNGKey(0)),
-    )
-
-
-def save_params(directory: str | Path, params: tuple, env) -> None:
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / "params.msgpack").write_bytes(flax.serialization.to_bytes(jax.device_get(params)))
-    (directory / "network.json").write_text(
-        json.dumps({"observation_size": obs_size_of(env), "action_size": env.action_size}, indent=2)
-    )
-
-
-def load_params(directory: str | Path, env, cfg: TrainConfig) -> tuple:
-    """The parameters in `directory`/params.msgpack; FileNotFoundError or ValueError naming the file."""
-    path = Path(directory) / "params.msgpack"
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no trained policy (did the run finish training?)")
-    _, template = _template(env, cfg)
-    try:
-        return flax.serialization.from_bytes(template, path.read_bytes())
-    except (ValueError, KeyError, TypeError) as err:  # msgpack's decode errors, or a tree of another network
-        raise ValueError(f"{path}: not a readable policy for this run's network ({type(err).__name__}: {err});"
-                         " the file is damaged or from another configuration") from None
-
-
-def make_jax_policy(params: tuple, env, cfg: TrainConfig, deterministic: bool = True):
-    net, _ = _template(env, cfg)
-    return ppo_networks.make_inference_fn(net)(params, deterministic=deterministic)
 
 
 def _dense_layers(policy_params) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -226,8 +179,10 @@ def deploy_spec(env, cfg: TrainConfig) -> dict:
     from vian_jax.robot import constants as c
     from vian_jax.robot import kinematics
 
+    if cfg.task == "backflip":
+        return backflip_deploy_spec(env, cfg)
     if cfg.task != "gait":
-        raise ValueError(f"deploy_spec: task {cfg.task!r}: the deployed controller covers the gait task only")
+        raise ValueError(f"deploy_spec: task {cfg.task!r}: the deployed controller covers the gait and backflip tasks")
     m, ecfg, ref = env.mj_model, env.config, env.reference
     dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
     return {
@@ -260,12 +215,61 @@ def deploy_spec(env, cfg: TrainConfig) -> dict:
     }
 
 
+def _actuator_gains(m) -> dict:
+    """Joint-target range and PD gains of the model's position actuators (kd = the joint damping)."""
+    dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
+    return {
+        "joint_target_range": np.asarray(m.actuator_ctrlrange).tolist(),
+        "kp": np.asarray(m.actuator_gainprm[:, 0]).tolist(),
+        "kd": np.asarray(m.dof_damping[dofs]).tolist(),
+        "torque_limit": np.asarray(m.actuator_forcerange[:, 1]).tolist(),
+    }
+
+
+def backflip_deploy_spec(env, cfg: TrainConfig) -> dict:
+    """What vian_jax.deploy.BackflipController needs besides policy.onnx (JSON-ready).
+
+    The observation layout and action mapping of vian_jax/envs/backflip.py, its nominal key-frame
+    plan (poses, segment durations, roles, video times), the leg geometry for the FK feet, the
+    joint-target range and the PD gains.
+    """
+    import mujoco
+
+    from vian_jax.robot import constants as c
+    from vian_jax.robot import kinematics
+
+    ecfg, plan = env.config, env.plan
+    return {
+        "format_version": DEPLOY_VERSION,
+        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
+        "onnx": {"file": ONNX_FILE, "input": ONNX_INPUT, "output": ONNX_OUTPUT,
+                 "normalization": "inside the graph (Brax running statistics)"},
+        "observation_size": int(env.state_size),
+        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "gyro_trunk", "feet_fk_trunk",
+                               "pitch_unwrapped / 2pi, sin, cos", "one_hot_next_keyframe (K)", "segment_progress",
+                               "next_nominal_pose - nominal", "last_action"],
+        "action_size": int(env.action_size),
+        "action_layout": ["joint offsets of the next key frame (12, x joint_range)", "interval factor (1)"],
+        "control_dt_s": float(ecfg.ctrl_dt),
+        "history": int(ecfg.history),
+        "plan": {"poses": np.asarray(plan.poses).tolist(), "intervals": np.asarray(plan.intervals).tolist(),
+                 "video_times": np.asarray(plan.video_times).tolist(), "roles": list(plan.roles),
+                 "time_scale": float(ecfg.plan.time_scale)},
+        "action": {"joint_range": list(ecfg.action.joint_range), "interval_range": list(ecfg.action.interval_range)},
+        "joint_names": list(c.JOINT_NAMES),
+        "nominal_joints": np.asarray(c.NOMINAL_JOINTS).tolist(),
+        "legs": kinematics.GEOMETRY.to_json(),
+        **_actuator_gains(env.mj_model),
+        "mujoco_version": mujoco.__version__,
+    }
+
+
 def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> list[Path]:
-    """Writes RUN_DIR/policy.onnx and, for gait runs, RUN_DIR/policy_deploy.json (the controller's
-    file set); returns the paths written."""
+    """Writes RUN_DIR/policy.onnx and, for gait and backflip runs, RUN_DIR/policy_deploy.json (the
+    controller's file set); returns the paths written."""
     run_dir = Path(run_dir)
     paths = [export_onnx_policy(run_dir, params, env, cfg)]
-    if cfg.task == "gait":
+    if cfg.task in ("gait", "backflip"):
         paths.append(run_dir / DEPLOY_FILE)
         paths[-1].write_text(json.dumps(deploy_spec(env, cfg), indent=1))
     return paths
@@ -273,13 +277,11 @@ def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> 
 
 def export_run(run_dir: str | Path) -> list[Path]:
     """The deploy file set of a finished run folder, from its policy/ parameters."""
-    from vian_jax import config as config_lib
-    from vian_jax import train
-    from vian_jax.reference import load_reference
+    from vian_jax import runs
 
     run_dir = Path(run_dir)
-    cfg = config_lib.from_yaml(run_dir / "config.yaml")
-    env = train.make_env(cfg, load_reference(run_dir / "reference.npz"))
+    cfg = runs.load_config(run_dir)
+    env = runs.make_env(cfg, runs.load_reference(run_dir))
     return export_deploy(run_dir, load_params(run_dir / "policy", env, cfg), env, cfg)
 
 

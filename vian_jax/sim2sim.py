@@ -15,7 +15,7 @@
 * optional perturbations (:class:`Perturbation`): a trunk push (an impulse over 0.1 s through
   ``xfrc_applied``), a slippery patch of floor, a payload on the trunk.
 
-Outcomes and measures are the MJX evaluation's (:func:`vian_jax.evaluate.trial_metrics`), with the
+Outcomes and measures are the MJX evaluation's (:func:`vian_jax.tasks.gait.trial_metrics`), with the
 environment's own fall and corridor tests; the robot's foot contact is MuJoCo's contact list (a foot
 geom touching the floor or a step). Trials run in ``workers`` processes.
 """
@@ -159,9 +159,9 @@ class _Sensors:
 class Walk:
     """The deployed controller driving the C-engine model: one control period per :meth:`step`.
 
-    The start is the environment's: the zero action's joint targets at the initial phase, feet on the
-    floor, at rest. Joint targets reach the actuators ``latency_substeps`` physics steps after they
-    are issued (:func:`vian_jax.envs.base.latency_lags`, as in the MJX env); the episode's constant
+    The start is the environment's: the controller's initial targets (gait: the zero action at the
+    initial phase; backflip: the standing key frame), feet on the floor, at rest. Joint targets
+    reach the actuators ``latency_substeps`` physics steps after they are issued (:func:`vian_jax.envs.base.latency_lags`, as in the MJX env); the episode's constant
     force and the perturbation's push act on the trunk, its slippery patch on the feet.
     """
 
@@ -185,7 +185,7 @@ class Walk:
         self.foot_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in c.FEET_GEOMS]
         self.terrain = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM), *step_geom_ids(model).tolist()}
         self.foot_friction = model.geom_friction[self.foot_ids, 0].copy()
-        q0, _ = ctrl.targets(np.zeros(ctrl.action_size), ctrl.init_phase)
+        q0 = ctrl.initial_targets()
         height = c.FOOT_RADIUS - np.min(ctrl.feet_fk(q0)[:, 2])
         data.qpos[:] = np.concatenate([[0.0, 0.0, height, 1.0, 0.0, 0.0, 0.0], q0])
         data.ctrl[:] = q0
@@ -211,6 +211,17 @@ class Walk:
         mujoco.mj_forward(m, d)  # sensors of the state at the end of the period
         return cmd
 
+    def body_contacts(self) -> list[str]:
+        """Names of the robot's non-foot geoms touching the floor or a step now (shins, thighs, hips, trunk)."""
+        names = set()
+        for i in range(self.data.ncon):
+            con = self.data.contact[i]
+            g1, g2 = int(con.geom[0]), int(con.geom[1])
+            for g, other in ((g1, g2), (g2, g1)):
+                if other in self.terrain and g not in self.terrain and g not in self.foot_ids and con.dist < 0:
+                    names.add(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom {g}")
+        return sorted(names)
+
     def foot_contact(self, threshold: float) -> np.ndarray:
         """(4,) 1 where a foot geom touches the floor or a step (contact distance below ``threshold``)."""
         contact = np.zeros(4)
@@ -225,7 +236,7 @@ class Walk:
 
 def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_steps: int, physics_dt: float = PHYSICS_DT,
               pert: Perturbation = Perturbation()) -> dict[str, np.ndarray]:
-    """One trial; per-step arrays (steps,) as :func:`vian_jax.evaluate.rollout` records them, plus ``phase``."""
+    """One trial; per-step arrays (steps,) as :func:`vian_jax.tasks.gait.gait_trace` records them, plus ``phase``."""
     env, measure = _measures(run_dir, cfg)
     ecfg = env.config
     walk = Walk(run_dir, ecfg.scene, setup, physics_dt, pert)
@@ -304,29 +315,176 @@ def _measures(run_dir: str | Path, cfg: TrainConfig):
 
 def _metric_env(cfg: TrainConfig, reference):
     """The run's gait env (unrandomized), for its trunk-state, fall and corridor definitions."""
-    from vian_jax import train as train_lib
-    from vian_jax.evaluate import env_eval_overrides
+    from vian_jax import runs
 
-    env = train_lib.make_env(cfg, reference, randomize=False)
-    return train_lib.make_env(cfg, reference, randomize=False, **env_eval_overrides(env, cfg.eval))
+    return runs.eval_env(cfg, reference, randomize=False)
 
 
 def _trial_job(args) -> dict[str, np.ndarray]:
+    if args[1].task == "backflip":
+        return run_backflip_trial(*args)
     return run_trial(*args)
+
+
+# --------------------------------------------------------------------------------------------
+# The backflip (vian_jax/backflip_eval.py's protocol in the C engine).
+
+_FLIP_MEASURES: dict = {}
+
+
+def _flip_measures(run_dir: str | Path, cfg: TrainConfig, model: mujoco.MjModel):
+    """The run's backflip env (unrandomized) and a jitted function of one control step's state that
+    applies its definitions: the unwrapped pitch, roll, the geometric crash check (body clearance),
+    the success detector and the reference angle on the env's clock. Built once per process and run."""
+    import jax
+    import jax.numpy as jnp
+
+    from vian_jax import rewards, runs
+    from vian_jax.envs import backflip as bf
+    from vian_jax.envs import base
+    from vian_jax.reference import load_reference, sample
+
+    key = (str(run_dir), repr(cfg))
+    if key in _FLIP_MEASURES:
+        return _FLIP_MEASURES[key]
+    ref = load_reference(Path(run_dir) / "reference.npz")
+    env = runs.make_env(cfg, ref, randomize=False)
+    ecfg = env.config
+    ids = {k: (np.asarray(v) if not isinstance(v, float) else v) for k, v in bf.BackflipEnv._body_ids(model).items()}
+    video_times = jnp.asarray(env.plan.video_times)
+    reference = env.reference
+
+    @jax.jit
+    def measure(progress, beta_prev, qpos, xpos, xmat, any_foot, step, seg, s):
+        quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
+        beta = bf.unwrap_step(beta_prev, bf.pitch_angle(base.quat_to_mat(quat)))
+        roll = base.quat_to_rpy(quat)[0]
+        clearance = bf.body_clearance(xpos, xmat, ids)
+        crash = clearance < ecfg.termination.crash_margin
+        progress, landing = bf.success_update(progress, beta, roll, qpos[2], any_foot, crash, ecfg.ctrl_dt, ecfg.success)
+        if ecfg.reward.reference_clock == "plan":
+            tau = bf.video_time(seg, s, video_times)
+        else:
+            tau = bf.elapsed_video_time(step * ecfg.ctrl_dt, ecfg.plan.time_scale, video_times)
+        beta_ref = sample(reference, tau / reference.period)["beta"]
+        return progress, beta, {
+            "success": progress.success, "max_rotation": progress.max_rotation, "pitch_rotation": beta,
+            "landing": landing.astype(jnp.float32), "landed": progress.landed, "tilt": bf.tilt_from_upright(beta, roll),
+            "crash": crash.astype(jnp.float32), "angle_consistency": rewards.angle(beta_ref, beta),
+            "angle_error": jnp.abs(beta_ref - beta), "body_clearance": clearance,
+        }
+
+    _FLIP_MEASURES[key] = env, measure
+    return _FLIP_MEASURES[key]
+
+
+def flip_duration(env) -> float:
+    """Trial length of the backflip protocol [s]: the nominal plan, hold_time and 1 s (backflip_eval.evaluate_backflip)."""
+    return float(env.nominal_duration + env.config.success.hold_time + 1.0)
+
+
+def run_backflip_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_steps: int,
+                       physics_dt: float = PHYSICS_DT, pert: Perturbation = Perturbation()) -> dict[str, np.ndarray]:
+    """One backflip trial; per-step arrays (steps,) of :data:`vian_jax.backflip_eval.TRACE_KEYS`, ``alive``
+    and ``done`` (as :func:`vian_jax.backflip_eval.rollout_backflip` records them), plus ``keyframe``,
+    ``body_clearance`` and ``body_contact`` (1 while a non-foot geom touches the floor; first names in
+    ``body_contact_geoms``)."""
+    import jax.numpy as jnp
+
+    from vian_jax.envs import backflip as bf
+
+    walk = Walk(run_dir, "flat", setup, physics_dt, pert)
+    env, measure = _flip_measures(run_dir, cfg, walk.model)
+    ecfg = env.config
+    data, ctrl, start = walk.data, walk.ctrl, walk.start
+    keys = ("success", "max_rotation", "pitch_rotation", "landing", "landed", "tilt", "crash", "angle_consistency",
+            "angle_error", "x_position", "y_position", "trunk_height", "alive", "done", "keyframe", "body_clearance",
+            "body_contact")
+    out = {k: np.zeros(num_steps) for k in keys}
+    progress, beta, alive, first_touch = bf.initial_progress(), jnp.zeros(()), 1.0, []
+    for t in range(num_steps):
+        out["alive"][t] = alive
+        if alive == 0.0:  # the trial ended: keep its last values (trial_metrics reads only up to the end)
+            for k in keys:
+                if k not in ("alive", "done"):
+                    out[k][t] = out[k][t - 1]
+            out["done"][t] = 1.0
+            continue
+        cmd = walk.step()
+        bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+        any_foot = float(np.max(walk.foot_contact(ecfg.contact_threshold)))
+        qpos = np.where(np.isfinite(data.qpos), data.qpos, 0.0)
+        progress, beta, m = measure(progress, beta, qpos, data.xpos.copy(), data.xmat.reshape(-1, 3, 3).copy(),
+                                    np.float32(any_foot), np.int32(t + 1), np.int32(cmd.keyframe),
+                                    np.float32(cmd.segment_progress))
+        for k, v in m.items():
+            out[k][t] = float(v)
+        touching = walk.body_contacts()
+        if touching and not first_touch:
+            first_touch = [f"{(t + 1) * ctrl.dt:.2f} s"] + touching
+        out["body_contact"][t] = float(bool(touching))
+        out["x_position"][t], out["y_position"][t] = data.qpos[0] - start[0], data.qpos[1] - start[1]
+        out["trunk_height"][t] = data.qpos[2]
+        out["keyframe"][t] = cmd.keyframe
+        done = bool(m["crash"] > 0.5 or bad)
+        out["done"][t] = float(done)
+        alive = 0.0 if done else alive
+    out["body_contact_geoms"] = np.array(" ".join(first_touch))
+    return out
+
+
+def evaluate_backflip(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = None, out: str | Path | None = None,
+                      overrides: list[str] | tuple[str, ...] = (), physics_dt: float = PHYSICS_DT,
+                      pert: Perturbation = Perturbation(), workers: int = 2, duration: float | None = None) -> dict:
+    """The backflip protocol of vian_jax/backflip_eval.py in the C engine through the deployed controller:
+    the same trial length, per-trial measures and summary; writes and returns the results."""
+    from vian_jax import backflip_eval, runs
+    from vian_jax.reference import load_reference
+
+    run_dir = Path(run_dir)
+    ev = cfg.eval
+    n = num_trials or ev.num_trials
+    env = runs.make_env(cfg, load_reference(run_dir / "reference.npz"), randomize=False)
+    dt = float(env.dt)
+    duration = flip_duration(env) if duration is None else duration
+    steps = int(math.ceil(duration / dt))
+    traj = rollouts(run_dir, cfg, n, steps, physics_dt, pert, workers)
+    trials = backflip_eval.trial_metrics(traj, dt, float(env.config.success.hold_time))
+    for j, trial in enumerate(trials):
+        live = slice(0, trial["steps"])
+        trial["min_body_clearance"] = float(np.min(traj["body_clearance"][live, j]))
+        trial["body_contact_steps"] = int(np.sum(traj["body_contact"][live, j] > 0.5))
+        trial["first_body_contact"] = str(traj["body_contact_geoms"][j]) or None
+    results = {
+        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
+        "engine": {"name": "mujoco", "version": mujoco.__version__, "model": "scene_full.xml (full collisions, default solver)",
+                   "scene": "flat", "physics_dt_s": physics_dt,
+                   "policy": "policy.onnx via vian_jax.deploy.BackflipController (onnxruntime)"},
+        "perturbation": {**dataclasses.asdict(pert), "label": pert.label()},
+        **backflip_eval.summarize_backflip(trials),
+        "protocol": {"num_trials": n, "seed": ev.seed, "duration_s": steps * dt, "randomize": bool(_randomization(cfg).enabled),
+                     "deterministic": True},
+        "trials": trials,
+    }
+    if overrides:
+        results["overrides"] = list(overrides)
+    Path(out or runs.results_path(run_dir, [ENGINE_SUFFIX])).write_text(json.dumps(results, indent=2))
+    return results
 
 
 def rollouts(run_dir: str | Path, cfg: TrainConfig, num_trials: int, num_steps: int, physics_dt: float = PHYSICS_DT,
              pert: Perturbation = Perturbation(), workers: int = 2) -> dict[str, np.ndarray]:
     """All trials' per-step arrays stacked as (steps, trials, ...), trials over ``workers`` processes."""
     ev, rcfg = cfg.eval, _randomization(cfg)
-    setups = sample_trials(c_engine_model(env_config(cfg).scene, physics_dt), rcfg, num_trials, ev.seed, physics_dt)
+    scene = "flat" if cfg.task == "backflip" else env_config(cfg).scene
+    setups = sample_trials(c_engine_model(scene, physics_dt), rcfg, num_trials, ev.seed, physics_dt)
     jobs = [(str(run_dir), cfg, s, num_steps, physics_dt, pert) for s in setups]
     if workers > 1 and num_trials > 1:
         with multiprocessing.get_context("spawn").Pool(min(workers, num_trials)) as pool:
             trials = pool.map(_trial_job, jobs)
     else:
         trials = [_trial_job(j) for j in jobs]
-    return {k: np.stack([tr[k] for tr in trials], axis=1) for k in trials[0]}
+    return {k: np.stack([tr[k] for tr in trials], axis=-1 if np.ndim(trials[0][k]) == 0 else 1) for k in trials[0]}
 
 
 def _randomization(cfg: TrainConfig):
@@ -339,21 +497,24 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
              overrides: list[str] | tuple[str, ...] = (), physics_dt: float = PHYSICS_DT, pert: Perturbation = Perturbation(),
              workers: int = 2) -> dict:
     """The 10 m protocol in the C engine through the deployed controller; writes and returns the results."""
-    from vian_jax import evaluate as eval_lib
-    from vian_jax import export
+    from vian_jax import export, runs
+    from vian_jax.tasks import gait
 
-    if cfg.task != "gait":
-        raise ValueError(f"{run_dir}: task {cfg.task!r}: the C-engine evaluation covers the gait task")
+    if cfg.task not in ("gait", "backflip"):
+        raise ValueError(f"{run_dir}: task {cfg.task!r}: the C-engine evaluation covers the gait and backflip tasks")
     run_dir = Path(run_dir)
     if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():
         print(f"[vian_jax] {run_dir}: writing the controller's file set (policy.onnx, {export.DEPLOY_FILE})", flush=True)
         export.export_run(run_dir)
+    if cfg.task == "backflip":
+        return evaluate_backflip(run_dir, cfg=cfg, num_trials=num_trials, out=out, overrides=overrides,
+                                 physics_dt=physics_dt, pert=pert, workers=workers)
     ev = cfg.eval
     n = num_trials or ev.num_trials
     dt = float(env_config(cfg).ctrl_dt)
     steps = int(round(ev.time_limit / dt))
     traj = rollouts(run_dir, cfg, n, steps, physics_dt, pert, workers)
-    trials = eval_lib.trial_metrics(traj, dt, ev.distance, ev.corridor)
+    trials = gait.trial_metrics(traj, dt, ev.distance, ev.corridor)
     results = {
         "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
         "engine": {"name": "mujoco", "version": mujoco.__version__, "model": "scene_full.xml (full collisions, default solver)",
@@ -362,12 +523,12 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
         "perturbation": {**dataclasses.asdict(pert), "label": pert.label()},
         "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
                      "randomize": ev.randomize, "deterministic": True, "seed": ev.seed},
-        **eval_lib.summarize(trials),
+        **gait.summarize(trials),
         "trials": trials,
     }
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or eval_lib.results_path(run_dir, [ENGINE_SUFFIX])).write_text(json.dumps(results, indent=2))
+    Path(out or runs.results_path(run_dir, [ENGINE_SUFFIX])).write_text(json.dumps(results, indent=2))
     return results
 
 
