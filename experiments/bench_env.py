@@ -10,6 +10,8 @@ vmapped step, random actions drawn inside the scan, compile timed separately, th
 * ``gait``: ``vian_jax.envs.make("gait")`` without randomization, ``jit(scan(vmap(env.step)))``.
 * ``gait_dr``: the same env inside Brax's ``DomainRandomizationVmapWrapper`` with the task's
   randomization_fn (model rows batched per env, latency and external force on): what training runs.
+* ``gait_dr_push``: ``gait_dr`` with Table I's rows plus the trunk pushes (``randomization.pushes``,
+  off by default): what the push row costs per env step.
 * ``raw``: ``mjx.step`` of the env's own model (``env.sys``, same batch, ctrl held at the
   nominal pose), ``--steps * 5`` physics steps; reported as physics steps/s and as the equivalent
   env steps/s (physics / 5).
@@ -88,7 +90,10 @@ def _gait_env(randomized: bool, overrides: dict[str, Any]):
     return envs.make("gait", **over)
 
 
-def bench_gait(batch: int, steps: int, repeats: int, randomized: bool, overrides: dict[str, Any]) -> dict[str, Any]:
+def bench_gait(batch: int, steps: int, repeats: int, randomized: bool, overrides: dict[str, Any],
+               pushes: bool = False) -> dict[str, Any]:
+    if pushes:
+        overrides = {**overrides, "randomization": {**overrides.get("randomization", {}), "pushes": True}}
     env = _gait_env(randomized, overrides)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     if randomized:
@@ -161,7 +166,7 @@ def _playground_available() -> bool:
     return True
 
 
-ROWS = ("gait", "gait_dr", "raw", "raw_file", "playground")
+ROWS = ("gait", "gait_dr", "gait_dr_push", "raw", "raw_file", "playground")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -197,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
                 r = bench_gait(batch, args.steps, args.repeats, randomized=False, overrides=overrides)
             elif row == "gait_dr":
                 r = bench_gait(batch, args.steps, args.repeats, randomized=True, overrides=overrides)
+            elif row == "gait_dr_push":
+                r = bench_gait(batch, args.steps, args.repeats, randomized=True, overrides=overrides, pushes=True)
             elif row == "raw":
                 r = bench_raw(batch, args.steps, args.repeats, from_file=False, overrides=overrides)
             elif row == "raw_file":

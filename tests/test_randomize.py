@@ -377,3 +377,83 @@ def test_autoreset_restarts_episode(randomized):
         assert np.any(np.asarray(before.info["episode"].force[b]) != np.asarray(after.info["episode"].force[b]))
         restarts += 1
     assert restarts >= BATCH  # every env hits the 20-step limit at least twice in 50 steps
+
+
+# --------------------------------------------------------------------------------------------
+# Pushes on the trunk (row ``pushes``, off by default).
+
+PUSH_ONLY = {**{r: False for r in randomize.MODEL_FIELDS}, "latency": False, "external_force": False, "pushes": True}
+
+
+def _push_episode(offset: float, interval: float, seed: int = 3) -> randomize.EpisodeParams:
+    return randomize.EpisodeParams(latency_substeps=jnp.zeros((), jnp.int32), force=jnp.zeros(3),
+                                   push_interval=jnp.asarray(interval), push_offset=jnp.asarray(offset),
+                                   push_key=jax.random.PRNGKey(seed))
+
+
+def test_push_schedule_gives_whole_impulses_at_the_drawn_times():
+    cfg = RandomizationConfig(**PUSH_ONLY, push_impulse_range=(4.0, 8.0), push_duration=0.1)
+    ep = _push_episode(offset=0.5, interval=2.0)
+    f = np.asarray(jax.vmap(lambda s: randomize.push_force(ep, s, cfg, 0.02))(jnp.arange(300)))
+    active = np.flatnonzero(np.linalg.norm(f, axis=-1) > 0)
+    # first push at 0.5 s = step 25, then every 2 s = 100 steps, each 0.1 s = 5 steps long
+    np.testing.assert_array_equal(active, [s + k * 100 for k in range(3) for s in range(25, 30)])
+    impulses = [f[25 + 100 * k: 30 + 100 * k].sum(0) * 0.02 for k in range(3)]
+    for k, j in enumerate(impulses):
+        push = f[25 + 100 * k: 30 + 100 * k]
+        np.testing.assert_allclose(push, np.broadcast_to(push[0], push.shape))  # constant over the push
+        assert j[2] == 0 and 4.0 <= np.linalg.norm(j) <= 8.0, j  # horizontal, |J| in range
+    assert np.linalg.norm(impulses[0] - impulses[1]) > 0.1  # each push its own size and direction
+    off = randomize.push_force(ep, jnp.asarray(27), dataclasses.replace(cfg, pushes=False), 0.02)
+    assert np.all(np.asarray(off) == 0)
+    with pytest.raises(ValueError, match="push_duration"):
+        RandomizationConfig(push_duration=3.0)
+
+
+def test_push_row_samples_a_schedule_and_leaves_the_other_draws():
+    keys = jax.random.split(jax.random.PRNGKey(4), 200)
+    on = jax.vmap(lambda k: randomize.sample_episode_params(k, RandomizationConfig(pushes=True), 0.005))(keys)
+    off = jax.vmap(lambda k: randomize.sample_episode_params(k, RandomizationConfig(), 0.005))(keys)
+    interval, offset = np.asarray(on.push_interval), np.asarray(on.push_offset)
+    assert np.all((interval >= 2.0) & (interval <= 5.0)) and np.all((offset >= 0) & (offset < interval))
+    np.testing.assert_array_equal(np.asarray(on.force), np.asarray(off.force))
+    np.testing.assert_array_equal(np.asarray(on.latency_substeps), np.asarray(off.latency_substeps))
+    assert np.all(np.asarray(off.push_interval) == 0)
+
+
+@pytest.mark.slow
+def test_a_push_changes_the_robots_velocity_by_impulse_over_mass():
+    """6 N s on the A1 (12.453 kg in a1.xml) in the air without gravity: the centre of mass speeds up by
+    6 / 12.453 = 0.482 m/s along the push, during the push's five control steps only. The same walk
+    without the push (its first push 100 s away) is the baseline: the legs' motion alone moves the
+    centre of mass's velocity by about 1e-3 m/s (the integrator's drift)."""
+    env = envs.make("gait", randomization=dict(PUSH_ONLY, push_impulse_range=(6.0, 6.0)))
+    env.sys = env.sys.replace(opt=env.sys.opt.replace(gravity=jnp.zeros(3)))
+    mj = env.mj_model
+    mass = float(mj.body_mass[1:].sum())
+    assert mass == pytest.approx(12.453, abs=1e-3)
+    step = jax.jit(env.step)
+
+    def com_velocities(offset):
+        state = env.reset(jax.random.PRNGKey(0))
+        data = state.pipeline_state
+        state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[2].add(1.0)),  # far above the floor
+                              info={**state.info, "episode": _push_episode(offset=offset, interval=2.0)})
+        v = []
+        for _ in range(13):
+            d = mjx.get_data(mj, state.pipeline_state)
+            mujoco.mj_forward(mj, d)
+            mujoco.mj_subtreeVel(mj, d)
+            v.append(d.subtree_linvel[1].copy())
+            state = step(state, jnp.zeros(env.action_size))
+        return np.asarray(v), state.info["episode"]
+
+    pushed, episode = com_velocities(0.1)  # steps 5-9
+    calm, _ = com_velocities(100.0)
+    assert np.abs(calm - calm[0]).max() < 3e-3
+    dv = pushed - calm
+    assert np.abs(dv[:6]).max() < 1e-5 and np.abs(dv[12] - dv[10]).max() < 1e-4  # before and after the push
+    assert np.linalg.norm(dv[10]) == pytest.approx(6.0 / 12.453, rel=1e-3) and abs(dv[10, 2]) < 1e-4, dv[10]
+    push = sum(np.asarray(randomize.push_force(episode, jnp.asarray(s), env.config.randomization, 0.02))
+               for s in range(5, 10)) * 0.02
+    np.testing.assert_allclose(dv[10], push / mass, atol=5e-4)

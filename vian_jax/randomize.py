@@ -87,6 +87,16 @@ class RandomizationConfig:
     """Step height range [m]."""
     step_width_range: tuple[float, float] = (0.18, 0.23)
     """Step width (along x) range [m]; the flat gap after each step is as long as the step."""
+    pushes: bool = False
+    """Push the trunk during the episode (gait env; off by default: not yet shown harmless to training):
+    horizontal impulses of random size and direction, one every ``push_interval_range`` seconds
+    (:func:`push_force`). The per-episode constant force (external_force) stays as it is."""
+    push_impulse_range: tuple[float, float] = (0.0, 10.0)
+    """Size of each push [N s] (the C-engine evaluation's push table goes up to 20 N s)."""
+    push_duration: float = 0.1
+    """How long each push acts [s], rounded to whole control steps (force = impulse / duration)."""
+    push_interval_range: tuple[float, float] = (2.0, 5.0)
+    """Time between push starts [s], drawn per episode; the first push starts a uniform fraction of one interval in."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -98,11 +108,16 @@ class RandomizationConfig:
                     f"{_FILE} RandomizationConfig.{f.name}: expected (low, high) with low <= high, got {value!r}"
                 )
         positive = ("mass_range", "inertia_range", "motor_strength_range", "battery_range",
-                    "lateral_friction_range", "step_height_range", "step_width_range")
+                    "lateral_friction_range", "step_height_range", "step_width_range", "push_interval_range")
         for name in positive:
             if float(getattr(self, name)[0]) <= 0.0:
                 raise ValueError(f"{_FILE} RandomizationConfig.{name}: expected positive values, got {getattr(self, name)!r}")
-        for name in ("motor_friction_range", "joint_friction_range", "latency_range"):
+        if self.push_duration <= 0.0:
+            raise ValueError(f"{_FILE} RandomizationConfig.push_duration: expected > 0 s, got {self.push_duration!r}")
+        if self.push_duration >= float(self.push_interval_range[0]):
+            raise ValueError(f"{_FILE} RandomizationConfig.push_duration: expected shorter than push_interval_range's low"
+                             f" end {self.push_interval_range[0]!r} s (pushes must not overlap), got {self.push_duration!r}")
+        for name in ("motor_friction_range", "joint_friction_range", "latency_range", "push_impulse_range"):
             if float(getattr(self, name)[0]) < 0.0:
                 raise ValueError(f"{_FILE} RandomizationConfig.{name}: expected values >= 0, got {getattr(self, name)!r}")
         if self.battery_nominal <= 0.0:
@@ -294,10 +309,27 @@ class EpisodeParams:
     """() int32: delay of the applied joint targets, in physics steps."""
     force: jax.Array
     """(3,) constant external force on the trunk, world frame [N]."""
+    push_interval: jax.Array = dataclasses.field(default_factory=lambda: jnp.zeros(()))
+    """() time between push starts [s] (0: no pushes; row ``pushes``)."""
+    push_offset: jax.Array = dataclasses.field(default_factory=lambda: jnp.zeros(()))
+    """() start of the first push [s]."""
+    push_key: jax.Array = dataclasses.field(default_factory=lambda: jnp.zeros((2,), jnp.uint32))
+    """(2,) uint32 key the pushes' sizes and directions are drawn from (push k from fold_in(key, k))."""
 
 
 def sample_episode_params(rng: jax.Array, cfg: RandomizationConfig, sim_dt: float) -> EpisodeParams:
-    """Latency (rounded to whole physics steps of ``sim_dt``) and external force for one episode."""
+    """Latency (rounded to whole physics steps of ``sim_dt``), external force and push schedule for one episode.
+
+    The push schedule's key is folded out of ``rng`` apart from the latency and force draws, so
+    switching ``pushes`` on leaves those as they were.
+    """
+    if cfg.on("pushes"):
+        k_push, k_when, k_first = jax.random.split(jax.random.fold_in(rng, 0x505553), 3)
+        interval = _uniform(k_when, (), cfg.push_interval_range)
+        push = {"push_interval": interval, "push_offset": jax.random.uniform(k_first, ()) * interval,
+                "push_key": jax.random.key_data(k_push) if jnp.issubdtype(k_push.dtype, jax.dtypes.prng_key) else k_push}
+    else:
+        push = {}
     k_lat, k_force = jax.random.split(rng)
     if cfg.on("latency"):
         latency = _uniform(k_lat, (), cfg.latency_range)
@@ -308,7 +340,29 @@ def sample_episode_params(rng: jax.Array, cfg: RandomizationConfig, sim_dt: floa
         force = _uniform(k_force, (3,), cfg.external_force_range)
     else:
         force = jnp.zeros((3,))
-    return EpisodeParams(latency_substeps=substeps, force=force)
+    return EpisodeParams(latency_substeps=substeps, force=force, **push)
+
+
+def push_force(episode: EpisodeParams, step: jax.Array, cfg: RandomizationConfig, ctrl_dt: float) -> jax.Array:
+    """(3,) horizontal push force on the trunk [N] during control step ``step`` of the episode (0-based).
+
+    In whole control steps, with P = round(interval / ctrl_dt) and s0 = round(offset / ctrl_dt), push
+    k = (step - s0) // P starts at step s0 + k P and lasts n = max(1, round(push_duration / ctrl_dt))
+    steps with force J / (n * ctrl_dt) along (cos a, sin a, 0), J ~ U(push_impulse_range) and
+    a ~ U(0, 2 pi) drawn from fold_in(push_key, k): its impulse is exactly J. Zero when the row is off.
+    """
+    if not cfg.on("pushes"):
+        return jnp.zeros((3,))
+    n = max(1, int(round(cfg.push_duration / ctrl_dt)))
+    period = jnp.maximum(jnp.round(episode.push_interval / ctrl_dt).astype(jnp.int32), n + 1)
+    since = jnp.asarray(step, jnp.int32) - jnp.round(episode.push_offset / ctrl_dt).astype(jnp.int32)
+    k = jnp.floor_divide(since, period)
+    active = (since >= 0) & (since - k * period < n)
+    key = jax.random.fold_in(jnp.asarray(episode.push_key, jnp.uint32), k)
+    k_size, k_dir = jax.random.split(key)
+    size = _uniform(k_size, (), cfg.push_impulse_range) / (n * ctrl_dt)
+    angle = jax.random.uniform(k_dir, (), maxval=2.0 * jnp.pi)
+    return jnp.where(active, size, 0.0) * jnp.stack([jnp.cos(angle), jnp.sin(angle), jnp.zeros(())])
 
 
 def max_latency_substeps(cfg: RandomizationConfig, sim_dt: float) -> int:

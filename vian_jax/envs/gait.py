@@ -334,9 +334,10 @@ class GaitEnv(base.A1Env):
         q_des, clipped = self.joint_targets(targets)
         ctrl_buffer = base.push_history(info["ctrl_buffer"], q_des)
 
-        # physics (latency and external force from the episode's parameters)
+        # physics (latency, external force and pushes from the episode's parameters)
         episode = info["episode"]
-        data = self.physics_step(state.pipeline_state, ctrl_buffer, episode.latency_substeps, episode.force)
+        force = episode.force + randomize.push_force(episode, info["episode_step"], cfg.randomization, cfg.ctrl_dt)
+        data = self.physics_step(state.pipeline_state, ctrl_buffer, episode.latency_substeps, force)
         bad = self.nonfinite(data)
         data = self.sanitize(data, bad, info["qpos_init"])
 
