@@ -23,9 +23,9 @@ def compare(clip: str, use_x11: bool, mapping: str | None = None) -> dict:
     """The time-vs-cycle differences of `clip` (see the module docstring)."""
     from vian_jax import reference as R
     from vian_jax.keypoints import body_frame, load_keypoints
-    from vian_jax.train import _clip_path
+    from vian_jax.runs import clip_path
 
-    track = body_frame(load_keypoints(_clip_path(clip), mapping=mapping))
+    track = body_frame(load_keypoints(clip_path(clip), mapping=mapping))
     ref, details = R.build_reference(track, use_x11=use_x11, return_details=True)
     tr = R.time_reference(ref, details)
     K, n = tr.cycles, ref.n

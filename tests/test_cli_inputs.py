@@ -14,6 +14,7 @@ import pytest
 from vian_jax import config as config_lib
 from vian_jax import examples
 from vian_jax import reference as R
+from vian_jax import reference_cli
 from vian_jax import train
 from vian_jax.keypoints import KeypointsError
 
@@ -79,7 +80,7 @@ def test_reference_cli_mapping_pairs_and_settings(renamed_clip, tmp_path, capsys
     out = tmp_path / "ref.npz"
     argv = [str(renamed_clip), "--mapping", ",".join(f"{r}={p}" for r, p in MAPPING.items()), "--out", str(out),
             "--likelihood-cutoff", "0.5", "--max-gap", "4", "--image-height", "800", "--skip-bad-rows"]
-    assert R.main(argv) == 0, capsys.readouterr().err
+    assert reference_cli.main(argv) == 0, capsys.readouterr().err
     text = capsys.readouterr().out
     assert "mapping custom" in text and "likelihood cutoff 0.5" in text and "gaps <= 4 frames" in text
     assert "duty factor" in text and float(R.load_reference(out).period) == pytest.approx(1.05, rel=0.03)
@@ -92,7 +93,7 @@ def test_reference_cli_mapping_file_and_name(renamed_clip, tmp_path, capsys):
 
     assert parse_mapping(str(f), "--mapping") == MAPPING
     assert parse_mapping("horse10", "--mapping") == "horse10"
-    assert R.main([str(renamed_clip), "--mapping", "horse10", "--out", str(tmp_path / "r.npz")]) == 1
+    assert reference_cli.main([str(renamed_clip), "--mapping", "horse10", "--out", str(tmp_path / "r.npz")]) == 1
     assert "missing body part for role 'head'" in capsys.readouterr().err
 
 
@@ -120,20 +121,20 @@ def test_reference_cli_path_problems_before_any_work(tmp_path, capfd, case, matc
         "mapping_file_missing": ["horse_walk", "--out", str(tmp_path / "r.npz"), "--mapping", str(tmp_path / "absent.yaml")],
         "clip_missing": [str(tmp_path / "nothing.csv"), "--out", str(tmp_path / "r.npz")],
     }[case]
-    err = _one_line_error(capfd, R.main(argv))
+    err = _one_line_error(capfd, reference_cli.main(argv))
     assert __import__("re").search(match, err), err
     assert not (tmp_path / "r.npz").exists()
 
 
 def test_reference_cli_bad_files_and_fps_are_one_line(tmp_path, capfd):
     (tmp_path / "x.csv").mkdir()
-    err = _one_line_error(capfd, R.main([str(tmp_path / "x.csv"), "--out", str(tmp_path / "r.npz")]))
+    err = _one_line_error(capfd, reference_cli.main([str(tmp_path / "x.csv"), "--out", str(tmp_path / "r.npz")]))
     assert "is a directory" in err
     fake = tmp_path / "clip.h5"
     fake.write_text(examples.example_path("horse_walk").read_text())
-    err = _one_line_error(capfd, R.main([str(fake), "--fps", "30", "--out", str(tmp_path / "r.npz")]))
+    err = _one_line_error(capfd, reference_cli.main([str(fake), "--fps", "30", "--out", str(tmp_path / "r.npz")]))
     assert "not an HDF5 file" in err
-    err = _one_line_error(capfd, R.main(["horse_walk", "--fps", "1e-9", "--out", str(tmp_path / "r.npz")]))
+    err = _one_line_error(capfd, reference_cli.main(["horse_walk", "--fps", "1e-9", "--out", str(tmp_path / "r.npz")]))
     assert "fps 1e-09 (the fps argument) is outside 1 to 1000 Hz" in err
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from vian_jax import reference as R
+from vian_jax import reference_cli
 from vian_jax.examples import example_truth, load_example
 from vian_jax.keypoints import body_frame
 from vian_jax.period import PeriodError
@@ -386,7 +387,7 @@ def test_load_reference_errors_name_the_file_and_field(tmp_path):
 def test_cli_writes_reference_and_figures(tmp_path, capsys, name, figures):
     out = tmp_path / f"{name}.npz"
     figdir = tmp_path / "fig"
-    assert R.main([name, "--out", str(out), "--figures", str(figdir)]) == 0
+    assert reference_cli.main([name, "--out", str(out), "--figures", str(figdir)]) == 0
     text = capsys.readouterr().out
     ref = R.load_reference(out)
     assert {p.stem for p in figdir.glob("*.png")} == figures
@@ -402,8 +403,8 @@ def test_cli_writes_reference_and_figures(tmp_path, capsys, name, figures):
 
 def test_cli_raw_variant_and_errors(tmp_path, capsys):
     out = tmp_path / "raw.npz"
-    assert R.main(["dog_trot", "--no-x11", "--out", str(out), "--figures", str(tmp_path / "f")]) == 0
+    assert reference_cli.main(["dog_trot", "--no-x11", "--out", str(out), "--figures", str(tmp_path / "f")]) == 0
     assert dict(R.load_reference(out).meta)["variant"] == "raw"
     assert {p.stem for p in (tmp_path / "f").glob("*.png")} == {"cycle", "gait", "contact", "motion"}
-    assert R.main([str(tmp_path / "nothing.csv"), "--out", str(out)]) == 2
+    assert reference_cli.main([str(tmp_path / "nothing.csv"), "--out", str(out)]) == 2
     assert "no such file, and not a built-in clip" in capsys.readouterr().err

@@ -5,15 +5,14 @@ arrow from the module that holds it to the one it names (such imports only hide 
 function runs). `from P import name` points at the submodule `P.name` where that is a module, else
 at `P` itself. Importing `P.sub` also runs `P/__init__.py`, but that implicit arrow is not counted:
 a package's `__init__` gathering its submodules is the ordinary shape, not a cycle to untangle.
-Imports under `if TYPE_CHECKING:` are skipped (never run).
+Imports under `if TYPE_CHECKING:` (never run) and under `if __name__ == "__main__":` (run only when
+the file is the program, `python -m pkg.mod`, as a module object of its own) are skipped.
 """
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
-
-import pytest
 
 PACKAGE = "vian_jax"
 ROOT = Path(__file__).resolve().parent.parent / PACKAGE
@@ -35,12 +34,19 @@ def _is_type_checking(test: ast.expr) -> bool:
         isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
 
 
+def _is_main_guard(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Compare) and isinstance(test.left, ast.Name) and test.left.id == "__name__"
+            and len(test.comparators) == 1 and isinstance(test.comparators[0], ast.Constant)
+            and test.comparators[0].value == "__main__")
+
+
 def _imports(tree: ast.AST):
-    """Every Import/ImportFrom node of `tree` at any depth, except those under `if TYPE_CHECKING:`."""
+    """Every Import/ImportFrom node of `tree` at any depth, except under `if TYPE_CHECKING:` and
+    `if __name__ == "__main__":`."""
     stack = [tree]
     while stack:
         node = stack.pop()
-        if isinstance(node, ast.If) and _is_type_checking(node.test):
+        if isinstance(node, ast.If) and (_is_type_checking(node.test) or _is_main_guard(node.test)):
             stack.extend(node.orelse)
             continue
         if isinstance(node, (ast.Import, ast.ImportFrom)):
@@ -139,8 +145,6 @@ def describe(graph: dict[str, set[str]], knot: list[str], package: str = PACKAGE
     return f"{' -> '.join(map(short, shortest_cycle(graph, knot)))}   [arrows inside: {arrows}]"
 
 
-@pytest.mark.xfail(strict=True, reason="train/evaluate/video/backflip_eval/export/sim2sim/cli and reference/plots still import"
-                   " each other; the mark goes when the run-folder module lands")
 def test_the_package_has_no_import_cycle():
     graph = import_graph()
     found = knots(graph)
@@ -157,9 +161,11 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
     (pkg / "sub" / "__init__.py").write_text("from . import c\n")          # package gathering (fine)
     (pkg / "sub" / "c.py").write_text("import pkg.a\nthing = 1\n"
                                       "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import pkg.d\n")
-    (pkg / "d.py").write_text("import pkg.sub.c\n")                          # only reached under TYPE_CHECKING
+    (pkg / "d.py").write_text("import pkg.sub.c\n"                           # only reached under TYPE_CHECKING
+                              "if __name__ == '__main__':\n    from pkg import d\n")
+    (pkg / "b.py").write_text("from .sub.c import thing\nif __name__ == '__main__':\n    import pkg.a\n")
     graph = import_graph(pkg, "pkg")
-    assert graph["pkg.a"] == {"pkg.b"} and graph["pkg.b"] == {"pkg.sub.c"}
+    assert graph["pkg.a"] == {"pkg.b"} and graph["pkg.b"] == {"pkg.sub.c"} and graph["pkg.d"] == {"pkg.sub.c"}
     assert graph["pkg.sub"] == {"pkg.sub.c"} and graph["pkg.sub.c"] == {"pkg.a"}
     assert knots(graph) == [["pkg.a", "pkg.b", "pkg.sub.c"]]
     assert describe(graph, knots(graph)[0], "pkg") == "a -> b -> sub.c -> a   [arrows inside: a -> b; b -> sub.c; sub.c -> a]"

@@ -45,7 +45,7 @@ def rollout_backflip(env, policy: Callable, rng: jax.Array, num_trials: int, num
     Brax's ``(model, rng) -> (model, in_axes)``, one model per trial. Keys: :data:`TRACE_KEYS`, and
     ``alive`` (1 while the trial's episode has not ended before the step) and ``done``.
     """
-    from vian_jax.evaluate import rollout
+    from vian_jax.rollout import rollout
 
     if num_trials < 1 or num_steps < 1:
         raise ValueError(f"{_FILE} rollout_backflip: expected num_trials >= 1 and num_steps >= 1, got {num_trials}, {num_steps}")
@@ -114,7 +114,7 @@ def evaluate_backflip(env, policy: Callable, *, num_trials: int = 20, seed: int 
         env: the environment to evaluate in (its randomization rows apply through
             ``randomization_fn`` and its per-episode rows inside ``step``).
         policy: ``policy(obs, key) -> (action, extras)`` (Brax inference function, or
-            vian_jax.evaluate.zero_policy(13) for the open-loop plan).
+            vian_jax.runs.zero_policy(13) for the open-loop plan).
         num_trials: independent trials (one randomized model each).
         seed: PRNG seed of the trials.
         duration: trial length [s]; default: the nominal plan plus hold_time plus 1 s.
@@ -148,26 +148,23 @@ def evaluate_run(run_dir: str | Path, *, cfg=None, env=None, reference=None, num
     Uses cfg.eval.num_trials (or ``num_trials``), cfg.eval.seed, cfg.eval.randomize and the run's
     trained policy (zero policy for variant x11); writes ``out`` (default run_dir/eval.json) and returns its content.
     """
-    from vian_jax import config as config_lib
-    from vian_jax import evaluate as eval_lib
-    from vian_jax import train as train_lib
-    from vian_jax.reference import load_reference
+    from vian_jax import runs
 
     run_dir = Path(run_dir)
-    cfg = cfg or config_lib.from_yaml(run_dir / "config.yaml")
+    cfg = cfg or runs.load_config(run_dir)
     if cfg.task != "backflip":
         raise ValueError(f"{_FILE} evaluate_run: {run_dir} is a task={cfg.task!r} run; expected task='backflip'")
     ev = cfg.eval
     if reference is None:
-        reference = load_reference(run_dir / "reference.npz")
-    eval_env = train_lib.make_env(cfg, reference, randomize=ev.randomize)
-    policy = eval_lib.load_policy(run_dir, eval_env, cfg)
+        reference = runs.load_reference(run_dir)
+    eval_env = runs.make_env(cfg, reference, randomize=ev.randomize)
+    policy = runs.load_policy(run_dir, eval_env, cfg)
     results = evaluate_backflip(eval_env, policy, num_trials=num_trials or ev.num_trials, seed=ev.seed)
     results = {"task": cfg.task, "clip": cfg.clip, "variant": cfg.variant, **results}
     results["protocol"]["deterministic"] = ev.deterministic
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or eval_lib.results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
+    Path(out or runs.results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
     return results
 
 

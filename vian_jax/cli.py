@@ -5,6 +5,7 @@ nothing about it (PyOpenGL's missing accelerator, MJX's optional Warp backend, M
 choice, JAX's TPU probe, the ONNX exporter's progress); warnings and errors of every library, and
 all of our own lines, still show. :func:`train_help` is `python -m vian_jax.train --help`: every configuration field with its
 composed value and the docstring that the dataclass carries under it, the env's fields included.
+:func:`cli_errors` turns a command's expected errors into one line and an exit code.
 """
 
 from __future__ import annotations
@@ -16,11 +17,14 @@ import importlib.resources
 import inspect
 import io
 import logging
+import os
 import sys
 import textwrap
 import typing
 from typing import Any
 
+#: Set to 1 to see the traceback of an error that the command line otherwise prints as one line.
+DEBUG_ENV = "VIAN_DEBUG"
 #: Loggers whose INFO lines we drop (their warnings still show): PyOpenGL's "No OpenGL_accelerate
 #: module loaded", JAX's "Unable to initialize backend 'tpu'", and jax2onnx's and onnx_ir's lines
 #: of the policy's ONNX export ("JAX2ONNX_MAXTEXT_SRC not set", "Removed 14 unused nodes").
@@ -138,12 +142,11 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     run's configuration and of its task's environment, each with its value as composed from
     ``overrides`` and its docstring."""
     from vian_jax import config as config_lib
-    from vian_jax import envs
-    from vian_jax import train
+    from vian_jax import envs, runs
 
     cfg = config_lib.compose(list(overrides))
     values = dataclasses.asdict(cfg)
-    env_values = train.resolved_env(cfg)
+    env_values = runs.resolved_env(cfg)
     rows = [row for row in field_rows(config_lib.TrainConfig, values) if row[0] != "env"]
     env_cls = type(envs.default_config(cfg.task))
     shown = " ".join(overrides) or "none"
@@ -182,3 +185,23 @@ def smoke_note(cfg: Any) -> str:
             f" {e.distance / e.time_limit:g} m/s)"
         )
     return note + ". Without the preset a run trains tens of millions of steps (a GPU job) and evaluates 20 randomized trials."
+
+
+@contextlib.contextmanager
+def cli_errors(*kinds: type[BaseException]):
+    """A command line's errors of `kinds` (and Ctrl-C) as one line on stderr with their notes, and exit
+    code 1 (130 for Ctrl-C, the shell's convention for SIGINT); with VIAN_DEBUG=1 the traceback instead."""
+    try:
+        yield
+    except KeyboardInterrupt as err:
+        _exit_line("interrupted", err, 130)
+    except kinds as err:
+        _exit_line("error", err, 1)
+
+
+def _exit_line(what: str, err: BaseException, code: int) -> None:
+    if os.environ.get(DEBUG_ENV) == "1":
+        raise err
+    text = "; ".join(str(x) for x in (err, *getattr(err, "__notes__", ())) if str(x))
+    print(f"[vian_jax] {what}{': ' + text if text else ''}", file=sys.stderr, flush=True)
+    sys.exit(code)

@@ -286,10 +286,12 @@ def _check_paths(cfg: TrainConfig) -> None:
         if not (folder / "config.yaml").is_file():
             raise ValueError(f"resume={cfg.resume!r}: {folder / 'config.yaml'} not found (not a vian_jax run folder)")
         return
-    from vian_jax import examples
+    from vian_jax.examples import clip_path
 
-    if cfg.clip not in examples.NAMES and not Path(cfg.clip).expanduser().is_file():
-        raise ValueError(f"clip={cfg.clip!r}: no such file, and not a built-in clip (built-in: {', '.join(examples.NAMES)})")
+    try:
+        clip_path(cfg.clip)
+    except FileNotFoundError as err:
+        raise ValueError(str(err)) from None
 
 
 def uses_x11(cfg: TrainConfig) -> bool:

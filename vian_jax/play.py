@@ -62,10 +62,9 @@ def scene_option():
 
 
 def _walk(run_dir: Path):
-    from vian_jax import config as config_lib
-    from vian_jax import export, sim2sim
+    from vian_jax import export, runs, sim2sim
 
-    cfg = config_lib.from_yaml(run_dir / "config.yaml")
+    cfg = runs.load_config(run_dir)
     if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():
         print(f"[vian_jax] {run_dir}: writing the controller's file set (policy.onnx, {export.DEPLOY_FILE})", flush=True)
         export.export_run(run_dir)

@@ -15,7 +15,6 @@ command can simply be run again. Otherwise the folder is kept and `FAILED` recor
 
 from __future__ import annotations
 
-import contextlib
 import datetime
 import json
 import os
@@ -27,8 +26,6 @@ from pathlib import Path
 
 LOCK = "LOCK"
 FAILED = "FAILED"
-#: Set to 1 to see the traceback of an error that the command line otherwise prints as one line.
-DEBUG_ENV = "VIAN_DEBUG"
 
 #: Settings `resume=` may change: they do not alter what the checkpoints were trained on.
 SAFE_RESUME_KEYS = ("eval.*", "video", "video_seconds", "ppo.num_timesteps", "distributed.*")
@@ -248,23 +245,3 @@ def remove_if_empty(path: Path) -> bool:
     except OSError:  # not empty, or gone
         return False
     return True
-
-
-@contextlib.contextmanager
-def cli_errors(*kinds: type[BaseException]):
-    """A command line's errors of `kinds` (and Ctrl-C) as one line on stderr with their notes, and exit
-    code 1 (130 for Ctrl-C, the shell's convention for SIGINT); with VIAN_DEBUG=1 the traceback instead."""
-    try:
-        yield
-    except KeyboardInterrupt as err:
-        _exit_line("interrupted", err, 130)
-    except kinds as err:
-        _exit_line("error", err, 1)
-
-
-def _exit_line(what: str, err: BaseException, code: int) -> None:
-    if os.environ.get(DEBUG_ENV) == "1":
-        raise err
-    text = "; ".join(str(x) for x in (err, *getattr(err, "__notes__", ())) if str(x))
-    print(f"[vian_jax] {what}{': ' + text if text else ''}", file=sys.stderr, flush=True)
-    sys.exit(code)

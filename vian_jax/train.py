@@ -27,6 +27,8 @@ import numpy as np
 
 from vian_jax import config as config_lib
 from vian_jax import rundir
+from vian_jax.runs import (  # noqa: F401  (also offered here, where they were defined before)
+    build_reference, load_clip, make_env, make_randomization_fn, resolved_env)
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
 
@@ -47,108 +49,6 @@ def _fmt_num(x: float) -> str:
         if abs(x) >= scale:
             return f"{x / scale:.2f}{unit}"
     return f"{x:.0f}"
-
-
-def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
-    """The run's reference from its clip: X-11 (variant vian/x11) or raw (variant rl/rl_folded); aperiodic for
-    backflip. With `reference.index=time` (variant rl's default) the clip's own cycles in time
-    (`reference.time_reference`); the figures show the folded cycle and the clip's series either way."""
-    from vian_jax import reference as ref_lib
-    from vian_jax.keypoints import body_frame
-
-    kp = load_clip(cfg)
-    print(f"[vian_jax] {kp.summary()}", flush=True)
-    track = body_frame(kp)
-    if cfg.task == "backflip":
-        ref, details = ref_lib.build_aperiodic_reference(track, return_details=True)
-    else:
-        ref, details = ref_lib.build_reference(
-            track, use_x11=config_lib.uses_x11(cfg), period=cfg.period, return_details=True
-        )
-        kp.check_gait_period(float(ref.period))
-    if figures_dir is not None:
-        from vian_jax import plots
-
-        plots.reference_figures(ref, details, figures_dir)
-    if cfg.task == "gait" and config_lib.reference_index(cfg) == "time":
-        ref = ref_lib.time_reference(ref, details)
-    return ref
-
-
-def load_clip(cfg: TrainConfig):
-    """The run's clip as cleaned `Keypoints`, read with the run's mapping, individual, fps and cleaning settings."""
-    from vian_jax.keypoints import load_keypoints
-
-    return load_keypoints(
-        _clip_path(cfg.clip),
-        mapping=cfg.mapping,
-        individual=cfg.individual,
-        fps=cfg.fps,
-        likelihood_cutoff=cfg.likelihood_cutoff,
-        max_gap=cfg.max_gap,
-        image_height=cfg.image_height,
-        skip_bad_rows=cfg.skip_bad_rows,
-        source_software=cfg.source_software,
-    )
-
-
-def _clip_path(clip: str) -> Path:
-    """The file of `clip`: a built-in clip's, or the path given (FileNotFoundError when there is none)."""
-    from vian_jax import examples
-
-    if clip in examples.NAMES:
-        return examples.example_path(clip)
-    path = Path(clip).expanduser()
-    if not path.exists():
-        raise FileNotFoundError(
-            f"clip={clip!r}: no such file, and not a built-in clip (built-in: {', '.join(examples.NAMES)})"
-        )
-    return path
-
-
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def resolved_env(cfg: TrainConfig) -> dict:
-    """Every field of the task's environment config, with the run's `env` overrides applied.
-
-    Plain YAML values (tuples become lists); `cfg.randomize` is not applied (it stays its own
-    switch). A new run's config.yaml records this instead of the overrides alone, so that the run
-    keeps its physics step, rewards and ranges when a later version changes a default. An unknown
-    field is a ValueError naming it (the CLI prints it as one error line).
-    """
-    from omegaconf import OmegaConf
-
-    from vian_jax import envs
-    from vian_jax.envs import base
-
-    env_cfg = envs.default_config(cfg.task)
-    if cfg.env:
-        try:
-            env_cfg = base.apply_overrides(env_cfg, dict(cfg.env), f"env ({cfg.task} task)")
-        except KeyError as err:  # apply_overrides' KeyError: a bad input, not a bug
-            raise ValueError(err.args[0]) from None
-    return OmegaConf.to_container(OmegaConf.structured(env_cfg))
-
-
-def make_env(cfg: TrainConfig, reference, randomize: bool | None = None, **extra):
-    """The task's environment with the run's overrides; `randomize` (default cfg.randomize) switches every DR row."""
-    from vian_jax import envs
-
-    randomize = cfg.randomize if randomize is None else randomize
-    overrides = _merge(dict(cfg.env), extra)
-    if not randomize:
-        overrides = _merge(overrides, {"randomization": {"enabled": False}})
-    return envs.make(cfg.task, reference=reference, **overrides)
-
-
-def make_randomization_fn(env):
-    """Brax's `randomization_fn(model, rng)` for the env's model rows, or None when its randomization is off."""
-    return env.randomization_fn
 
 
 class RunLogger:
@@ -441,7 +341,7 @@ def main(argv: list[str] | None = None) -> None:
         out_dir = Path(hydra_cfg.runtime.output_dir)
         made = out_dir.is_dir() and not any(out_dir.iterdir())  # Hydra makes the folder before this runs
         try:
-            with rundir.cli_errors(ValueError, OSError, TrainingDivergedError, CheckpointError, rundir.RunFolderError):
+            with cli.cli_errors(ValueError, OSError, TrainingDivergedError, CheckpointError, rundir.RunFolderError):
                 # resume=: the run's own config.yaml is checked when loaded, not today's defaults with the overrides
                 cfg = OmegaConf.to_object(node) if node.get("resume") else config_lib.to_object(node)
                 if not cfg.resume and cfg.run_dir is None:
@@ -453,7 +353,7 @@ def main(argv: list[str] | None = None) -> None:
             if made:
                 rundir.remove_if_empty(out_dir)
 
-    with rundir.cli_errors():
+    with cli.cli_errors():
         _main()
 
 

@@ -75,8 +75,7 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
-    from vian_jax import evaluate as eval_lib
-    from vian_jax import train as train_lib
+    from vian_jax import runs
 
     global _NO_GL_HERE
     run_dir = Path(run_dir)
@@ -91,9 +90,9 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
             return _render_in_subprocess(run_dir, out_name)
         print(f"[vian_jax] video skipped: no OpenGL context ({type(err).__name__}: {err}); set MUJOCO_GL=egl or osmesa")
         return None
-    policy = eval_lib.load_policy(run_dir, env, cfg)
+    policy = runs.load_policy(run_dir, env, cfg)
     qpos = record_qpos(env, policy, cfg.video_seconds)
-    kp = train_lib.load_clip(cfg)
+    kp = runs.load_clip(cfg)
     data = mujoco.MjData(model)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
@@ -156,11 +155,8 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
 
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from vian_jax import cli
-    from vian_jax import config as config_lib
-    from vian_jax import train as train_lib
+    from vian_jax import cli, runs
     from vian_jax._compat import ensure_brax_compat
-    from vian_jax.reference import load_reference
 
     cli.quiet_third_party()
     ensure_brax_compat()
@@ -169,9 +165,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default="rollout.mp4")
     args = parser.parse_args(argv)
     run_dir = Path(args.run_dir)
-    cfg = config_lib.from_yaml(run_dir / "config.yaml")
-    reference = load_reference(run_dir / "reference.npz")
-    env = train_lib.make_env(cfg, reference, randomize=False)
+    cfg = runs.load_config(run_dir)
+    reference = runs.load_reference(run_dir)
+    env = runs.make_env(cfg, reference, randomize=False)
     if rollout_video(run_dir, cfg=cfg, env=env, reference=reference, out_name=args.out) is None:
         raise SystemExit(1)
 

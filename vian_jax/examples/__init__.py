@@ -34,6 +34,20 @@ def example_path(name: str) -> Path:
     return path
 
 
+def clip_path(clip: str) -> Path:
+    """The file a run's ``clip=`` names: a built-in clip's CSV (one of `NAMES`), else the path given
+    (``~`` expanded). FileNotFoundError naming the value when it is neither."""
+    if clip in NAMES:
+        return example_path(clip)
+    path = Path(clip).expanduser()
+    if path.is_dir():
+        raise FileNotFoundError(f"clip={clip!r}: is a directory; expected a keypoint file or a built-in clip"
+                                f" ({', '.join(NAMES)})")
+    if not path.is_file():
+        raise FileNotFoundError(f"clip={clip!r}: no such file, and not a built-in clip (built-in: {', '.join(NAMES)})")
+    return path
+
+
 def load_example(name: str, **kwargs) -> Keypoints:
     """The example clip `name` read with `load_keypoints` (mapping "vian"; kwargs passed on)."""
     kwargs.setdefault("mapping", "vian")
@@ -54,4 +68,4 @@ def example_truth(name: str) -> dict:
     return json.loads(side.read_text())["truth"]
 
 
-__all__ = ["DATA_DIR", "NAMES", "example_path", "example_truth", "load_example"]
+__all__ = ["DATA_DIR", "NAMES", "clip_path", "example_path", "example_truth", "load_example"]

@@ -1,0 +1,109 @@
+"""The gait task's evaluation protocol: the paper's task, randomized trials of "move forward 10 m".
+
+Per trial (definitions in docs/method.md):
+* success: the trunk reaches x >= `distance` from its start within the time limit, without a fall
+  (termination) and never more than `corridor` metres from the start line;
+* speed: forward distance / elapsed time, where elapsed time ends at success, at termination, or at
+  the time limit;
+* stamp consistency: over the trial's steps (until it ends) and the four feet, the fraction where
+  the robot's foot contact equals the animal's reference contact d_i;
+* movement consistency: over steps and feet where the reference foot speed is at least delta, the
+  mean cosine between the reference's and the robot's body-frame foot velocity.
+
+The same measures judge the C engine's trials (vian_jax.sim2sim). The env is vian_jax.envs.gait.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def gait_trace(first, nxt) -> dict:
+    """What a gait trial records per step: trunk xy from the start, and the consistency metrics."""
+    n = nxt.done.shape[0]
+    m = nxt.metrics
+    return {
+        "xy": nxt.pipeline_state.qpos[:, :2] - first.pipeline_state.qpos[:, :2],
+        "stamp": m.get("stamp_consistency", jnp.full((n,), jnp.nan)),
+        "motion": m.get("movement_consistency", jnp.full((n,), jnp.nan)),
+        "motion_weight": m.get("movement_active", jnp.ones((n,))),
+        "out_of_corridor": m.get("out_of_corridor", jnp.zeros((n,))),
+    }
+
+
+def trial_metrics(traj: dict, dt: float, distance: float, corridor: float) -> dict:
+    """Per-trial success, speed and consistencies from `rollout`'s arrays with :func:`gait_trace` (see module docstring)."""
+    x, y = traj["xy"][..., 0], traj["xy"][..., 1]
+    alive = traj["alive"] > 0  # alive when the step was taken
+    steps, trials = x.shape
+    reached = (x >= distance) & alive
+    strayed = (np.abs(y) > corridor) & alive
+    ended = traj["done"].astype(bool) & alive
+    out = []
+    for j in range(trials):
+        first = lambda m: int(np.argmax(m[:, j])) if m[:, j].any() else None  # noqa: E731
+        t_reach, t_stray, t_end = first(reached), first(strayed), first(ended)
+        stop = min(t for t in (t_reach, t_stray, t_end, steps - 1) if t is not None)
+        success = t_reach is not None and t_reach == stop and (t_stray is None or t_stray > t_reach)
+        elapsed = (stop + 1) * dt
+        terminated = t_end is not None and t_end == stop and not success
+        left = (t_stray is not None and t_stray <= stop) or (terminated and traj["out_of_corridor"][stop, j] > 0)
+        live = alive[: stop + 1, j]
+        w = traj["motion_weight"][: stop + 1, j] * live
+        motion = traj["motion"][: stop + 1, j]
+        out.append(
+            {
+                "success": bool(success),
+                "distance": float(x[stop, j]),
+                "time": float(elapsed),
+                "speed": float(x[stop, j] / elapsed),
+                "fell": bool(terminated and not left),
+                "left_corridor": bool(left),
+                "stamp_consistency": float(np.nanmean(traj["stamp"][: stop + 1, j][live])),
+                "movement_consistency": float(np.nansum(motion * w) / max(np.sum(w), 1e-9)),
+            }
+        )
+    return out
+
+
+def summarize(trials: list[dict]) -> dict:
+    """Success rate and the means of the per-trial measures."""
+    keys = ("success", "speed", "stamp_consistency", "movement_consistency", "distance")
+    return {
+        "success_rate": float(np.mean([t["success"] for t in trials])),
+        **{f"mean_{k}": float(np.mean([t[k] for t in trials])) for k in keys if k != "success"},
+        "num_trials": len(trials),
+    }
+
+
+def evaluate_gait(env, policy, ev, num_trials: int | None = None, randomization_fn=None) -> dict:
+    """The protocol of `ev` (an `EvalConfig`: distance, time_limit, corridor, seed, num_trials) run
+    with `policy` in `env` (already the evaluation's env: vian_jax.runs.eval_env); the summary,
+    the protocol and the per-trial measures."""
+    from vian_jax.rollout import rollout
+
+    n = num_trials or ev.num_trials
+    steps = int(round(ev.time_limit / env.dt))
+    traj = rollout(env, policy, jax.random.PRNGKey(ev.seed), n, steps, randomization_fn, trace=gait_trace)
+    trials = trial_metrics(traj, float(env.dt), ev.distance, ev.corridor)
+    return {
+        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
+                     "randomize": ev.randomize, "deterministic": ev.deterministic, "seed": ev.seed},
+        **summarize(trials),
+        "trials": trials,
+    }
+
+
+def format_table(results: dict) -> str:
+    """The printed table of a gait eval.json: the paper's four measures."""
+    head = f"{'variant':<8} {'clip':<12} {'success':>8} {'speed m/s':>10} {'stamp':>7} {'movement':>9} {'trials':>7}"
+    row = (
+        f"{results['variant']:<8} {Path(str(results['clip'])).stem:<12} {results['success_rate']:>8.2f}"
+        f" {results['mean_speed']:>10.3f} {results['mean_stamp_consistency']:>7.3f}"
+        f" {results['mean_movement_consistency']:>9.3f} {results['num_trials']:>7d}"
+    )
+    return head + "\n" + row
