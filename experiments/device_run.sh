@@ -20,7 +20,14 @@
 #                     e.g. horse_steps, dog_steps; evaluate the returned run folder in the C engine on the CPU with
 #                     python -m vian_jax.evaluate RUN_DIR engine=mujoco (docs/deploy.md)
 #   <part>_s<N>       any training part with seed=N (N = 0..9)
-#   playground_ppo    Playground's Go1 Brax PPO, 20 M steps (the throughput anchor, ~5 min)
+#   <part>_<N>m       any training part with ppo.num_timesteps=N million (e.g. horse_30m)
+#   <part>_mb<K>      any training part with ppo.num_minibatches=K and ppo.batch_size=8192/K (the same
+#                     8192 rollouts per update in K minibatches; default K = 32)
+#   <part>_upb<K>     any training part with ppo.num_updates_per_batch=K (default 4)
+#   <part>_cold       any training part with an empty compilation cache of its own (a cold start even
+#                     when an earlier part of the call compiled the same programs)
+#   <part>_nocache    any training part with compilation_cache=null (JAX's persistent cache off)
+#   playground_ppo    Playground's Go1 Brax PPO, PG_STEPS steps (default 20 M; the throughput anchor, ~5 min)
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2.5 min; bench_* parts always run first)
 #   bench_env_5ms     the same with --env sim_dt=0.005 (the default since commit 8e3d1b0), rows gait gait_dr raw playground
 #   bench_env_4ms     the same with --env sim_dt=0.004 (5 physics steps per control step)
@@ -31,6 +38,12 @@
 # at most 2 training parts per call, e.g. `horse backflip bench_env`, then `rl_horse rl_dog`.
 # GPUS=N (a host of N GPUs): training parts run N at a time, one per GPU (CUDA_VISIBLE_DEVICES),
 # so at most 2 N training parts per call.
+# PAR=N (one GPU): training parts run N at a time on the one GPU, each with 0.9/N of its memory
+# (one part compiles while another trains); for results, not for timings (they share the card).
+# PART_LIMIT=S cuts each training part at S seconds (default 300); TRAIN_EXTRA="k=v ..." adds overrides to
+# every training part (e.g. video=false).
+# Each run folder's timings.json says where its time went (vian_jax.timing); $OUT/timings.txt
+# collects their one-line summaries.
 set -o pipefail
 cd "$(dirname "$0")/.." || exit 1
 source experiments/device_env.sh || exit 1
@@ -50,8 +63,10 @@ timed() {  # timed NAME LIMIT_S COMMAND...: runs COMMAND with a time limit, logs
 train_part() {  # train_part NAME OVERRIDES...
     local name=$1
     shift
-    timed "$name" 300 python3 -m vian_jax.train "$@" run_dir="/tmp/runs/$name"
+    # shellcheck disable=SC2086  # TRAIN_EXTRA: overrides added to every training part, e.g. TRAIN_EXTRA=video=false
+    timed "$name" "${PART_LIMIT:-300}" python3 -m vian_jax.train "$@" ${TRAIN_EXTRA:-} run_dir="/tmp/runs/$name"
     tar -C /tmp/runs -czf "$OUT/run_$name.tgz" --exclude=checkpoints "$name"
+    grep -h "where the time went" "$OUT/$name.log" | sed "s/^/$name: /" >>"$OUT/timings.txt"
 }
 
 bench_env_part() {  # bench_env_part NAME BENCH_ARGS...: experiments/bench_env.py (--batches 8192 16384 unless given)
@@ -71,6 +86,13 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
             *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
             *_steps) extra+=(env.scene=steps env.randomization.terrain_steps=true); part=${part%_steps} ;;
             *_s[0-9]) extra+=(seed="${part##*_s}"); part=${part%_s[0-9]} ;;
+            *_[0-9]m | *_[0-9][0-9]m | *_[0-9][0-9][0-9]m)
+                local m=${part##*_}; m=${m%m}; extra+=(ppo.num_timesteps="${m}000000"); part=${part%_*} ;;
+            *_mb[0-9] | *_mb[0-9][0-9] | *_mb[0-9][0-9][0-9])
+                local k=${part##*_mb}; extra+=(ppo.num_minibatches="$k" ppo.batch_size=$((8192 / k))); part=${part%_mb*} ;;
+            *_upb[0-9]) extra+=(ppo.num_updates_per_batch="${part##*_upb}"); part=${part%_upb[0-9]} ;;
+            *_cold) extra+=(compilation_cache="/tmp/jax_cache_cold_$$_${RANDOM}"); part=${part%_cold} ;;
+            *_nocache) extra+=(compilation_cache=null); part=${part%_nocache} ;;
             *) break ;;
         esac
     done
@@ -110,7 +132,7 @@ for part in "${bench[@]}" "${rest[@]}"; do
         playground_ppo)
             python3 .pgbase/prep_pg.py >/dev/null 2>&1
             PYTHONPATH=$PYTHONPATH:$PWD/.pgbase IMPL=jax timed playground_ppo 420 \
-                python3 .pgbase/pg_go1.py Go1JoystickFlatTerrain 20000000 ;;
+                python3 .pgbase/pg_go1.py Go1JoystickFlatTerrain "${PG_STEPS:-20000000}" ;;
         bench_env) bench_env_part bench_env ;;
         bench_env_5ms) bench_env_part bench_env_5ms --rows gait gait_dr raw playground --env sim_dt=0.005 ;;
         bench_env_4ms) bench_env_part bench_env_4ms --rows gait gait_dr raw playground --env sim_dt=0.004 ;;
@@ -120,6 +142,10 @@ for part in "${bench[@]}" "${rest[@]}"; do
            if [ "${GPUS:-1}" -gt 1 ]; then  # one part per GPU, GPUS at a time
                (export CUDA_VISIBLE_DEVICES=$((n_train % GPUS)); train_part "$part" "${ovr[@]}") &
                n_train=$((n_train + 1)); [ $((n_train % GPUS)) -eq 0 ] && wait
+           elif [ "${PAR:-1}" -gt 1 ]; then  # PAR parts at once on the one GPU
+               (export XLA_PYTHON_CLIENT_MEM_FRACTION=$(python3 -c "print(round(0.9 / ${PAR}, 3))")
+                train_part "$part" "${ovr[@]}") &
+               n_train=$((n_train + 1)); [ $((n_train % PAR)) -eq 0 ] && wait
            else
                train_part "$part" "${ovr[@]}"
            fi ;;

@@ -21,7 +21,15 @@ from omegaconf import DictConfig, OmegaConf
 VARIANTS = ("vian", "rl", "rl_folded", "x11")
 #: How the env indexes the reference: one folded cycle by phase, or the clip's own cycles by time.
 INDEXES = ("cycle", "time")
-TASKS = ("gait", "backflip")
+#: Folder of the tasks' Hydra defaults, one <task>.yaml per task registered in vian_jax.tasks.REGISTRY.
+TASK_CONF_DIR = Path(__file__).resolve().parent / "conf" / "task"
+
+
+def task_names() -> tuple[str, ...]:
+    """The tasks a run may name: those with Hydra defaults in conf/task/ (tests/test_structure.py
+    checks that these are the registered ones; the registry itself is not imported here, since the
+    task modules import this one)."""
+    return tuple(sorted(p.stem for p in TASK_CONF_DIR.glob("*.yaml")))
 
 
 @dataclass
@@ -98,6 +106,10 @@ class ReferenceConfig:
     """cycle: the clip's cycles folded into one mean cycle, sampled by phase; time: the clip's own
     cycles one after another, looped, sampled by clip time. None: the variant's own (rl: time;
     vian, x11, rl_folded: cycle). Run folders from before this field existed load as cycle."""
+    contact: str = "speed"
+    """Gait contact rule (vian_jax.reference.build_reference): speed, a foot moving over the ground at under
+    0.3 of the body's speed, decided frame by frame before the fold; height, the paper's gamma rule on the
+    folded cycle. Run folders from before this field existed load as speed."""
 
 
 @dataclass
@@ -167,6 +179,9 @@ class TrainConfig:
     """Render a rollout video at the end (skipped with a message where no OpenGL exists)."""
     video_seconds: float = 8.0
     """Length of the rollout video [s]."""
+    compilation_cache: Optional[str] = "~/.cache/vian_jax/jax"
+    """JAX's persistent compilation cache folder: a second run of the same command loads its compiled
+    programs instead of compiling them; null compiles without it (JAX_COMPILATION_CACHE_DIR still applies)."""
 
 
 def clip_stem(clip: str) -> str:
@@ -205,12 +220,14 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
     if check_paths and cfg.resume:
         _check_paths(cfg)
         return cfg
-    if cfg.task not in TASKS:
-        raise ValueError(f"task={cfg.task!r}: expected one of {TASKS}")
+    if cfg.task not in task_names():
+        raise ValueError(f"task={cfg.task!r}: expected one of {task_names()}")
     if cfg.variant not in VARIANTS:
         raise ValueError(f"variant={cfg.variant!r}: expected one of {VARIANTS}")
     if cfg.reference.index not in (None, *INDEXES):
         raise ValueError(f"reference.index={cfg.reference.index!r}: expected one of {INDEXES} (or null: the variant's own)")
+    if cfg.reference.contact not in ("speed", "height"):
+        raise ValueError(f"reference.contact={cfg.reference.contact!r}: expected speed or height")
     if cfg.variant == "rl_folded" and cfg.reference.index == "time":
         raise ValueError("variant=rl_folded reference.index=time: the raw reference in time is variant=rl")
     if cfg.task != "gait" and cfg.reference.index == "time":
@@ -315,7 +332,7 @@ def to_object(node) -> TrainConfig:
     if not isinstance(obj, TrainConfig):
         obj = TrainConfig(**obj)
     obj = validate(dataclasses.replace(obj, mapping=parse_mapping(obj.mapping, "mapping=")))
-    return dataclasses.replace(obj, reference=ReferenceConfig(index=reference_index(obj)))
+    return dataclasses.replace(obj, reference=dataclasses.replace(obj.reference, index=reference_index(obj)))
 
 
 def env_overrides(overrides: list[str] | tuple[str, ...]) -> list[str]:

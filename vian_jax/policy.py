@@ -8,6 +8,7 @@ configuration (`cfg.ppo`) and the env's sizes, so loading needs both. Training s
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -64,6 +65,12 @@ def load_params(directory: str | Path, env, cfg: TrainConfig) -> tuple:
 
 
 def make_jax_policy(params: tuple, env, cfg: TrainConfig, deterministic: bool = True):
-    """Brax's inference function `policy(obs, key) -> (action, extras)` for `params`."""
+    """Brax's inference function `policy(obs, key) -> (action, extras)` for `params`, as a
+    `jax.tree_util.Partial` holding the parameters: a jitted function that takes it as an argument
+    gets the parameters as data (its compiled program serves every policy of this network)."""
     net, _ = _template(env, cfg)
-    return ppo_networks.make_inference_fn(net)(params, deterministic=deterministic)
+    return jax.tree_util.Partial(functools.partial(_inference, ppo_networks.make_inference_fn(net), deterministic), params)
+
+
+def _inference(make_policy, deterministic: bool, params: tuple, obs, key):
+    return make_policy(params, deterministic=deterministic)(obs, key)

@@ -28,7 +28,7 @@ LOCK = "LOCK"
 FAILED = "FAILED"
 
 #: Settings `resume=` may change: they do not alter what the checkpoints were trained on.
-SAFE_RESUME_KEYS = ("eval.*", "video", "video_seconds", "ppo.num_timesteps", "distributed.*")
+SAFE_RESUME_KEYS = ("eval.*", "video", "video_seconds", "compilation_cache", "ppo.num_timesteps", "distributed.*")
 
 
 class RunFolderError(RuntimeError):

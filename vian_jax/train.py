@@ -31,6 +31,7 @@ from vian_jax.runs import (  # noqa: F401  (also offered here, where they were d
     build_reference, load_clip, make_env, make_randomization_fn, resolved_env)
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
+from vian_jax.timing import PhaseTimes
 
 
 def _fmt_time(seconds: float) -> str:
@@ -216,29 +217,58 @@ def _flat(node, prefix: str = "") -> dict:
     return out
 
 
-def run(cfg: TrainConfig, overrides: Sequence[str] = ()) -> Path:
+def run(cfg: TrainConfig, overrides: Sequence[str] = (), times: PhaseTimes | None = None) -> Path:
     """Runs the whole job for `cfg` and returns the run folder.
 
     The folder is locked for the run (`vian_jax.rundir`); a failed start removes what it wrote or
     marks the folder FAILED. With `cfg.resume`, `overrides` (`key=value` strings or keys) name the
     fields of `cfg` to carry into the resumed run; only those of `rundir.SAFE_RESUME_KEYS` are accepted.
+    `times` collects the wall time of each phase (`vian_jax.timing`; the command line passes the
+    phases before this call); the run prints them at its end and writes RUN_DIR/timings.json.
     """
     from vian_jax import distributed
 
-    ensure_brax_compat()
-    config_lib.validate(cfg, check_paths=True)
-    distributed.initialize(cfg.distributed)
-    cfg, run_dir, changes = _prepare_run_dir(cfg, overrides)
+    times = times if times is not None else PhaseTimes()
+    with times.phase("config"):
+        ensure_brax_compat()
+        config_lib.validate(cfg, check_paths=True)
+        use_compilation_cache(cfg.compilation_cache)
+        distributed.initialize(cfg.distributed)
+        cfg, run_dir, changes = _prepare_run_dir(cfg, overrides)
     main_process = distributed.is_main_process()
     with rundir.RunFolder(run_dir, new=not cfg.resume, writer=main_process):
         if main_process and (changes or not cfg.resume):
             rundir.write_text_atomic(run_dir / "config.yaml", config_lib.to_yaml(cfg))
         if changes:
             print(f"[vian_jax] resume with {'; '.join(changes)} ({run_dir / 'config.yaml'} updated)", flush=True)
-        return _run_in_folder(cfg, run_dir)
+        return _run_in_folder(cfg, run_dir, times)
 
 
-def _run_in_folder(cfg: TrainConfig, run_dir: Path) -> Path:
+def use_compilation_cache(directory: str | None) -> Path | None:
+    """Turns on JAX's persistent compilation cache in `directory` (`~` expanded; None or "" leaves JAX's
+    setting alone). A second run of the same command then loads its compiled programs (the training
+    epoch, the evaluation, X-11) from there instead of compiling them. Returns the folder in use."""
+    if not directory:
+        return None
+    path = Path(directory).expanduser()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"compilation_cache={directory!r}: cannot make the folder ({err.strerror}); expected a"
+                         " writable folder, or compilation_cache=null to compile without a cache") from None
+    previous = jax.config.jax_compilation_cache_dir
+    if previous != str(path):
+        jax.config.update("jax_compilation_cache_dir", str(path))
+        if previous:  # a cache already opened elsewhere (a notebook) moves here
+            from jax.experimental.compilation_cache import compilation_cache
+
+            compilation_cache.reset_cache()
+        # programs that compile in half a second are cached too (X-11's, the evaluation's small ones)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    return path
+
+
+def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
     from vian_jax import distributed
     from vian_jax import evaluate as eval_lib
@@ -249,13 +279,15 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path) -> Path:
     print(f"[vian_jax] run folder {run_dir}  (jax {jax.__version__}, {jax.device_count()} x {jax.devices()[0].device_kind})", flush=True)
 
     ref_path = run_dir / "reference.npz"
-    if ref_path.exists():
-        reference = load_reference(ref_path)
-    else:
-        reference = build_reference(cfg, figures_dir=run_dir / "figures")
-        partial = save_reference(reference, run_dir / ".reference.tmp.npz")
-        partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
-    env = make_env(cfg, reference)
+    with times.phase("reference"):
+        if ref_path.exists():
+            reference = load_reference(ref_path)
+        else:
+            reference = build_reference(cfg, figures_dir=run_dir / "figures")
+            partial = save_reference(reference, run_dir / ".reference.tmp.npz")
+            partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
+    with times.phase("env"):
+        env = make_env(cfg, reference)
 
     if cfg.variant == "x11":
         print("[vian_jax] variant=x11: the X-11 reference is played open loop; no training", flush=True)
@@ -286,27 +318,39 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path) -> Path:
         finally:
             stop.disarm()
             logger.close()
-        export.save_params(run_dir / "policy", result.params, env)
-        export.export_numpy_policy(run_dir, result.params, env, cfg)
-        try:
-            export.export_deploy(run_dir, result.params, env, cfg)
-        except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
-            print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
-                  flush=True)
-        from vian_jax import training_plots
+        for name in ("setup", "restore", "compile", "epochs", "checkpoints"):
+            if f"{name}_s" in result.timings:
+                times.add(name, result.timings[f"{name}_s"])
+        with times.phase("export"):
+            export.save_params(run_dir / "policy", result.params, env)
+            export.export_numpy_policy(run_dir, result.params, env, cfg)
+            try:
+                export.export_deploy(run_dir, result.params, env, cfg)
+            except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
+                print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
+                      flush=True)
+        with times.phase("plots"):
+            from vian_jax import training_plots
 
-        training_plots.training_curves(run_dir / "metrics.jsonl", run_dir / "training.png")
+            training_plots.training_curves(run_dir / "metrics.jsonl", run_dir / "training.png")
         print(f"[vian_jax] trained {_fmt_num(result.env_steps)} steps in {_fmt_time(time.perf_counter() - t0)} (wall, compile included)", flush=True)
 
     if not distributed.is_main_process():
         return run_dir
-    results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference)
+    with times.phase("evaluation"):
+        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference)
     print(eval_lib.format_table(results), flush=True)
     print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
+    evaluated = times.total()
     if cfg.video:
         from vian_jax import video
 
-        video.rollout_video(run_dir, cfg=cfg, env=env, reference=reference)
+        with times.phase("video"):
+            video.rollout_video(run_dir, cfg=cfg, env=env, reference=reference)
+    times.write(run_dir / "timings.json", to_evaluated_policy_s=round(evaluated, 3),
+                device=f"{jax.device_count()} x {jax.devices()[0].device_kind}", jax=jax.__version__)
+    print(f"[vian_jax] where the time went: {times.line()} ({evaluated:.1f} s to the evaluated policy;"
+          f" {run_dir / 'timings.json'})", flush=True)
     print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}", flush=True)
     return run_dir
 
@@ -314,6 +358,14 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path) -> Path:
 def main(argv: list[str] | None = None) -> None:
     """Hydra entry point (`python -m vian_jax.train key=value ...`)."""
     import os
+
+    from vian_jax import timing
+
+    times = PhaseTimes()
+    age = timing.process_age()  # Python's start and the imports so far
+    if age is not None:
+        times.add("start", age)
+    t_main = time.perf_counter()
 
     import hydra
 
@@ -346,7 +398,8 @@ def main(argv: list[str] | None = None) -> None:
                 cfg = OmegaConf.to_object(node) if node.get("resume") else config_lib.to_object(node)
                 if not cfg.resume and cfg.run_dir is None:
                     cfg = config_lib.replace(cfg, run_dir=str(out_dir))
-                run(cfg, overrides=list(hydra_cfg.overrides.task))
+                times.add("config", time.perf_counter() - t_main)  # Hydra's composition (run adds its checks)
+                run(cfg, overrides=list(hydra_cfg.overrides.task), times=times)
                 if hydra_cfg.runtime.choices.get("preset") == "smoke":
                     print(cli.smoke_note(cfg), flush=True)
         finally:
