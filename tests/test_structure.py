@@ -14,6 +14,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = "vian_jax"
 ROOT = Path(__file__).resolve().parent.parent / PACKAGE
 
@@ -172,3 +174,81 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
     graph["pkg.d"].discard("pkg.sub.c")
     graph["pkg.sub.c"].discard("pkg.a")
     assert knots(graph) == []
+
+
+# --------------------------------------------------------------------------------------------
+# Tasks: registered once (vian_jax.tasks.REGISTRY), read from there by the pipeline.
+
+#: Modules that build, train, evaluate and film any task: none may branch on the task's name.
+TASK_FREE = ("train", "evaluate", "video", "runs")
+
+
+def _task_name_branches(path: Path) -> list[str]:
+    """`x.task == "..."`, `x.task in (...)`, `d.get("task") != "..."` and the like in a module: lines."""
+
+    def names_task(node: ast.expr) -> bool:
+        if isinstance(node, ast.Attribute):
+            return node.attr == "task"
+        if isinstance(node, ast.Subscript):
+            return isinstance(node.slice, ast.Constant) and node.slice.value == "task"
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get":
+            return bool(node.args) and isinstance(node.args[0], ast.Constant) and node.args[0].value == "task"
+        return False
+
+    def is_text(node: ast.expr) -> bool:
+        if isinstance(node, ast.Constant):
+            return isinstance(node.value, str)
+        return isinstance(node, (ast.Tuple, ast.List, ast.Set)) and all(is_text(e) for e in node.elts)
+
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Compare):
+            sides = [node.left, *node.comparators]
+            if any(names_task(s) for s in sides) and any(is_text(s) for s in sides):
+                found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_train_evaluate_video_and_runs_do_not_branch_on_the_task():
+    found = [hit for mod in TASK_FREE for hit in _task_name_branches(ROOT / f"{mod}.py")]
+    assert not found, "task-specific branches (they belong in the task's vian_jax/tasks/<task>.py):\n" + "\n".join(found)
+
+
+def test_the_branch_finder_sees_the_old_shapes(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text('if cfg.task == "backflip":\n    pass\nok = results.get("task") != "gait"\nx = c["task"] in ("a", "b")\n'
+                    'fine = cfg.task\nalso_fine = tasks.get(cfg.task)\n')
+    assert [h.split(": ", 1)[0] for h in _task_name_branches(path)] == ["m.py:1", "m.py:3", "m.py:4"]
+
+
+def test_every_task_is_registered_once_with_its_parts():
+    import yaml
+
+    from vian_jax import config, envs, tasks
+    from vian_jax.envs.base import A1Env
+
+    assert tasks.NAMES and set(tasks.NAMES) == set(config.task_names()), (
+        f"registered {tasks.NAMES}, Hydra defaults for {config.task_names()} (vian_jax/conf/task/<task>.yaml)")
+    for name, task in tasks.REGISTRY.items():
+        assert task.name == name
+        assert issubclass(task.env_class, A1Env) and isinstance(envs.default_config(name), task.config_class)
+        assert all(callable(f) for f in (task.build_reference, task.index_reference, task.evaluate, task.format_table))
+        assert yaml.safe_load((config.TASK_CONF_DIR / f"{name}.yaml").read_text())["task"] == name
+    assert envs.REGISTRY == {t.name: (t.env_class, t.config_class) for t in tasks.REGISTRY.values()}
+    assert envs.NAMES == tasks.NAMES
+
+
+def test_a_registry_line_is_all_the_factories_need(monkeypatch):
+    """A task added to the registry alone is what envs.make, the env config and the printed table use."""
+    import dataclasses
+
+    from vian_jax import envs, evaluate, tasks
+    from vian_jax.tasks import gait
+
+    pronk = dataclasses.replace(gait.TASK, name="pronk", format_table=lambda results: f"pronk table {results['x']}")
+    monkeypatch.setitem(tasks.REGISTRY, "pronk", pronk)
+    assert "pronk" in envs.NAMES and envs.REGISTRY["pronk"] == (gait.TASK.env_class, gait.TASK.config_class)
+    assert isinstance(envs.default_config("pronk"), gait.TASK.config_class)
+    assert evaluate.format_table({"task": "pronk", "x": 3}) == "pronk table 3"
+    with pytest.raises(KeyError, match="unknown task 'hop'; registered: gait, backflip, pronk"):
+        envs.default_config("hop")

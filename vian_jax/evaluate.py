@@ -1,8 +1,9 @@
-"""`python -m vian_jax.evaluate RUN_DIR`: the paper's task, 20 randomized trials of "move forward 10 m".
+"""`python -m vian_jax.evaluate RUN_DIR`: a run's policy in its task's evaluation protocol (gaits: the
+paper's 20 randomized trials of "move forward 10 m").
 
-The measures are the task's own: for gaits success, speed, stamp and movement consistency
-(vian_jax.tasks.gait), for the backflip its flip measures (vian_jax.backflip_eval). Results go to
-RUN_DIR/eval.json and a printed table.
+The protocol and its measures are the task's own (vian_jax.tasks): for gaits success, speed, stamp
+and movement consistency (vian_jax.tasks.gait), for the backflip its flip measures
+(vian_jax.tasks.backflip). Results go to RUN_DIR/eval.json and a printed table.
 
     python -m vian_jax.evaluate RUN_DIR                       # the run's own configuration -> eval.json
     python -m vian_jax.evaluate RUN_DIR env.sim_dt=0.005 eval.seed=99   # overrides -> eval_<overrides>.json
@@ -19,46 +20,48 @@ import argparse
 import json
 from pathlib import Path
 
-from vian_jax import runs
+from vian_jax import runs, tasks
 from vian_jax.config import TrainConfig
 from vian_jax.rollout import rollout  # noqa: F401  (the names below were defined here before)
 from vian_jax.runs import env_eval_overrides, load_policy, results_path, zero_policy  # noqa: F401
-from vian_jax.tasks import gait
 from vian_jax.tasks.gait import gait_trace, summarize, trial_metrics  # noqa: F401
 
 
 def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, reference=None, num_trials: int | None = None,
              out: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> dict:
-    """Evaluates the run in `run_dir`, writes the results to `out` (default RUN_DIR/eval.json) and returns them.
+    """Evaluates the run in `run_dir` with its task's protocol (`Task.evaluate`, in the evaluation's env
+    `runs.eval_env` with the run's policy), writes the results to `out` (default RUN_DIR/eval.json)
+    and returns them: task, clip and variant, then the protocol's summary, protocol and trials.
 
-    `overrides` are only recorded (under "overrides"): the caller applies them to `cfg`.
+    `env` and `reference` are the run's own when the caller has them (training does); `overrides`
+    are only recorded (under "overrides"): the caller applies them to `cfg`.
     """
     run_dir = Path(run_dir)
     cfg = cfg or runs.load_config(run_dir)
-    if cfg.task == "backflip":
-        from vian_jax import backflip_eval
-
-        return backflip_eval.evaluate_run(run_dir, cfg=cfg, env=env, reference=reference, num_trials=num_trials, out=out,
-                                          overrides=overrides)
+    task = tasks.get(cfg.task)
     if reference is None:
         reference = runs.load_reference(run_dir)
     eval_env = runs.eval_env(cfg, reference, env=env)
     policy = runs.load_policy(run_dir, eval_env, cfg)
     results = {"task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
-               **gait.evaluate_gait(eval_env, policy, cfg.eval, num_trials, runs.make_randomization_fn(eval_env))}
+               **task.evaluate(eval_env, policy, cfg, num_trials)}
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or results_path(run_dir)).write_text(json.dumps(results, indent=2))
+    Path(out or results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
     return results
 
 
-def format_table(results: dict) -> str:
-    """The printed table of an eval.json (gait: the paper's four measures; backflip: its own)."""
-    if results.get("task") == "backflip":
-        from vian_jax import backflip_eval
+def _json_default(x):
+    import numpy as np
 
-        return backflip_eval.format_backflip_table(results)
-    return gait.format_table(results)
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON serializable: {type(x).__name__}")
+
+
+def format_table(results: dict) -> str:
+    """The printed table of an eval.json, its task's (gaits: the paper's four measures)."""
+    return tasks.get(results.get("task", "gait")).format_table(results)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -40,29 +40,21 @@ def load_reference(run_dir: str | Path):
 
 
 def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
-    """The run's reference from its clip: X-11 (variant vian/x11) or raw (variant rl/rl_folded); aperiodic for
-    backflip. With `reference.index=time` (variant rl's default) the clip's own cycles in time
-    (`reference.time_reference`); the figures show the folded cycle and the clip's series either way."""
-    from vian_jax import reference as ref_lib
+    """The run's reference from its clip, as its task builds it (`vian_jax.tasks`: a gait's cycle by
+    X-11 or raw, played by phase or in time; a backflip's key frames), with the figures of the
+    reference in `figures_dir` when given (the folded cycle and the clip's series, for gaits)."""
+    from vian_jax import tasks
     from vian_jax.keypoints import body_frame
 
+    task = tasks.get(cfg.task)
     kp = load_clip(cfg)
     print(f"[vian_jax] {kp.summary()}", flush=True)
-    track = body_frame(kp)
-    if cfg.task == "backflip":
-        ref, details = ref_lib.build_aperiodic_reference(track, return_details=True)
-    else:
-        ref, details = ref_lib.build_reference(
-            track, use_x11=config_lib.uses_x11(cfg), period=cfg.period, return_details=True
-        )
-        kp.check_gait_period(float(ref.period))
+    ref, details = task.build_reference(cfg, body_frame(kp), kp)
     if figures_dir is not None:
         from vian_jax import plots
 
         plots.reference_figures(ref, details, figures_dir)
-    if cfg.task == "gait" and config_lib.reference_index(cfg) == "time":
-        ref = ref_lib.time_reference(ref, details)
-    return ref
+    return task.index_reference(ref, details, cfg)
 
 
 def load_clip(cfg: TrainConfig):
@@ -129,20 +121,22 @@ def make_randomization_fn(env):
 
 def env_eval_overrides(env, ev) -> dict:
     """Environment settings for evaluation: the evaluation's corridor, where the env has one."""
-    cfg = getattr(env, "config", None)
-    over = {}
-    if cfg is not None and hasattr(cfg, "corridor_half_width"):
-        over["corridor_half_width"] = ev.corridor
-    return over
+    return _eval_overrides(getattr(env, "config", None), ev)
+
+
+def _eval_overrides(env_cfg, ev) -> dict:
+    return {"corridor_half_width": ev.corridor} if hasattr(env_cfg, "corridor_half_width") else {}
 
 
 def eval_env(cfg: TrainConfig, reference, randomize: bool | None = None, env=None):
-    """The env the run is evaluated in: its training env with the evaluation's corridor, randomized
-    per `randomize` (default cfg.eval.randomize). `env` (the training env, when already built) is
-    only read for which settings apply."""
-    env = make_env(cfg, reference) if env is None else env
+    """The env the run is evaluated in: its training env with the evaluation's corridor (where the
+    task has one), randomized per `randomize` (default cfg.eval.randomize). `env`, the training env
+    when the caller has it, is only read for which settings apply."""
+    from vian_jax import envs
+
+    env_cfg = envs.default_config(cfg.task) if env is None else getattr(env, "config", None)
     randomize = cfg.eval.randomize if randomize is None else randomize
-    return make_env(cfg, reference, randomize=randomize, **env_eval_overrides(env, cfg.eval))
+    return make_env(cfg, reference, randomize=randomize, **_eval_overrides(env_cfg, cfg.eval))
 
 
 def zero_policy(action_size: int):

@@ -438,7 +438,8 @@ def evaluate_backflip(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int 
                       pert: Perturbation = Perturbation(), workers: int = 2, duration: float | None = None) -> dict:
     """The backflip protocol of vian_jax/backflip_eval.py in the C engine through the deployed controller:
     the same trial length, per-trial measures and summary; writes and returns the results."""
-    from vian_jax import backflip_eval, runs
+    from vian_jax import runs
+    from vian_jax.tasks import backflip as backflip_eval  # (the shim vian_jax.backflip_eval imports evaluate)
     from vian_jax.reference import load_reference
 
     run_dir = Path(run_dir)

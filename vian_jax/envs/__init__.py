@@ -1,7 +1,9 @@
-"""Registry of the A1 tasks: ``make(name, reference=..., **overrides)``.
+"""The A1 environments: ``make(name, reference=..., **overrides)``.
 
-Each task is an (env class, config class) pair; the config is a plain dataclass whose fields carry
-one-line docstrings (units in brackets), so that a Hydra/OmegaConf structured config can embed it.
+Each task's env class and config class are registered once, in vian_jax.tasks.REGISTRY (with the
+rest of the task); ``REGISTRY`` and ``NAMES`` here are read from there. The config is a plain
+dataclass whose fields carry one-line docstrings (units in brackets), so that a Hydra/OmegaConf
+structured config can embed it.
 """
 
 from __future__ import annotations
@@ -12,13 +14,16 @@ from vian_jax.envs import base
 from vian_jax.envs.backflip import BackflipConfig, BackflipEnv
 from vian_jax.envs.gait import GaitConfig, GaitEnv
 
-#: name -> (environment class, configuration class).
-REGISTRY: dict[str, tuple[type, type]] = {
-    "gait": (GaitEnv, GaitConfig),
-    "backflip": (BackflipEnv, BackflipConfig),
-}
-#: Registered task names.
-NAMES: tuple[str, ...] = tuple(REGISTRY)
+
+def __getattr__(name: str) -> Any:
+    """``REGISTRY`` (name -> (environment class, configuration class)) and ``NAMES``, from
+    vian_jax.tasks (read when first asked for: the task modules import the env modules here)."""
+    if name in ("REGISTRY", "NAMES"):
+        from vian_jax import tasks
+
+        registry = {task.name: (task.env_class, task.config_class) for task in tasks.REGISTRY.values()}
+        return registry if name == "REGISTRY" else tuple(registry)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def default_config(name: str) -> Any:
@@ -30,7 +35,7 @@ def make(name: str, reference: Any = None, config: Any = None, **overrides: Any)
     """Builds task ``name`` with ``reference`` (a vian_jax.reference.Reference).
 
     Args:
-        name: one of :data:`NAMES`.
+        name: one of ``NAMES`` (the registered tasks).
         reference: the motion to imitate; ``None`` uses the task's built-in demo reference.
         config: a full configuration object (the task's config class); default: its defaults.
         **overrides: fields of the configuration to change; nested configs take dicts
@@ -49,9 +54,12 @@ def make(name: str, reference: Any = None, config: Any = None, **overrides: Any)
 
 
 def _entry(name: str) -> tuple[type, type]:
-    if name not in REGISTRY:
-        raise KeyError(f"vian_jax/envs: unknown task {name!r}; registered: {', '.join(NAMES)}")
-    return REGISTRY[name]
+    from vian_jax import tasks
+
+    if name not in tasks.REGISTRY:
+        raise KeyError(f"vian_jax/envs: unknown task {name!r}; registered: {', '.join(tasks.REGISTRY)}")
+    task = tasks.REGISTRY[name]
+    return task.env_class, task.config_class
 
 
 __all__ = ["NAMES", "REGISTRY", "BackflipConfig", "BackflipEnv", "GaitConfig", "GaitEnv", "default_config", "make"]

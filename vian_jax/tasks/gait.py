@@ -10,16 +10,23 @@ Per trial (definitions in docs/method.md):
 * movement consistency: over steps and feet where the reference foot speed is at least delta, the
   mean cosine between the reference's and the robot's body-frame foot velocity.
 
-The same measures judge the C engine's trials (vian_jax.sim2sim). The env is vian_jax.envs.gait.
+The same measures judge the C engine's trials (vian_jax.sim2sim). The env and its configuration are
+vian_jax.envs.gait; the reference is the clip's gait cycle (X-11 or raw, by the variant), played by
+phase or, with ``reference.index=time``, as the clip's own cycles in time.
 """
 
 from __future__ import annotations
+
+import functools
 
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from vian_jax.envs.gait import GaitConfig, GaitEnv
+from vian_jax.tasks.base import Task
 
 
 def gait_trace(first, nxt) -> dict:
@@ -70,6 +77,15 @@ def trial_metrics(traj: dict, dt: float, distance: float, corridor: float) -> di
     return out
 
 
+def outcomes_known(traj: dict, distance: float, corridor: float) -> bool:
+    """True when every trial of `rollout`'s arrays so far has reached `distance`, left the corridor or
+    ended: `trial_metrics` of these arrays is then what it would be for the whole time limit."""
+    alive = traj["alive"] > 0
+    x, y = traj["xy"][..., 0], traj["xy"][..., 1]
+    event = ((x >= distance) | (np.abs(y) > corridor) | traj["done"].astype(bool)) & alive
+    return bool(event.any(axis=0).all())
+
+
 def summarize(trials: list[dict]) -> dict:
     """Success rate and the means of the per-trial measures."""
     keys = ("success", "speed", "stamp_consistency", "movement_consistency", "distance")
@@ -82,13 +98,16 @@ def summarize(trials: list[dict]) -> dict:
 
 def evaluate_gait(env, policy, ev, num_trials: int | None = None, randomization_fn=None) -> dict:
     """The protocol of `ev` (an `EvalConfig`: distance, time_limit, corridor, seed, num_trials) run
-    with `policy` in `env` (already the evaluation's env: vian_jax.runs.eval_env); the summary,
-    the protocol and the per-trial measures."""
+    with `policy` in `env` (already the evaluation's env: vian_jax.runs.eval_env), one model per
+    trial from `randomization_fn` (default: the env's own, None where its randomization is off);
+    the summary, the protocol and the per-trial measures."""
     from vian_jax.rollout import rollout
 
     n = num_trials or ev.num_trials
     steps = int(round(ev.time_limit / env.dt))
-    traj = rollout(env, policy, jax.random.PRNGKey(ev.seed), n, steps, randomization_fn, trace=gait_trace)
+    rfn = env.randomization_fn if randomization_fn is None else randomization_fn
+    traj = rollout(env, policy, jax.random.PRNGKey(ev.seed), n, steps, rfn, trace=gait_trace,
+                   until=functools.partial(outcomes_known, distance=ev.distance, corridor=ev.corridor))
     trials = trial_metrics(traj, float(env.dt), ev.distance, ev.corridor)
     return {
         "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
@@ -107,3 +126,38 @@ def format_table(results: dict) -> str:
         f" {results['mean_movement_consistency']:>9.3f} {results['num_trials']:>7d}"
     )
     return head + "\n" + row
+
+
+# --------------------------------------------------------------------------------------------
+# The task's registration (vian_jax.tasks.REGISTRY).
+
+
+def build_reference(cfg, track, keypoints):
+    """The clip's gait cycle and its details: X-11's seasonal pattern (variants vian, x11) or the raw
+    series (rl, rl_folded), at the run's `period` if given; the clip's gait-period check applies."""
+    from vian_jax import config as config_lib
+    from vian_jax import reference as ref_lib
+
+    ref, details = ref_lib.build_reference(track, use_x11=config_lib.uses_x11(cfg), period=cfg.period,
+                                           contact=cfg.reference.contact, return_details=True)
+    keypoints.check_gait_period(float(ref.period))
+    return ref, details
+
+
+def index_reference(ref, details, cfg):
+    """The reference the env plays: the folded cycle, or with ``reference.index=time`` (variant rl's
+    default) the clip's own cycles one after another (vian_jax.reference.time_reference)."""
+    from vian_jax import config as config_lib
+    from vian_jax import reference as ref_lib
+
+    return ref_lib.time_reference(ref, details) if config_lib.reference_index(cfg) == "time" else ref
+
+
+def protocol(env, policy, cfg, num_trials: int | None = None) -> dict:
+    """:func:`evaluate_gait` with the run's ``cfg.eval``."""
+    return evaluate_gait(env, policy, cfg.eval, num_trials)
+
+
+TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_reference=build_reference,
+            index_reference=index_reference, evaluate=protocol, format_table=format_table,
+            summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)")
