@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
+from experiments_util import experiment_path, load_experiment
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "bench_env.py"
+SCRIPT = experiment_path("bench_env")
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("bench_env", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_experiment("bench_env")
 
 
 def test_env_overrides_parse_to_nested_dicts():

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from experiments_util import experiment_path, load_experiment
 
 from vian_jax import config as config_lib
 from vian_jax import reference as R
@@ -238,14 +239,7 @@ def test_run_folders_without_the_field_load_as_cycle(tmp_path):
 
 
 def _paper_table():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "experiments" / "paper_table.py"
-    spec = importlib.util.spec_from_file_location("paper_table", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_experiment("paper_table")
 
 
 def test_paper_table_rows_and_cells():
@@ -276,7 +270,7 @@ def test_paper_table_groups_stored_runs_by_row(tmp_path):
                                                    "mean_stamp_consistency": 0.5, "mean_movement_consistency": 0.6}))
         runs.append(str(run))
     out = tmp_path / "table.md"
-    script = os.path.join(os.path.dirname(__file__), "..", "experiments", "paper_table.py")
+    script = str(experiment_path("paper_table"))
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run([sys.executable, script, "--out", str(out), "--from-runs", *runs, "--stored"],
                           capture_output=True, text=True, timeout=300, env=env)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from experiments_util import experiment_path
 
 from vian_jax import config as config_lib
 
@@ -232,7 +233,7 @@ def test_two_videos_in_a_process_without_gl(smoke_run, tmp_path):
 def test_paper_table_from_existing_runs(smoke_run, tmp_path):
     run_dir, _ = smoke_run
     out = tmp_path / "table.md"
-    script = Path(__file__).resolve().parents[1] / "experiments" / "paper_table.py"
+    script = experiment_path("paper_table")
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     own = (run_dir / "eval.json").read_text()
     proc = subprocess.run([sys.executable, str(script), "--out", str(out), "--from-runs", str(run_dir)],
