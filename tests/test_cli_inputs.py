@@ -146,3 +146,26 @@ def test_train_cli_missing_clip_is_refused_before_the_run_folder(tmp_path):
     assert proc.returncode == 1, proc.stderr[-2000:]
     assert "[vian_jax] error: clip=" in proc.stderr and "Traceback" not in proc.stderr
     assert not run_dir.exists()
+
+
+def test_contact_ground_and_index_from_both_command_lines(tmp_path, capsys):
+    """--contact / --ground / --index of the reference CLI and reference.contact of the train CLI
+    (recorded in config.yaml). Old code: no such options, no such field."""
+    out = tmp_path / "ref.npz"
+    argv = ["horse_walk", "--out", str(out), "--contact", "height", "--ground", "image", "--index", "time"]
+    assert reference_cli.main(argv) == 0, capsys.readouterr().err
+    ref = R.load_reference(out)
+    meta = dict(ref.meta)
+    assert meta["contact"] == "height" and meta["ground"] == "image" and meta["index"] == "time" and ref.cycles > 1
+    assert "cycles in time" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        reference_cli.main(["horse_walk", "--out", str(out), "--contact", "gamma"])
+    cfg = config_lib.compose(["reference.contact=height", f"run_dir={tmp_path / 'run'}"])
+    assert cfg.reference.contact == "height"
+    path = tmp_path / "config.yaml"
+    path.write_text(config_lib.to_yaml(cfg))
+    assert "contact: height" in path.read_text() and config_lib.from_yaml(path) == cfg
+    assert dict(train.build_reference(cfg).meta)["contact"] == "height"
+    assert dict(train.build_reference(config_lib.compose([])).meta)["contact"] == "speed"
+    with pytest.raises(ValueError, match=r"reference.contact='gamma': expected speed or height"):
+        config_lib.compose(["reference.contact=gamma"])

@@ -174,3 +174,87 @@ def test_contradicting_gait_figures_are_warned_about(capsys):
 
     fig = plots.gait_figure(bad)  # the gait diagram draws the warnings under the bars
     assert any("warning: RL touches down" in t.get_text() for a in fig.axes for t in a.texts)
+
+
+def _score(first_peak: int, T: int = 55) -> np.ndarray:
+    """A foot's ground-speed score: swing peaks (2) every 20 frames from ``first_peak``; after each
+    peak 1, 0.5, ten frames of stance at 0.1 with a noise spike to 0.5 on the 5th, then 0.4, 1 and
+    a ramp to the next peak; NaN before the first peak."""
+    stride = np.r_[2.0, 1.0, 0.5, [0.1] * 4, 0.5, [0.1] * 5, 0.4, 1.0, 1.5, 1.8, 1.9, 1.95, 1.98]
+    s = np.full(T, np.nan)
+    for k in range(first_peak, T, 20):
+        s[k : k + 20] = stride[: T - k]
+    return s
+
+
+def test_stance_times_hand_values():
+    # FR: peaks at 5, 25, 45. Stride 5..25: first below 0.3 at frame 8 (7: 0.5, 8: 0.1 -> 7.5),
+    # last at 17 (17: 0.1, 18: 0.4 -> 17 + 2/3); the spike at 12 crosses 0.3 but splits nothing.
+    # FL: the same 5 frames later. The stride after the last peak is not whole: left out.
+    score = np.stack([_score(5), _score(10)], axis=1)
+    st = R.stance_times(score, 20.0, 0.3)
+    np.testing.assert_allclose(st.touchdown[0], [7.5, 27.5])
+    np.testing.assert_allclose(st.liftoff[0], [17 + 2 / 3, 37 + 2 / 3])
+    np.testing.assert_allclose(st.touchdown[1], [12.5, 32.5])
+    duty, phase, strides = R.stance_figures_frames(st, 20.0)
+    np.testing.assert_allclose(duty, [(17 + 2 / 3 - 7.5) / 20] * 2)
+    np.testing.assert_allclose(phase, [0.0, 0.25])
+    assert strides.tolist() == [1, 1]
+    # The one-cycle contact from them: 8 samples, FR down for 0.5 from 0, FL for 0.25 from 0.9.
+    c = R.contact_from_stance(np.array([0.5, 0.25]), np.array([0.0, 0.9]), 8)
+    assert c[:, 0].tolist() == [1, 1, 1, 1, 0, 0, 0, 0]
+    assert c[:, 1].tolist() == [1, 1, 0, 0, 0, 0, 0, 0]
+
+
+def _damaged_mocap(take: str, setting: str, tmp_path: Path):
+    from vian_jax.examples.damage import damage, load_scene, preset
+
+    scene = load_scene(MOCAP / f"dog_{take}_joint_pos.txt")
+    camera, dmg = preset(setting, scene, seed=0)
+    clip = damage(scene, camera, dmg)
+    return load_keypoints(clip.write(tmp_path / f"{take}_{setting}.csv")), clip.truth
+
+
+@needs_mocap
+@pytest.mark.parametrize("take, setting", [("walk05", "sparse"), ("walk02", "noise"), ("walk05", "noise")])
+def test_damaged_mocap_duty_and_phase_within_the_targets(tmp_path, take, setting):
+    """Contact decided frame by frame before the fold. Old code (the speed rule on the folded cycle):
+    walk05 sparse duty -0.08 (RR), walk02 noise +0.05 / phase +0.03, walk05 noise -0.08 (RL)."""
+    kp, truth = _damaged_mocap(take, setting, tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = R.build_reference(kp)
+    g = R.gait_summary(ref)
+    true_duty = np.array([truth["duty_factor"][f] for f in R.FOOT_NAMES])
+    true_off = np.array([truth["phase_offsets"][f] for f in R.FOOT_NAMES])
+    assert np.abs(g.duty - true_duty).max() <= 0.05, (g.duty, true_duty)
+    assert _circ(g.offsets, true_off).max() <= 0.03, (g.offsets, true_off)
+    assert R.contact_from_stance(g.duty, g.touchdown, ref.n).tolist() == np.asarray(ref.contact).tolist()
+
+
+@needs_mocap
+def test_a_canter_is_described_not_warned_about(tmp_path):
+    """The real canter of experiments/mocap_clips.py (run02, following camera, moderate damage): its
+    girdles are both asymmetric and its feet retract before touch-down, as a canter's do. Old code:
+    three GaitWarnings (fore 0.85 and hind 0.18 cycle apart "not half a cycle as in a walk, trot or
+    pace", FL touching down 0.11 after the end of its forward swing)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mocap_clips", Path(__file__).resolve().parents[1] / "experiments" / "mocap_clips.py")
+    mc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mc)
+    from vian_jax.examples.damage import damage, load_scene
+
+    scene = load_scene(MOCAP / mc.CLIPS["dog_canter"][0])
+    clip = damage(scene, dataclasses.replace(scene.camera, **mc.CAMERA), dataclasses.replace(mc.DAMAGE, seed=2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        kp = load_keypoints(clip.write(tmp_path / "dog_canter.csv"))
+        warnings.simplefilter("error", R.GaitWarning)
+        ref = R.build_reference(kp)
+    g = R.gait_summary(ref)
+    assert g.warnings == ()
+    assert g.order == tuple(clip.truth["footfall_beats"]) == ("FR", "RR", "RL", "FL")
+    # The same figures with one girdle put back to half a cycle are a contradiction again.
+    assert any("fore feet touch down" in w for w in R.gait_checks(ref, dataclasses.replace(
+        g, touchdown=np.array([0.0, 0.85, 0.5, 0.0]), offsets=np.array([0.0, 0.85, 0.5, 0.0]))))

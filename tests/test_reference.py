@@ -131,16 +131,15 @@ def _rule_on_clean_heights(name: str, gamma: float = R.DEFAULT_GAMMA) -> np.ndar
 
 
 def _speed_rule_on_clean_world(name: str) -> np.ndarray:
-    """The speed contact rule applied to the generator's clean forward foot positions relative to
-    the body (folded at the true period)."""
+    """The speed contact rule applied frame by frame to the generator's clean 3D feet, as the mocap
+    truth applies it (`mocap_truth`): stance while a foot's forward speed is below 0.3 of the body's
+    mean speed (central differences on the frames)."""
     from vian_jax.examples.generate import simulate
 
-    clip = simulate(name)
-    truth = example_truth(name)
-    x = clip.world[:, 2:, 0] - 0.5 * (clip.world[:, 0:1, 0] + clip.world[:, 1:2, 0])
-    folded, _, _ = R.fold_cycles(x, truth["period_frames"], R.DEFAULT_GRID)
-    d, score = R.contact_from_speed(folded)
-    return R.single_swing_contact(d, score).mean(axis=0)
+    w = simulate(name).world
+    body = 0.5 * (w[:, 0, 0] + w[:, 1, 0])
+    speed = abs(body[-1] - body[0]) / (len(body) - 1)
+    return (np.abs(np.gradient(w[:, 2:, 0], axis=0)) < 0.3 * speed).mean(axis=0)
 
 
 @pytest.mark.parametrize("name", GAITS)
@@ -161,7 +160,8 @@ def test_pipeline_recovers_the_generators_gait(built, name):
     # or below gamma of the lift) as stance, so they read higher than the generator's true duty
     # factor; the pipeline (2D track, X-11, fold) reproduces each rule applied to the clean 3D motion.
     true_duty = np.array([truth["duty_factor"][f] for f in feet])
-    np.testing.assert_allclose(g.duty, _speed_rule_on_clean_world(name), atol=0.03)
+    # The horse is filmed at 30 fps: the 5-frame velocity fit spans 0.16 cycle and shortens the stance by ~0.04.
+    np.testing.assert_allclose(g.duty, _speed_rule_on_clean_world(name), atol={"horse_walk": 0.06, "dog_trot": 0.03}[name])
     assert np.all(g.duty - true_duty > -0.02) and np.all(g.duty - true_duty < 0.14), (g.duty, true_duty)
     g_h = R.gait_summary(R.build_reference(built[name]["kp"], contact="height"))
     np.testing.assert_allclose(g_h.duty, _rule_on_clean_heights(name), atol=0.03)

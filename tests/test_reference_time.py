@@ -229,7 +229,7 @@ def test_reference_index_follows_the_variant_unless_given():
 
 def test_run_folders_without_the_field_load_as_cycle(tmp_path):
     text = config_lib.to_yaml(config_lib.compose(["variant=rl", "env.sim_dt=0.005"]))
-    old = "\n".join(line for line in text.splitlines() if not line.startswith(("reference:", "  index:")))
+    old = "\n".join(line for line in text.splitlines() if not line.startswith(("reference:", "  index:", "  contact:")))
     assert "index" not in old
     (tmp_path / "config.yaml").write_text(old)
     cfg = config_lib.from_yaml(tmp_path / "config.yaml")
@@ -329,3 +329,28 @@ def test_smoke_preset_trains_on_the_time_indexed_raw_reference(tmp_path):
     results = json.loads((run_dir / "eval.json").read_text())
     for k in ("success_rate", "mean_speed", "mean_stamp_consistency", "mean_movement_consistency"):
         assert np.isfinite(results[k]), (k, results[k])
+
+
+@pytest.mark.parametrize("contact", ["speed", "height"])
+def test_gait_summary_and_describe_of_a_time_indexed_reference(contact):
+    """gait_summary / describe of K cycles in time: the period of one cycle (not K), duty factors and
+    touch-down phases as the one-cycle reference gives them, no warning on a clean walk. Old code:
+    the period of the K cycles, the height rule's one swing over the whole grid (one touch-down for
+    the K cycles), and no contradiction check."""
+    ref, details = R.build_reference(walk_track(), use_x11=False, contact=contact, return_details=True)
+    tref = R.time_reference(ref, details)
+    assert tref.cycles > 1
+    g1, gk = R.gait_summary(ref), R.gait_summary(tref)
+    assert gk.period == pytest.approx(g1.period, rel=1e-5) == pytest.approx(P / FPS, rel=0.01)
+    np.testing.assert_allclose(gk.duty, g1.duty, atol=0.03)
+    assert _circ_max(gk.offsets, np.array(OFFSETS)) < 0.03, gk.offsets
+    assert gk.order == g1.order == ("FR", "RL", "FL", "RR")
+    assert gk.warnings == ()
+    text = R.describe(tref)
+    assert f"period {P / FPS:.3f} s" in text and "footfall order FR -> RL -> FL -> RR" in text
+    assert f"{tref.cycles} cycles in time" in text
+
+
+def _circ_max(a, b) -> float:
+    d = np.mod(np.asarray(a) - np.asarray(b), 1.0)
+    return float(np.minimum(d, 1.0 - d).max())

@@ -244,6 +244,182 @@ def contact_from_speed(x: np.ndarray, threshold: float = DEFAULT_STANCE_SPEED) -
     return (score < float(threshold)).astype(np.float64), score
 
 
+#: Window of the per-frame foot speed (:func:`foot_speed_frames`): a quadratic fitted over this
+#: fraction of a gait cycle, at least 5 frames [cycles].
+STANCE_SMOOTH = 0.15
+
+
+def foot_speed_frames(x: np.ndarray, period_frames: float, smooth: float = STANCE_SMOOTH) -> np.ndarray:
+    """(T, F) forward velocity of each foot relative to the body [px / frame] from its forward
+    positions ``x`` (T, F) on the clip's frames (NaN where unseen): the slope of a quadratic fitted
+    over ``smooth`` cycles (Savitzky-Golay, odd window of at least 5 frames), on every finite run of
+    at least that many frames; NaN elsewhere."""
+    import scipy.signal
+
+    from vian_jax.period import finite_runs
+
+    x = np.asarray(x, dtype=np.float64)
+    w = max(5, 2 * int(round(float(smooth) * period_frames / 2.0)) + 1)
+    v = np.full(x.shape, np.nan)
+    for i in range(x.shape[1]):
+        for a, b in finite_runs(np.isfinite(x[:, i]), w):
+            v[a:b, i] = scipy.signal.savgol_filter(x[a:b, i], w, 2, deriv=1, mode="interp")
+    return v
+
+
+def body_speed_frames(v: np.ndarray, period_frames: float, threshold: float = DEFAULT_STANCE_SPEED) -> np.ndarray:
+    """(T,) the body's speed over the ground [px / frame] from the feet's velocities ``v`` (T, F)
+    relative to the body (:func:`foot_speed_frames`): feet on the ground move backwards at it.
+
+    Per block of one cycle (centres half a cycle apart): V starts at minus the median of the
+    negative velocities and becomes minus the median of the velocities within ``threshold`` V of
+    -V (the stance plateau; the swing's slow ends are left out), four rounds; linear between the
+    block centres. A block without a backward-moving foot takes its neighbours' value.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    T = v.shape[0]
+    centres = np.arange(0.0, T - 1 + 1e-9, max(period_frames / 2.0, 1.0))
+    V = np.full(centres.size, np.nan)
+    for k, c in enumerate(centres):
+        a, b = int(max(0, round(c - period_frames / 2))), int(min(T, round(c + period_frames / 2) + 1))
+        vv = v[a:b].ravel()
+        vv = vv[np.isfinite(vv)]
+        if not (vv < 0).any():
+            continue
+        s = -float(np.median(vv[vv < 0]))
+        for _ in range(4):
+            near = np.abs(vv + s) < threshold * s
+            if not near.any():
+                break
+            s = -float(np.median(vv[near]))
+        V[k] = s
+    ok = np.isfinite(V) & (V > 0)
+    if not ok.any():
+        return np.full(T, np.nan)
+    return np.interp(np.arange(T, dtype=np.float64), centres[ok], V[ok])
+
+
+def ground_speed_score(
+    x: np.ndarray, period_frames: float, threshold: float = DEFAULT_STANCE_SPEED, smooth: float = STANCE_SMOOTH
+) -> np.ndarray:
+    """(T, F) each foot's speed over the ground in units of the body's, frame by frame, from the
+    forward positions ``x`` (T, F) relative to the body (NaN where unseen).
+
+    A foot's velocity over the ground is its velocity relative to the body minus that of the other
+    feet standing on the ground at the same frame (they stand still, so their relative velocity is
+    minus the body's, surges and a moving camera included); where no other foot stands, minus the
+    body speed V of :func:`body_speed_frames`. Standing feet: score below ``threshold``, two rounds
+    (the first with V alone). Score = |v_i - mean of the other standing feet's v| / V: 0 in stance,
+    about 1 / (1 - duty) and more in swing; NaN where the foot is unseen.
+    """
+    v = foot_speed_frames(x, period_frames, smooth)
+    V = body_speed_frames(v, period_frames, threshold)[:, None]
+    ground = np.repeat(-V, v.shape[1], axis=1)  # the standing feet's relative velocity
+    score = np.abs(v - ground) / V
+    for _ in range(2):
+        stand = np.nan_to_num(score, nan=np.inf) < threshold
+        for i in range(v.shape[1]):
+            others = [j for j in range(v.shape[1]) if j != i]
+            w = stand[:, others]
+            n = w.sum(axis=1)
+            mean = np.where(w, np.nan_to_num(v[:, others]), 0.0).sum(axis=1) / np.maximum(n, 1)
+            ground[:, i] = np.where(n > 0, mean, -V[:, 0])
+        score = np.abs(v - ground) / V
+    return score
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceTimes:
+    """Touch-downs and lift-offs of each foot on the clip's frames (see :func:`stance_times`)."""
+
+    touchdown: tuple
+    """Per foot (FR, FL, RR, RL) an array of touch-down times [frames, sub-frame]."""
+    liftoff: tuple
+    """Per foot an array of the lift-off time that ends each of those stances [frames]."""
+
+
+def stance_times(score: np.ndarray, period_frames: float, threshold: float = DEFAULT_STANCE_SPEED) -> StanceTimes:
+    """Touch-down and lift-off of every stride of each foot from its ground-speed ``score`` (T, F)
+    (:func:`ground_speed_score`), one stance per stride.
+
+    Strides: from one swing to the next, the swings being the score's peaks above 1 (a swinging
+    foot outruns the body) at least half a cycle apart (``scipy.signal.find_peaks``, prominence 0.5).
+    Between two swing peaks the stance runs from the first frame below ``threshold`` to the last
+    (noise that crosses the threshold inside a stance cannot split it); touch-down and lift-off
+    are the sub-frame crossings, linear between frames. A stride whose crossing is unseen (NaN
+    next to it) or that never drops below the threshold is left out.
+    """
+    import scipy.signal
+
+    score = np.asarray(score, dtype=np.float64)
+    tds, los = [], []
+    for i in range(score.shape[1]):
+        s = score[:, i]
+        peaks, _ = scipy.signal.find_peaks(
+            np.nan_to_num(s, nan=0.0), height=1.0, distance=max(1, int(0.5 * period_frames)), prominence=0.5
+        )
+        td, lo = [], []
+        for a, b in zip(peaks[:-1], peaks[1:]):
+            below = a + np.flatnonzero(s[a : b + 1] < threshold)
+            if below.size == 0 or not (np.isfinite(s[below[0] - 1]) and np.isfinite(s[below[-1] + 1])):
+                continue
+            j = int(below[0])
+            td.append(j - 1 + float(np.clip((s[j - 1] - threshold) / (s[j - 1] - s[j]), 0.0, 1.0)))
+            j = int(below[-1])
+            lo.append(j + float(np.clip((threshold - s[j]) / (s[j + 1] - s[j]), 0.0, 1.0)))
+        tds.append(np.array(td))
+        los.append(np.array(lo))
+    return StanceTimes(tuple(tds), tuple(los))
+
+
+def _circular_mean(phases: Any) -> float:
+    """Circular mean of phases [cycles] in [0, 1); NaN for none."""
+    ph = np.asarray(phases, dtype=np.float64)
+    if ph.size == 0:
+        return float("nan")
+    return float(np.mod(np.angle(np.mean(np.exp(2j * np.pi * ph))) / (2 * np.pi), 1.0))
+
+
+def stance_figures_frames(st: StanceTimes, period_frames: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Duty factor, touch-down phase after FR's and stride count per foot from :class:`StanceTimes`.
+
+    Duty factor: mean over strides of stance / stride (touch-down to lift-off over touch-down to the
+    next touch-down, successive strides only). Touch-down phase of foot i: the circular mean over
+    FR's strides of (first touch-down of i at or after FR's) - FR's touch-down, over FR's stride
+    (the next FR touch-down, or ``period_frames`` after the last); FR's is 0. Returns
+    ``(duty (F,), phase (F,), strides (F,))``, NaN where a foot has no whole stride (duty) or no
+    touch-down after one of FR's (phase).
+    """
+    F = len(st.touchdown)
+    duty, phase, strides = np.full(F, np.nan), np.full(F, np.nan), np.zeros(F, dtype=int)
+    fr = np.asarray(st.touchdown[0])
+    for i in range(F):
+        td, lo = np.asarray(st.touchdown[i]), np.asarray(st.liftoff[i])
+        if td.size >= 2:
+            step = np.diff(td)
+            ok = step < 1.5 * period_frames  # successive strides (no stride missed in between)
+            if ok.any():
+                duty[i] = float(np.mean(((lo[:-1] - td[:-1]) / step)[ok]))
+                strides[i] = int(ok.sum())
+        ph = []
+        for k, t0 in enumerate(fr):
+            length = fr[k + 1] - t0 if k + 1 < fr.size and fr[k + 1] - t0 < 1.5 * period_frames else period_frames
+            later = td[td >= t0 - 1e-9]
+            if later.size and later[0] - t0 < length + 1e-9:
+                ph.append(((later[0] - t0) / length) % 1.0)
+        phase[i] = _circular_mean(ph) if i else (0.0 if fr.size else np.nan)
+    return duty, phase, strides
+
+
+def contact_from_stance(duty: np.ndarray, touchdown: np.ndarray, n: int) -> np.ndarray:
+    """(n, F) contact of one cycle on ``n`` phase samples: foot i on the ground from phase
+    ``touchdown[i]`` for ``duty[i]`` of the cycle (wrapping); sample j (phase j / n) is in stance
+    when its phase lies in [touchdown, touchdown + duty)."""
+    ph = np.arange(n, dtype=np.float64)[:, None] / n
+    rel = np.mod(ph - np.asarray(touchdown, dtype=np.float64)[None, :] + 1e-9, 1.0)
+    return (rel < np.asarray(duty, dtype=np.float64)[None, :]).astype(np.float64)
+
+
 def contact_rule(
     f: np.ndarray, rule: str, *, gamma: float = DEFAULT_GAMMA, stance_speed: float = DEFAULT_STANCE_SPEED
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -408,7 +584,7 @@ def time_reference(ref: Reference, details: ReferenceDetails) -> Reference:
     or raw minus its mean without X-11) is sampled by :func:`unfold_cycles` at the fold's times
     (phase 0 at FR's touch-down t0, ``ref.n`` samples per cycle) over the K = :func:`whole_cycles`
     cycles inside the clip, instead of averaged over them. Then, over the K cycles, as for the fold:
-    x zero-mean, heights shifted to minimum 0, contact d_i by the one-cycle reference's rule
+    x zero-mean, heights shifted to minimum 0, contact d_i from the stances found frame by frame (:func:`stance_in_time`, speed rule) or by the one-cycle reference's rule
     (:func:`contact_from_speed`, or :func:`contact_from_height` with one threshold line per foot), velocity by :func:`foot_velocity` (periodic: the grid wraps from the
     end of cycle K to the start of cycle 1, both at FR's touch-down), beta minus its mean. The result
     has K n samples, ``cycles = K`` and ``period`` = K cycles [s]; the frames before t0 and after the
@@ -429,7 +605,9 @@ def time_reference(ref: Reference, details: ReferenceDetails) -> Reference:
     f = unfold_cycles(details.scaled, p, n, t0=t0, cycles=K)
     f[..., 0] -= f[..., 0].mean(axis=0)
     f[..., 1] -= f[..., 1].min(axis=0)
-    if meta.get("contact", "height") == "speed":  # the one-cycle reference's rule, over the K cycles
+    if details.stance is not None:  # the stances found frame by frame, at the samples' times
+        d = stance_in_time(details.stance, t0 + np.arange(K * n) / n * p, p, np.tile(np.asarray(ref.contact), (K, 1)))
+    elif meta.get("contact", "height") == "speed":  # the one-cycle reference's rule, over the K cycles
         d, _ = contact_from_speed(f[..., 0], float(meta.get("stance_speed", DEFAULT_STANCE_SPEED)))
     else:
         d, _ = contact_from_height(f[..., 1], float(meta.get("gamma", DEFAULT_GAMMA)))
@@ -447,6 +625,28 @@ def time_reference(ref: Reference, details: ReferenceDetails) -> Reference:
         cycles=K,
         meta=_meta(meta),
     )
+
+
+def stance_in_time(st: StanceTimes, times: np.ndarray, period_frames: float, fallback: np.ndarray) -> np.ndarray:
+    """(N, F) contact at clip ``times`` (N,) [frames] from the stances found frame by frame: 1 from a
+    touch-down to its lift-off, 0 from there to the next touch-down (when that follows within 1.5
+    cycles); elsewhere (before the first touch-down, after the last stance, across a stride left
+    out) ``fallback`` (N, F), e.g. the one-cycle contact at the samples' phases."""
+    times = np.asarray(times, dtype=np.float64)
+    d = np.asarray(fallback, dtype=np.float64).copy()
+    for i, (td, lo) in enumerate(zip(st.touchdown, st.liftoff)):
+        td, lo = np.asarray(td), np.asarray(lo)
+        if td.size == 0:
+            continue
+        k = np.searchsorted(td, times, side="right") - 1
+        ok = k >= 0
+        kk = np.clip(k, 0, td.size - 1)
+        down = ok & (times < lo[kk])
+        nxt = np.where(kk + 1 < td.size, td[np.minimum(kk + 1, td.size - 1)], np.inf)
+        up = ok & ~down & (nxt - td[kk] < 1.5 * period_frames)
+        d[down, i] = 1.0
+        d[up, i] = 0.0
+    return d
 
 
 def stance_onsets(contact: np.ndarray, z: np.ndarray, line: np.ndarray) -> np.ndarray:
@@ -482,10 +682,12 @@ class GaitWarning(UserWarning):
     """Gait figures of a reference that contradict each other (see :func:`gait_checks`)."""
 
 
-#: Touch-down by height and by forward position further apart than this [cycles] are a contradiction.
+#: Touch-down by the contact and by forward position (end of the forward swing) further apart than
+#: this are a contradiction [cycles]; a touch-down after the end of the forward swing may also lag it
+#: by up to a quarter of the swing (the foot is drawn back before it lands, as in a canter or gallop).
 MAX_TOUCHDOWN_DISAGREEMENT = 0.1
 #: Left and right feet of a girdle whose touch-downs are further than this from half a cycle apart
-#: break the symmetric gaits (walk, trot, pace) [cycles].
+#: are asymmetric (canter, gallop, bound); one girdle so and the other half a cycle apart fits no gait [cycles].
 MAX_ASYMMETRY = 0.15
 #: Left and right duty factors of a girdle further apart than this are a contradiction.
 MAX_DUTY_MISMATCH = 0.15
@@ -538,56 +740,127 @@ def forward_touchdowns(x: np.ndarray) -> np.ndarray:
 def gait_checks(ref: Reference, summary: GaitSummary) -> tuple:
     """Contradictions between the gait figures of a one-cycle reference, one sentence each.
 
-    - a foot's touch-down by height (the contact) and by forward position (the end of its forward
-      swing, :func:`forward_touchdowns`) more than :data:`MAX_TOUCHDOWN_DISAGREEMENT` apart;
-    - left and right touch-downs of a girdle not half a cycle apart (:data:`MAX_ASYMMETRY`), which
-      the footfall order of a walk, trot or pace needs (gallops are asymmetric: then it is expected);
+    - a foot's touch-down by its contact and by forward position (the end of its forward swing,
+      :func:`forward_touchdowns`) more than :data:`MAX_TOUCHDOWN_DISAGREEMENT` apart, or, when the
+      touch-down follows the end of the forward swing, more than a quarter of the swing (1 - duty) / 4
+      after it (a foot drawn back before it lands);
+    - one girdle's left and right touch-downs half a cycle apart (a walk, trot or pace) and the other
+      girdle's not (more than :data:`MAX_ASYMMETRY` from half a cycle): no gait has both; both
+      asymmetric is a canter, gallop or bound, and not warned about;
     - left and right duty factors of a girdle more than :data:`MAX_DUTY_MISMATCH` apart.
     """
     out = []
     foot = np.asarray(ref.foot, dtype=np.float64)
     td_x = forward_touchdowns(foot[..., 0])
     for i, name in enumerate(FOOT_NAMES):
-        if np.isfinite(summary.touchdown[i]) and _circ(summary.touchdown[i], td_x[i]) > MAX_TOUCHDOWN_DISAGREEMENT:
+        if not np.isfinite(summary.touchdown[i]):
+            continue
+        lag = float(np.mod(summary.touchdown[i] - td_x[i] + 0.5, 1.0) - 0.5)  # > 0: after the forward swing
+        allowed = max(MAX_TOUCHDOWN_DISAGREEMENT, (1.0 - float(summary.duty[i])) / 4.0) if lag > 0 else MAX_TOUCHDOWN_DISAGREEMENT
+        if abs(lag) > allowed:
             out.append(
                 f"{name} touches down at phase {np.mod(summary.touchdown[i] - summary.touchdown[0], 1.0):.2f} "
-                f"(rel. FR) by its height but ends its forward swing at {np.mod(td_x[i] - summary.touchdown[0], 1.0):.2f}; "
+                f"(rel. FR) by its contact but ends its forward swing at {np.mod(td_x[i] - summary.touchdown[0], 1.0):.2f}; "
                 "the contact or the footfall order is not to be trusted"
             )
+    gaps = {}
     for a, b, girdle in ((1, 0, "fore"), (3, 2, "hind")):
-        gap = np.mod(summary.touchdown[a] - summary.touchdown[b], 1.0)
-        if np.isfinite(gap) and abs(gap - 0.5) > MAX_ASYMMETRY:
-            out.append(
-                f"the {girdle} feet touch down {gap:.2f} cycle apart ({FOOT_NAMES[b]} {summary.offsets[b]:.2f}, "
-                f"{FOOT_NAMES[a]} {summary.offsets[a]:.2f}), not half a cycle as in a walk, trot or pace"
-            )
+        gaps[girdle] = (a, b, np.mod(summary.touchdown[a] - summary.touchdown[b], 1.0))
         if abs(summary.duty[a] - summary.duty[b]) > MAX_DUTY_MISMATCH:
             out.append(
                 f"the {girdle} duty factors differ ({FOOT_NAMES[b]} {summary.duty[b]:.2f}, {FOOT_NAMES[a]} "
                 f"{summary.duty[a]:.2f}) by more than {MAX_DUTY_MISMATCH:g}"
             )
+    odd = {g: bool(np.isfinite(v[2]) and abs(v[2] - 0.5) > MAX_ASYMMETRY) for g, v in gaps.items()}
+    if odd["fore"] != odd["hind"]:
+        girdle, other = ("fore", "hind") if odd["fore"] else ("hind", "fore")
+        a, b, gap = gaps[girdle]
+        out.append(
+            f"the {girdle} feet touch down {gap:.2f} cycle apart ({FOOT_NAMES[b]} {summary.offsets[b]:.2f}, "
+            f"{FOOT_NAMES[a]} {summary.offsets[a]:.2f}), not half a cycle as the {other} feet and as in a walk, trot or pace"
+        )
     return tuple(out)
+
+
+def fold_time_reference(ref: Reference) -> Reference:
+    """The one-cycle view of a time-indexed reference of K cycles: foot, velocity and beta averaged
+    over the K cycles at each phase, contact where the foot stands in at least half of them. A
+    one-cycle reference is returned as it is."""
+    K = int(ref.cycles)
+    if K == 1:
+        return ref
+    n = ref.n // K
+
+    def mean(a):
+        a = np.asarray(a, dtype=np.float64)
+        return a.reshape((K, n) + a.shape[1:]).mean(axis=0)
+
+    return dataclasses.replace(
+        ref, foot=mean(ref.foot), foot_vel=mean(ref.foot_vel), beta=mean(ref.beta),
+        contact=(mean(ref.contact) >= 0.5).astype(np.float64), period=float(ref.period) / K, cycles=1,
+    )
+
+
+def _all_onsets(contact: np.ndarray, signal: np.ndarray, thr: np.ndarray) -> list:
+    """Per foot the sub-sample start of every stance run of ``contact`` (N, F) (wrapping), where
+    ``signal`` (N, F) crosses ``thr`` (F,) downwards, linear between samples [samples]."""
+    c = np.asarray(contact) > 0.5
+    N, F = c.shape
+    out = []
+    for i in range(F):
+        starts = np.flatnonzero(c[:, i] & ~np.roll(c[:, i], 1))
+        z0, z1 = signal[(starts - 1) % N, i], signal[starts, i]
+        frac = np.where(z0 != z1, (z0 - thr[i]) / np.where(z0 != z1, z0 - z1, 1.0), 1.0)
+        out.append(starts - 1 + np.clip(frac, 0.0, 1.0))
+    return out
+
+
+def _floats(text: str) -> np.ndarray:
+    return np.array([float(x) for x in text.split(",")], dtype=np.float64)
 
 
 def gait_summary(ref: Reference) -> GaitSummary:
     """Duty factor, touch-down phases, footfall order and their contradictions (:func:`gait_checks`)
-    of a one-cycle periodic reference."""
+    of a periodic reference: one cycle, or K cycles in time (:func:`time_reference`; period: one cycle).
+
+    References built with the speed rule carry the figures measured on the clip's frames
+    (``meta`` ``stance_duty`` / ``stance_touchdown``, :func:`stance_figures_frames`): those are
+    given. Otherwise from the contact array: one cycle, the stance's sub-sample start
+    (:func:`stance_onsets`); K cycles, every stance start of the K cycles (sub-sample), their
+    circular mean phase, and the stance fraction over the K cycles. The contradictions are checked
+    on the one-cycle view (:func:`fold_time_reference`).
+    """
     if not ref.periodic:
         raise ValueError("gait_summary: the reference is aperiodic (a whole clip, not a gait cycle)")
-    foot = np.asarray(ref.foot, dtype=np.float64)
-    contact = np.asarray(ref.contact, dtype=np.float64)
     meta = dict(ref.meta)
-    _, signal, thr = contact_rule(
-        foot,
-        meta.get("contact", "height"),
-        gamma=float(meta.get("gamma", DEFAULT_GAMMA)),
-        stance_speed=float(meta.get("stance_speed", DEFAULT_STANCE_SPEED)),
-    )
-    td = stance_onsets(contact, signal, thr)
+    K = int(ref.cycles)
+    one = fold_time_reference(ref)
+    rule = meta.get("contact", "height")
+    gamma = float(meta.get("gamma", DEFAULT_GAMMA))
+    stance_speed = float(meta.get("stance_speed", DEFAULT_STANCE_SPEED))
+    if "stance_duty" in meta and "stance_touchdown" in meta:
+        duty, td = _floats(meta["stance_duty"]), _floats(meta["stance_touchdown"])
+    elif K == 1:
+        foot = np.asarray(ref.foot, dtype=np.float64)
+        contact = np.asarray(ref.contact, dtype=np.float64)
+        _, signal, thr = contact_rule(foot, rule, gamma=gamma, stance_speed=stance_speed)
+        td = stance_onsets(contact, signal, thr)
+        duty = contact.mean(axis=0)
+    else:
+        foot = np.asarray(ref.foot, dtype=np.float64)
+        contact = np.asarray(ref.contact, dtype=np.float64)
+        n = ref.n // K
+        if rule == "speed":
+            signal, thr = stance_speed_score(foot[..., 0]), np.full(foot.shape[1], stance_speed)
+        else:
+            _, thr = contact_from_height(foot[..., 1], gamma)
+            signal = foot[..., 1]
+        td = np.array([_circular_mean(np.mod(o / n, 1.0)) for o in _all_onsets(contact, signal, thr)])
+        duty = contact.mean(axis=0)
     off = np.mod(td - td[0], 1.0)
     off = np.where(off > 1.0 - 1e-9, 0.0, off)
-    g = GaitSummary(float(ref.period), contact.mean(axis=0), td, off, footfall_order(off))
-    return dataclasses.replace(g, warnings=gait_checks(ref, g)) if ref.cycles == 1 else g
+    g = GaitSummary(float(ref.period) / K, duty, td, off, footfall_order(off))
+    return dataclasses.replace(g, warnings=gait_checks(one, g))
 
 
 def footfall_order(offsets: np.ndarray, *, together: float = 0.06) -> tuple:
@@ -656,6 +929,8 @@ class ReferenceDetails:
     world_height: np.ndarray | None = None
     """(T, 4) foot heights in the image, y up [px] (aperiodic: the contact is taken on these)."""
     source: str = ""
+    stance: StanceTimes | None = None
+    """Touch-downs and lift-offs on the clip's frames, the speed rule's contact (gaits; None for the height rule)."""
 
 
 def _as_track(track_or_keypoints: Any) -> tuple[Any, str, str]:
@@ -822,6 +1097,9 @@ def build_reference(
     if ground_on == "stance":
         g, off = ground_line(raw[..., 1], p)
         raw[..., 1] -= g[:, None] + off
+    stance = None
+    if contact == "speed":  # frame by frame on the clip's own series, before gaps are filled and cycles folded
+        stance = stance_times(ground_speed_score(raw[..., 0], p, stance_speed), p, stance_speed)
     missing = ~np.isfinite(raw)
     if missing.any():
         per_foot = ", ".join(f"{n} {m:.0%}" for n, m in zip(FOOT_NAMES, missing.any(axis=2).mean(axis=0)))
@@ -858,7 +1136,12 @@ def build_reference(
     f, std, shift, d, line, signal, thr = fold_all(0.0)
     td = stance_onsets(d, signal, thr)[0]
     t0 = float(td * p) if np.isfinite(td) else 0.0
-    f, std, shift, d, line, _, _ = fold_all(t0)
+    if stance is not None and stance.touchdown[0].size:
+        t0 = p * _circular_mean(np.mod(stance.touchdown[0] / p, 1.0))
+    f, std, shift, d, line, signal, thr = fold_all(t0)
+    stance_meta = {}
+    if stance is not None:
+        d, stance_meta = _stance_contact(stance, p, d, signal, thr)
     beta_f, _, _ = fold_cycles(np.asarray(track.beta, dtype=np.float64), p, grid, t0=t0)
     beta_f = beta_f - beta_f.mean()
     period_s = p / fps
@@ -897,6 +1180,7 @@ def build_reference(
         "x11_sigma_limits": f"{sigma_limits[0]:g},{sigma_limits[1]:g}" if use_x11 else "-",
         "x11_P": str(decomposition.P) if use_x11 else "-",
         "format_version": str(FORMAT_VERSION),
+        **stance_meta,
     }
     ref = Reference(
         foot=_f32(f),
@@ -932,8 +1216,29 @@ def build_reference(
         cycle_std=std,
         period=est,
         source=source,
+        stance=stance,
     )
     return ref, details
+
+
+def _stance_contact(stance: StanceTimes, p: float, d: np.ndarray, signal: np.ndarray, thr: np.ndarray) -> tuple[np.ndarray, dict]:
+    """The one-cycle contact (n, F) from the clip's :class:`StanceTimes` (:func:`stance_figures_frames`,
+    :func:`contact_from_stance`), and its figures for ``meta``. A foot with no whole stride or no
+    touch-down after one of FR's keeps the fold's contact ``d`` (its signal and threshold for the touch-down)."""
+    duty, phase, strides = stance_figures_frames(stance, p)
+    fold_td = stance_onsets(d, signal, thr)
+    fold_td = np.mod(fold_td - (fold_td[0] if np.isfinite(fold_td[0]) else 0.0), 1.0)
+    from_fold = ~(np.isfinite(duty) & np.isfinite(phase))
+    duty = np.where(from_fold, d.mean(axis=0), duty)
+    phase = np.where(from_fold, fold_td, phase)
+    c = np.where(from_fold[None, :], d, contact_from_stance(duty, phase, d.shape[0]))
+    meta = {
+        "stance": "frames",
+        "stance_duty": ",".join(f"{x:.6g}" for x in duty),
+        "stance_touchdown": ",".join(f"{x:.6g}" for x in phase),
+        "stance_strides": ",".join(str(int(k)) for k in strides),
+    }
+    return c, meta
 
 
 def world_feet(track: Any) -> np.ndarray:
@@ -1212,6 +1517,8 @@ def describe(ref: Reference) -> str:
     """A short human summary: period, duty factors, footfall order (gaits) or key frames (aperiodic)."""
     meta = dict(ref.meta)
     head = f"{meta.get('source', '?')}: {meta.get('kind', '?')} reference, variant {meta.get('variant', '?')}, {ref.n} samples"
+    if ref.periodic and ref.cycles > 1:
+        head += f" ({ref.cycles} cycles in time, frames {meta.get('time_frames', '?')})"
     if ref.periodic:
         g = gait_summary(ref)
         if meta.get("period_given") == "True":
@@ -1229,6 +1536,8 @@ def describe(ref: Reference) -> str:
             how = f"fold coherence {meta.get('period_confidence', '?')}; {est}"
         contact = meta.get("contact", "height")
         rule = f"gamma {meta.get('gamma', '?')}" if contact == "height" else f"below {meta.get('stance_speed', '?')} of the body speed"
+        if meta.get("stance") == "frames":
+            rule += f", frame by frame; strides {meta.get('stance_strides', '?').replace(',', ' / ')}"
         return "\n".join(
             [
                 head,

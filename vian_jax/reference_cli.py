@@ -14,12 +14,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vian_jax.reference import (
+    CONTACTS,
     DEFAULT_GRID,
+    GROUNDS,
     ReferenceBuildError,
     build_aperiodic_reference,
     build_reference,
     describe,
     save_reference,
+    time_reference,
 )
 
 
@@ -68,6 +71,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--figures", default=None, metavar="DIR", help="write PNG figures into DIR")
     p.add_argument("--grid", type=int, default=None, help=f"samples per cycle (gaits, default {DEFAULT_GRID}) or per clip")
     p.add_argument("--period", type=float, default=None, help="gait period in seconds (default: measured)")
+    p.add_argument("--contact", choices=CONTACTS, default="speed", help="gait contact rule: speed (a foot slower "
+                   "than 0.3 of the body over the ground, frame by frame; default) or height (the paper's gamma rule)")
+    p.add_argument("--ground", choices=GROUNDS, default="stance", help="gait foot heights against the ground "
+                   "line of the stance feet (default; a panning camera cancels) or the image row")
+    p.add_argument("--index", choices=("cycle", "time"), default="cycle", help="gait reference as one folded "
+                   "cycle (default) or the clip's own cycles one after another in time")
     return p
 
 
@@ -113,9 +122,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             ref, details = build_aperiodic_reference(kp, grid=args.grid, return_details=True)
         else:
             ref, details = build_reference(
-                kp, use_x11=not args.no_x11, period=args.period, grid=args.grid or DEFAULT_GRID, return_details=True
+                kp, use_x11=not args.no_x11, period=args.period, grid=args.grid or DEFAULT_GRID, contact=args.contact,
+                ground=args.ground, return_details=True,
             )
             kp.check_gait_period(float(ref.period))
+        one_cycle = ref
+        if not aperiodic and args.index == "time":
+            ref = time_reference(ref, details)
     except (KeypointsError, PeriodError, ReferenceBuildError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -125,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.figures:
         from vian_jax import plots
 
-        for fig in plots.reference_figures(ref, details, args.figures):
+        for fig in plots.reference_figures(one_cycle, details, args.figures):  # the folded cycle either way
             print(f"  wrote {fig}")
     return 0
 
