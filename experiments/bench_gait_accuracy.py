@@ -35,10 +35,14 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 MOCAP = ROOT.parent / "shared" / "data" / "dog_mocap"
-DATE = "2026-12-15"
+DATE = "2026-12-17"
 #: Targets of issue 13.
 TARGETS = {"period_pct": 2.0, "duty": 0.05, "phase": 0.03}
 MIN_CYCLES = 3.0
+#: The same benchmark before contact was decided frame by frame (the speed rule on the folded cycle;
+#: commit ceaa295, 2026-12-17, same machine): clips meeting each target, of 90 measured.
+BEFORE = {"commit": "ceaa295", "period": 89, "duty": 9, "phase": 38, "all": 5, "refused": 1,
+          "bias_mocap": 0.042, "bias_builtin": 0.074, "worst_duty": 0.075, "worst_phase": 0.037}
 BUILTIN = ("horse_walk", "dog_trot")
 
 
@@ -239,7 +243,7 @@ def markdown(result: dict) -> str:
         "",
         "Each clip is filmed from its 3D ground truth by `vian_jax.examples.damage` (a virtual side-view camera",
         "and the damage of a pose estimator), written as a DeepLabCut file, and run through the pipeline as a",
-        "user would (`load_keypoints` -> `body_frame` -> `build_reference` -> `gait_summary`). Errors are",
+        "user would (`load_keypoints` -> `body_frame` -> `build_reference` -> `gait_summary`, contact by the default speed rule). Errors are",
         "measured minus true, against the 3D truth (`vian_jax.examples.mocap.mocap_truth`: stance while a toe's",
         "forward speed is below 0.3 of the pelvis's; the built-in gaits: the generator's parameters). Phase:",
         "touch-down after FR's, in cycles, circular. Per-foot columns are FR / FL / RR / RL.",
@@ -260,6 +264,50 @@ def markdown(result: dict) -> str:
         cam_s = ", ".join(f"{k}={v}" for k, v in cam.items()) or "track (moving alongside)"
         dmg_s = ", ".join(f"{k}={v}" for k, v in dmg.items() if k != "seed" and v != result["damage_defaults"][k]) or "none"
         out.append(f"| {name} | {cam_s} | {dmg_s} |")
+    done = [r for r in rows if not r["refused"]]
+    moc = [r for r in done if r["clip"] not in BUILTIN]
+    bui = [r for r in done if r["clip"] in BUILTIN]
+
+    def count(rs, key, lim):
+        return sum(max(abs(v) for v in r[key].values()) <= lim for r in rs)
+
+    def bias(rs):
+        return float(np.mean([v for r in rs for v in r["duty_err"].values()])) if rs else float("nan")
+
+    def worst(rs, key):
+        return float(np.median([max(abs(v) for v in r[key].values()) for r in rs])) if rs else float("nan")
+
+    b = BEFORE
+    out += [
+        "", "## Before and after", "",
+        f"Before: the speed rule on the folded cycle (commit {b['commit']}). After: contact decided frame by frame on "
+        "the clip before the fold (`reference.ground_speed_score`, `stance_times`; docs/reference.md, step 6).", "",
+        "| figure | before | after |", "|---|---|---|",
+        f"| period within {tg['period_pct']:g} % | {b['period']} | {sum(abs(r['period_err_pct']) <= tg['period_pct'] for r in done)} |",
+        f"| duty factor within {tg['duty']:g} | {b['duty']} | {count(done, 'duty_err', tg['duty'])} |",
+        f"| touch-down phase within {tg['phase']:g} cycle | {b['phase']} | {count(done, 'phase_err', tg['phase'])} |",
+        f"| every target | {b['all']} | {sum(r['pass'] for r in rows)} |",
+        f"| refused | {b['refused']} | {len(rows) - len(done)} |",
+        f"| duty-factor bias, mocap clips | {b['bias_mocap']:+.3f} | {bias(moc):+.3f} |",
+        f"| duty-factor bias, built-in clips | {b['bias_builtin']:+.3f} | {bias(bui):+.3f} |",
+        f"| median worst-foot duty error | {b['worst_duty']:.3f} | {worst(done, 'duty_err'):.3f} |",
+        f"| median worst-foot phase error | {b['worst_phase']:.3f} | {worst(done, 'phase_err'):.3f} |",
+        "",
+        "What limits the misses:",
+        "",
+        "- Built-in clips: the generator's feet stand exactly still and start and end each swing at zero speed "
+        "(a cosine profile), so any speed threshold counts the swing's slow ends as stance. At 0.3 of the body "
+        "speed that is (1 - d) acos(1 - 0.3 (1 - d)) / pi of the cycle: +0.10 for dog_trot (d = 0.45), +0.06 for "
+        "horse_walk (d = 0.63). The mocap truth uses the same threshold as the rule, so there it cancels; it is "
+        "left uncorrected (the two truths define stance differently). On horse_walk, filmed at 30 fps, the 5-frame velocity fit "
+        "(0.16 cycle) shortens the stance by about 0.04 and hides most of it (tests/test_reference.py compares both "
+        "built-ins with the rule applied to their clean 3D feet).",
+        "- The \"all\" setting (panning camera, 2 px noise, far-side occlusions, swaps and sparse labelling "
+        "together): strides whose touch-down or lift-off is unseen are left out, and swaps inside a stance still "
+        "move a touch-down; most of the remaining duty and phase misses are there.",
+        "- Phase at a run (period 26-27 frames at 60 fps): 0.03 cycle is 0.8 frame, and the truth's touch-downs "
+        "are whole frames (the first frame below the threshold), half a frame late on average per foot.",
+    ]
     out += ["", "## Summary", "", "| setting | clips | refused | period ok | duty ok | phase ok | all targets |", "|---|---|---|---|---|---|---|"]
     for s in result["settings"]:
         rs = [r for r in rows if r["setting"] == s]
