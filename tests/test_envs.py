@@ -269,3 +269,61 @@ def test_steering_turns_the_observed_heading_and_the_yaw_reward():
     t = quantities["trunk"]
     want = np.exp(-3 * float(t["lin_vel"][1]) ** 2) + np.exp(-3 * (float(t["rpy"][0]) ** 2 + (yaw + 0.2) ** 2))
     np.testing.assert_allclose(float(env._reward_body_posture(quantities)), want, rtol=1e-5)
+
+
+def test_steps_scene_keeps_every_touching_contact_in_its_eight_slots():
+    """scene_steps.xml sets MJX's max_contact_points to 8 (4 feet x (floor + one step)) instead of one slot
+    per foot x terrain pair (44). At robot poses all over the randomized steps (1 m either side of the
+    corridor's middle, any yaw, feet on, into and above the terrain), every pair closer than 5 mm in
+    the 44-slot collision pass is among the 8 slots, with the same distance."""
+    from mujoco import mjx
+    from mujoco.mjx._src import collision_driver
+
+    from vian_jax.randomize import RandomizationConfig, domain_randomize
+    from vian_jax.robot import constants as c
+    from vian_jax.robot.model import STEPS_MAX_CONTACTS, load_model, step_geom_ids
+
+    limited = load_model("steps")
+    assert STEPS_MAX_CONTACTS == 8 and int(limited.numeric("max_contact_points").data[0]) == 8
+    spec = mujoco.MjSpec.from_file(str(c.SCENE_STEPS_XML))
+    spec.delete(spec.numerics[0])
+    every = spec.compile()
+    # a foot sphere reaches two steps only across a floor gap under 2 radii; Table I's gaps are >= 0.18 m
+    assert RandomizationConfig().step_width_range[0] > 2 * c.FOOT_RADIUS
+    n = 256
+    k = jax.random.split(jax.random.PRNGKey(0), 6)
+    row = RandomizationConfig(**{r: False for r in ("mass", "inertia", "motor_strength", "motor_friction", "lateral_friction",
+                                                    "battery", "joint_friction", "com_offset")}, terrain_steps=True)
+    yaw = jax.random.uniform(k[0], (n,), minval=-np.pi, maxval=np.pi)
+    tilt = jax.random.uniform(k[1], (n, 2), minval=-0.3, maxval=0.3)
+    quat = jax.vmap(lambda y, t: jnp.array([jnp.cos(y / 2), t[0] / 2, t[1] / 2, jnp.sin(y / 2)]))(yaw, tilt)
+    quat = quat / jnp.linalg.norm(quat, axis=-1, keepdims=True)
+    xy = jax.random.uniform(k[2], (n, 2), minval=jnp.array([0.2, -1.0]), maxval=jnp.array([5.0, 1.0]))
+    z = jax.random.uniform(k[3], (n, 1), minval=0.2, maxval=0.32)
+    joints = jnp.asarray(c.NOMINAL_JOINTS) + jax.random.uniform(k[4], (n, 12), minval=-0.4, maxval=0.4)
+    qpos = jnp.concatenate([xy, z, quat, joints], axis=-1)
+
+    def contacts(mj):
+        mx = mjx.put_model(mj)
+        models, axes = domain_randomize(mx, jax.random.split(k[5], n), row)
+
+        def one(m, q):
+            d = mjx.kinematics(m, mjx.make_data(m).replace(qpos=q))
+            con = collision_driver.collision(m, d)._impl.contact
+            return con.geom, con.dist
+
+        geom, dist = jax.jit(jax.vmap(one, in_axes=(axes, 0)))(models, qpos)
+        return np.asarray(geom), np.asarray(dist)
+
+    (g_all, d_all), (g_lim, d_lim) = contacts(every), contacts(limited)
+    assert g_all.shape[1] == 44 and g_lim.shape[1] == 8
+    steps = set(step_geom_ids(every).tolist())
+    assert len(steps) == c.NUM_STEPS
+    on_steps = both = 0
+    for i in range(n):
+        near = {(int(a), int(b)): round(float(dd), 6) for (a, b), dd in zip(g_all[i], d_all[i]) if dd < 0.005}
+        kept = {(int(a), int(b)): round(float(dd), 6) for (a, b), dd in zip(g_lim[i], d_lim[i]) if dd < 0.005}
+        assert near == kept, (i, near, kept)
+        on_steps += any(b in steps or a in steps for a, b in near)
+        both += any(a in steps or b in steps for a, b in near) and any(a == 0 or b == 0 for a, b in near)
+    assert on_steps > n // 4 and both > 0, (on_steps, both)  # poses on steps, and on a step and the floor at once

@@ -6,11 +6,20 @@
   step geoms per environment with vian_jax.robot.model.step_geometry (paper Table I: height
   [0.02, 0.06] m, width [0.18, 0.23] m). Boxes, not a height field (MJX 3.17 hfield contacts are off
   by centimetres). The steps are floor-like: contype 1, conaffinity 0, priority 1, condim 3.
+  max_contact_points (MJX only; the C engine ignores it): MJX keeps the 8 contact slots of smallest
+  distance of the 44 candidate pairs (4 feet x (floor + 10 steps)) after its collision pass. A foot
+  touches at most the floor and one step at once (floor gaps >= 0.18 m, foot radius 0.02 m), so
+  every touching pair is kept, and the solver works on 8 contacts instead of 44
+  (experiments/steps_contacts.py measures the speed and the unchanged trajectories).
 -->
 <mujoco model="a1 scene_steps">
   <include file="a1.xml"/>
   <include file="arena.xml"/>
   <statistic center="0.8 0 0.15" extent="1.5"/>
+
+  <custom>
+    <numeric name="max_contact_points" data="8"/>
+  </custom>
 
   <default>
     <default class="step">

@@ -8,6 +8,11 @@ Variants:
 
 Steps are randomized per environment by writing ``model.geom_pos`` / ``model.geom_size`` of the
 step geoms (ids from :func:`step_geom_ids`) with the output of :func:`step_geometry`.
+
+The steps scenes carry MJX's ``max_contact_points`` = :data:`STEPS_MAX_CONTACTS`: MJX then keeps
+only the contact slots of smallest distance (every touching one: a foot meets the floor and at
+most one step at a time) instead of one slot per foot x terrain pair, 44 with 10 steps, which
+made the constraint solver five times larger than on flat ground (experiments/steps_contacts.py).
 """
 
 from __future__ import annotations
@@ -22,6 +27,9 @@ import numpy as np
 from vian_jax.robot import constants as c
 
 Variant = Literal["flat", "full", "steps"]
+#: Contact slots MJX keeps in the steps scenes (custom numeric ``max_contact_points``): 4 feet x (the
+#: floor + one step); a foot sphere cannot reach two steps, the floor gaps being >= 2 foot radii.
+STEPS_MAX_CONTACTS = 8
 _SCENES = {"flat": c.SCENE_XML, "full": c.SCENE_FULL_XML, "steps": c.SCENE_STEPS_XML}
 
 
@@ -183,12 +191,16 @@ def steps_spec(
     equal box steps ``step_i`` (terrain-like geoms).
 
     The boxes are static world geoms with the floor's contact settings (contype 1, conaffinity 0,
-    priority 1, condim 3, friction 0.8): the feet collide with them, nothing else does.
+    priority 1, condim 3, friction 0.8): the feet collide with them, nothing else does. Like
+    scene_steps.xml it sets MJX's ``max_contact_points`` to :data:`STEPS_MAX_CONTACTS` (the C
+    engine does not read it).
     """
     if num_steps < 1:
         raise ValueError(f"steps_spec: num_steps must be >= 1, got {num_steps}")
     spec = mujoco.MjSpec.from_file(str(scene_xml))
     spec.modelname = "a1 scene_steps"
+    if not any(n.name == "max_contact_points" for n in spec.numerics):
+        spec.add_numeric(name="max_contact_points", data=[STEPS_MAX_CONTACTS])
     pos, size = step_geometry(np.full(num_steps, height), np.full(num_steps, width), start_x)
     for i in range(num_steps):
         spec.worldbody.add_geom(
@@ -211,10 +223,12 @@ def feet_terrain_distance(
 ) -> jax.Array:
     """Signed distance of each foot sphere to the nearest terrain geom it can touch, from contacts.
 
-    MJX keeps one contact slot per candidate geom pair (foot x floor, foot x step box), filled
-    every step whether or not the pair touches, so the nearest terrain of each foot is the
-    minimum ``dist`` over its slots. ``dist <= threshold`` (a few mm) reads as "foot on the ground"
-    on floor and steps alike; foot height (site z - radius) is only right on the flat floor.
+    MJX fills its contact slots every step whether or not the pair touches, so the nearest
+    terrain of each foot is the minimum ``dist`` over its slots. On flat ground there is one slot
+    per foot; in the steps scenes MJX keeps the :data:`STEPS_MAX_CONTACTS` slots of smallest
+    distance, which hold every touching pair, so a foot far above the terrain may have none
+    (``inf``). ``dist <= threshold`` (a few mm) reads as "foot on the ground" on floor and steps
+    alike; foot height (site z - radius) is only right on the flat floor.
 
     Args:
         contact_geom: (ncon, 2) geom ids of each contact slot (``data._impl.contact.geom`` in MJX,
