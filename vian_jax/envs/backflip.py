@@ -615,9 +615,7 @@ class BackflipEnv(base.A1Env):
         cfg = self.config
         rng, k_episode, k_noise = jax.random.split(rng, 3)
         q0 = self._poses[0]
-        feet = kinematics.feet_fk(q0)
-        height = c.FOOT_RADIUS - jnp.min(feet[:, 2])
-        qpos = jnp.concatenate([jnp.array([0.0, 0.0]), height[None], jnp.array([1.0, 0.0, 0.0, 0.0]), q0])
+        qpos, feet = self.standing_start(q0)
         data = self.init_data(qpos, q0)
         episode = self._episode(k_episode)
 
@@ -681,15 +679,9 @@ class BackflipEnv(base.A1Env):
         data = self.sanitize(data, bad, info["qpos_init"])
 
         # measurements
-        q = data.qpos[7:19]
-        trunk = self.trunk_state(data)
-        feet = kinematics.feet_fk(q)
-        feet_w = self.feet_world(trunk, feet)
-        contact = self.foot_contact(data, feet_w)
-        foot_vel = (feet - carried["feet_prev"]) / cfg.ctrl_dt
-        foot_vel_xz = foot_vel[:, jnp.array([0, 2])]
-        sensed = self.sense(q, trunk, k_noise)
-        q_hist = base.push_history(carried["q_hist"], sensed["q"])
+        m = self.measure(data, carried["feet_prev"], carried["q_hist"], k_noise)
+        q, trunk, feet, contact = m["q"], m["trunk"], m["feet"], m["contact"]
+        foot_vel_xz, sensed, q_hist = m["foot_vel"], m["sensed"], m["q_hist"]
         beta_cum = unwrap_step(carried["beta_cum"], pitch_angle(trunk["rot"]))
         roll = trunk["rpy"][0]
         clearance = body_clearance(data.xpos, data.xmat, self._ids)
@@ -702,16 +694,13 @@ class BackflipEnv(base.A1Env):
         quantities = {"beta_ref": ref["beta"], "beta": beta_cum, "ref": ref, "contact": contact, "foot_vel": foot_vel_xz,
                       "crash": crash, "progress": progress, "roll": roll, "torque": torque}
         terms = self._rewards(quantities)
-        reward = sum(terms.values()) if terms else jnp.zeros(())
-        reward = jnp.where(bad | ~jnp.isfinite(reward), 0.0, reward)
+        reward = self.total_reward(terms, bad)
 
         priv = randomize.privileged_params(self.sys, self.nominal_sys, episode, cfg.randomization, cfg.sim_dt)
         obs = self._obs(sensed, q_hist, seg_new, s_new, beta_cum, self._next_nominal(seg_new), action, trunk, q,
                         contact, clearance, ref["beta"], priv)
-        obs = jax.tree_util.tree_map(lambda x: jnp.where(bad | ~jnp.isfinite(x), 0.0, x), obs)
+        obs = self.clean_obs(obs, bad)
 
-        stamp_c = rewards.stamp_consistency(ref["contact"], contact)
-        move_c, move_n = rewards.movement_consistency(ref["foot_vel"], foot_vel_xz, cfg.reward.motion_delta)
         f = lambda b: jnp.asarray(b, jnp.float32)  # noqa: E731
         metrics = {f"reward/{k}": v for k, v in terms.items()}
         metrics.update({
@@ -737,12 +726,10 @@ class BackflipEnv(base.A1Env):
             "y_position": trunk["pos"][1],
             "body_clearance": clearance,
             "nonfinite": f(bad),
-            "stamp_consistency": stamp_c,
-            "movement_consistency": move_c,
-            "movement_active": move_n,
+            **self.consistency(ref, contact, foot_vel_xz),
             "torque_sq": jnp.sum(jnp.square(torque)),
         })
-        metrics = {k: jnp.where(jnp.isfinite(v), v, 0.0) for k, v in metrics.items()}
+        metrics = self.finite_metrics(metrics)
 
         new_carry = {"seg": seg_new, "s": s_new, "q_from": q_from, "q_hist": q_hist, "feet_prev": feet,
                      "ctrl_buffer": ctrl_buffer, "last_action": action, "beta_cum": beta_cum, "progress": progress}

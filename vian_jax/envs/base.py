@@ -6,7 +6,9 @@ latency, contacts, termination and the reward dispatch (docs/env.md).
 ``PipelineEnv``/``brax.mjx.pipeline``: that pipeline converts every physics step's data into Brax
 transforms, velocities and contacts, work nobody here reads. The model lives in ``self.sys`` (an
 ``mjx.Model``) so that Brax's ``DomainRandomizationVmapWrapper`` can swap in the randomized
-models. Tasks (vian_jax/envs/gait.py, later a backflip) subclass it.
+models. Tasks (vian_jax/envs/gait.py, vian_jax/envs/backflip.py) subclass it and share its step's
+parts: the standing start, the measurements after the physics, the consistency measures, the
+reward total, and the clean observation and metrics.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from vian_jax import randomize
+from vian_jax import randomize, rewards
 from vian_jax.robot import constants as c
 from vian_jax.robot import kinematics
 
@@ -450,3 +452,54 @@ class A1Env(brax_base.Env):
             gyro = gyro + noise.gyro * jax.random.uniform(k2, (3,), minval=-1.0, maxval=1.0)
             gravity = gravity + noise.gravity * jax.random.uniform(k3, (3,), minval=-1.0, maxval=1.0)
         return {"q": q, "gravity": gravity, "gyro": gyro, "feet": kinematics.feet_fk(q)}
+
+    # ---- the parts of a control step every task shares -------------------------------------
+
+    @staticmethod
+    def standing_start(q0: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(qpos, feet): the trunk level at the origin and just high enough that the lowest foot
+        touches the floor, joints at ``q0``; and the feet (4, 3) in the trunk frame."""
+        feet = kinematics.feet_fk(q0)
+        height = c.FOOT_RADIUS - jnp.min(feet[:, 2])
+        qpos = jnp.concatenate([jnp.array([0.0, 0.0]), height[None], jnp.array([1.0, 0.0, 0.0, 0.0]), q0])
+        return qpos, feet
+
+    def measure(self, data: mjx.Data, feet_prev: jax.Array, q_hist: jax.Array, rng: jax.Array) -> dict[str, Any]:
+        """What a control step measures after its physics: joints ``q``, the ``trunk`` state, ``feet``
+        (trunk frame) and ``feet_world``, foot ``contact``, the feet's (x, z) velocity ``foot_vel``
+        (from ``feet_prev``, over one control step), what the robot ``sensed`` (noisy with ``rng``)
+        and the joint history ``q_hist`` with the sensed joints pushed in."""
+        q = data.qpos[7:19]
+        trunk = self.trunk_state(data)
+        feet = kinematics.feet_fk(q)
+        feet_w = self.feet_world(trunk, feet)
+        sensed = self.sense(q, trunk, rng)
+        return {
+            "q": q, "trunk": trunk, "feet": feet, "feet_world": feet_w, "contact": self.foot_contact(data, feet_w),
+            "foot_vel": ((feet - feet_prev) / self.config.ctrl_dt)[:, jnp.array([0, 2])],
+            "sensed": sensed, "q_hist": push_history(q_hist, sensed["q"]),
+        }
+
+    def consistency(self, ref: Mapping[str, jax.Array], contact: jax.Array, foot_vel: jax.Array) -> dict[str, jax.Array]:
+        """The paper's two consistency measures of one step against the reference sample ``ref``:
+        ``stamp_consistency``, and ``movement_consistency`` over its ``movement_active`` feet."""
+        move_c, move_n = rewards.movement_consistency(ref["foot_vel"], foot_vel, self.config.reward.motion_delta)
+        return {"stamp_consistency": rewards.stamp_consistency(ref["contact"], contact),
+                "movement_consistency": move_c, "movement_active": move_n}
+
+    @staticmethod
+    def total_reward(terms: Mapping[str, jax.Array], bad: jax.Array) -> jax.Array:
+        """The sum of the weighted terms, 0 on a step with non-finite physics or a non-finite sum."""
+        reward = sum(terms.values()) if terms else jnp.zeros(())
+        return jnp.where(bad | ~jnp.isfinite(reward), 0.0, reward)
+
+    @staticmethod
+    def clean_obs(obs: Any, bad: jax.Array) -> Any:
+        """The observation with every entry 0 on a step with non-finite physics, and non-finite entries 0."""
+        return jax.tree_util.tree_map(lambda x: jnp.where(bad | ~jnp.isfinite(x), 0.0, x), obs)
+
+    @staticmethod
+    def finite_metrics(metrics: Mapping[str, jax.Array]) -> dict[str, jax.Array]:
+        """The metrics with non-finite values as 0."""
+        return {k: jnp.where(jnp.isfinite(v), v, 0.0) for k, v in metrics.items()}
+

@@ -32,7 +32,6 @@ from vian_jax.envs.base import NoiseConfig, TerminationConfig
 from vian_jax.randomize import RandomizationConfig
 from vian_jax.reference import Reference, gait_phase, sample, sine_reference
 from vian_jax.robot import constants as c
-from vian_jax.robot import kinematics
 
 _WHERE = "vian_jax/envs/gait.py GaitConfig"
 
@@ -277,9 +276,7 @@ class GaitEnv(base.A1Env):
         phase = jnp.asarray(cfg.init_phase, jnp.float32)
         targets, _, _ = self._phase_targets(phase, jnp.zeros(ACTION_SIZE))
         q0, _ = self.joint_targets(targets)
-        feet = kinematics.feet_fk(q0)
-        height = c.FOOT_RADIUS - jnp.min(feet[:, 2])
-        qpos = jnp.concatenate([jnp.array([0.0, 0.0]), height[None], jnp.array([1.0, 0.0, 0.0, 0.0]), q0])
+        qpos, feet = self.standing_start(q0)
         data = self.init_data(qpos, q0)
         episode = self._episode(k_episode)
 
@@ -342,16 +339,10 @@ class GaitEnv(base.A1Env):
         data = self.sanitize(data, bad, info["qpos_init"])
 
         # measurements
-        q = data.qpos[7:19]
-        trunk = self.trunk_state(data)
-        feet = kinematics.feet_fk(q)
-        feet_w = self.feet_world(trunk, feet)
-        contact = self.foot_contact(data, feet_w)
-        foot_vel = (feet - info["feet_prev"]) / cfg.ctrl_dt
-        foot_vel_xz = foot_vel[:, jnp.array([0, 2])]
         rng, k_noise = jax.random.split(info["rng"])
-        sensed = self.sense(q, trunk, k_noise)
-        q_hist = base.push_history(info["q_hist"], sensed["q"])
+        m = self.measure(data, info["feet_prev"], info["q_hist"], k_noise)
+        q, trunk, feet, feet_w, contact = m["q"], m["trunk"], m["feet"], m["feet_world"], m["contact"]
+        foot_vel_xz, sensed, q_hist = m["foot_vel"], m["sensed"], m["q_hist"]
 
         fall = self.fell(trunk, feet_w)
         out = self.out_of_corridor(trunk, info["start"])
@@ -361,15 +352,11 @@ class GaitEnv(base.A1Env):
         quantities = {"trunk": trunk, "heading": heading, "ref": ref, "contact": contact, "foot_vel": foot_vel_xz,
                       "fall": fall, "done": done}
         terms = self._rewards(quantities)
-        reward = sum(terms.values()) if terms else jnp.zeros(())
-        reward = jnp.where(bad | ~jnp.isfinite(reward), 0.0, reward)
+        reward = self.total_reward(terms, bad)
 
         priv = randomize.privileged_params(self.sys, self.nominal_sys, episode, cfg.randomization, cfg.sim_dt)
-        obs = self._obs(sensed, q_hist, phase, action, trunk, heading, q, contact, feet_w, priv)
-        obs = jax.tree_util.tree_map(lambda x: jnp.where(bad | ~jnp.isfinite(x), 0.0, x), obs)
+        obs = self.clean_obs(self._obs(sensed, q_hist, phase, action, trunk, heading, q, contact, feet_w, priv), bad)
 
-        stamp_c = rewards.stamp_consistency(ref["contact"], contact)
-        move_c, move_n = rewards.movement_consistency(ref["foot_vel"], foot_vel_xz, cfg.reward.motion_delta)
         metrics = {f"reward/{k}": v for k, v in terms.items()}
         metrics.update({
             "x_position": trunk["pos"][0],
@@ -379,13 +366,11 @@ class GaitEnv(base.A1Env):
             "fall": fall.astype(jnp.float32),
             "out_of_corridor": out.astype(jnp.float32),
             "nonfinite": bad.astype(jnp.float32),
-            "stamp_consistency": stamp_c,
-            "movement_consistency": move_c,
-            "movement_active": move_n,
+            **self.consistency(ref, contact, foot_vel_xz),
             "ik_clipped": jnp.mean(clipped.astype(jnp.float32)),
             "phase": phase,
         })
-        metrics = {k: jnp.where(jnp.isfinite(v), v, 0.0) for k, v in metrics.items()}
+        metrics = self.finite_metrics(metrics)
         # keep keys that wrappers added (Brax's EvalWrapper puts "reward" in): same pytree in and out
         metrics = {**state.metrics, **metrics}
 
