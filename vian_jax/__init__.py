@@ -1,7 +1,8 @@
 """vian_jax: a Unitree A1 imitates an animal's gait or backflip from video keypoints (VIAN) in MJX.
 
 Pipeline (one module each): keypoints -> x11 -> reference (motion adaptor, keyframes) -> envs
-(MJX A1, rewards, randomize) -> train (Brax PPO) -> evaluate.
+(MJX A1, rewards, randomize) -> train (Brax PPO) -> evaluate. A run folder's parts (config, clip,
+reference, env, policy) are loaded by `runs`; the tasks (gait, backflip) are registered in `tasks`.
 """
 
 from pathlib import Path
