@@ -18,7 +18,9 @@ The phases of `python -m vian_jax.train` (docs/PERF.md, "Where the time goes"):
 * compile: the training epoch, compiled ahead of time.
 * epochs: the training epochs themselves (environment steps and PPO updates).
 * checkpoints: time the epoch loop waited for checkpoint saves (they run in the background).
-* export, plots, evaluation, video: what follows the training.
+* save, plots, evaluation: the policy's parameters (policy/), training.png, the 10 m protocol;
+  `to_evaluated_policy_s` in timings.json is the sum up to here.
+* export, video: the robot's file sets (NumPy, ONNX, the controller's) and rollout.mp4.
 """
 
 from __future__ import annotations

@@ -321,14 +321,8 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
         for name in ("setup", "restore", "compile", "epochs", "checkpoints"):
             if f"{name}_s" in result.timings:
                 times.add(name, result.timings[f"{name}_s"])
-        with times.phase("export"):
+        with times.phase("save"):
             export.save_params(run_dir / "policy", result.params, env)
-            export.export_numpy_policy(run_dir, result.params, env, cfg)
-            try:
-                export.export_deploy(run_dir, result.params, env, cfg)
-            except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
-                print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
-                      flush=True)
         with times.phase("plots"):
             from vian_jax import training_plots
 
@@ -342,6 +336,14 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     print(eval_lib.format_table(results), flush=True)
     print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
     evaluated = times.total()
+    if cfg.variant != "x11":  # the robot's file sets, after the evaluation: its figures come first
+        with times.phase("export"):
+            export.export_numpy_policy(run_dir, result.params, env, cfg)
+            try:
+                export.export_deploy(run_dir, result.params, env, cfg)
+            except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
+                print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
+                      flush=True)
     if cfg.video:
         from vian_jax import video
 
