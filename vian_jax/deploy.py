@@ -165,7 +165,8 @@ class Controller:
 
     @classmethod
     def load(cls, run_dir: str | Path) -> "Controller":
-        """The controller of a run folder (its policy_deploy.json and policy.onnx)."""
+        """The controller of a run folder (its policy_deploy.json and policy.onnx): a :class:`Controller`
+        for a gait run, a :class:`BackflipController` for a task=backflip run."""
         run_dir = Path(run_dir)
         spec_path = run_dir / DEPLOY_FILE
         if not spec_path.exists():

@@ -358,10 +358,10 @@ def push_force(episode: EpisodeParams, step: jax.Array, cfg: RandomizationConfig
     since = jnp.asarray(step, jnp.int32) - jnp.round(episode.push_offset / ctrl_dt).astype(jnp.int32)
     k = jnp.floor_divide(since, period)
     active = (since >= 0) & (since - k * period < n)
-    key = jax.random.fold_in(jnp.asarray(episode.push_key, jnp.uint32), k)
-    k_size, k_dir = jax.random.split(key)
-    size = _uniform(k_size, (), cfg.push_impulse_range) / (n * ctrl_dt)
-    angle = jax.random.uniform(k_dir, (), maxval=2.0 * jnp.pi)
+    u = jax.random.uniform(jax.random.fold_in(jnp.asarray(episode.push_key, jnp.uint32), k), (2,))
+    lo, hi = float(cfg.push_impulse_range[0]), float(cfg.push_impulse_range[1])
+    size = (lo + u[0] * (hi - lo)) / (n * ctrl_dt)
+    angle = 2.0 * jnp.pi * u[1]
     return jnp.where(active, size, 0.0) * jnp.stack([jnp.cos(angle), jnp.sin(angle), jnp.zeros(())])
 
 

@@ -18,6 +18,14 @@
 Outcomes and measures are the MJX evaluation's (:func:`vian_jax.tasks.gait.trial_metrics`), with the
 environment's own fall and corridor tests; the robot's foot contact is MuJoCo's contact list (a foot
 geom touching the floor or a step). Trials run in ``workers`` processes.
+
+A backflip run (task=backflip) gets the protocol of vian_jax/backflip_eval.py instead
+(:func:`evaluate_backflip`): the flat full-collision model, trials as long as the MJX evaluation's
+(the nominal plan, the hold time and 1 s), the deployed :class:`vian_jax.deploy.BackflipController`,
+and per step the env's own definitions (unwrapped pitch, the geometric crash check, the success
+detector, the reference angle) with MuJoCo's foot contacts; its per-trial measures and summary are
+backflip_eval's, plus the C engine's record of non-foot geoms touching the floor (shins, thighs,
+hips, trunk), which the feet-only MJX model cannot have.
 """
 
 from __future__ import annotations
