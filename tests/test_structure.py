@@ -252,3 +252,14 @@ def test_a_registry_line_is_all_the_factories_need(monkeypatch):
     assert evaluate.format_table({"task": "pronk", "x": 3}) == "pronk table 3"
     with pytest.raises(KeyError, match="unknown task 'hop'; registered: gait, backflip, pronk"):
         envs.default_config("hop")
+
+
+def test_the_run_folder_module_loads_neither_jax_nor_mujoco():
+    """vian_jax.runs sits under every command; importing it must stay cheap (the --help pages)."""
+    import subprocess
+    import sys
+
+    code = "import sys, vian_jax.runs; print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "[]", proc.stdout
