@@ -140,3 +140,19 @@ def test_backflip_c_engine_evaluation_end_to_end(flip_run_dir):
         assert t["crashed"] == (t["min_body_clearance"] < 0.0)  # the env's crash rule, measured in the C engine
         if t["success"]:
             assert t["landed"] and not t["crashed"] and t["max_rotation"] >= 2 * np.pi - 0.5
+
+
+def test_collision_off_switches_off_only_the_named_robot_geoms():
+    import mujoco
+
+    from vian_jax import sim2sim
+
+    model = sim2sim.c_engine_model("flat")
+    calm = sim2sim.TrialSetup(fields={}, latency_substeps=0, force=np.zeros(3))
+    sim2sim.apply_setup(model, calm, sim2sim.Perturbation(collision_off=("calf",)))
+    names = {g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(model.ngeom)}
+    off = {n for g, n in names.items() if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0}
+    assert {f"{leg}_calf_capsule" for leg in ("FR", "FL", "RR", "RL")} <= off
+    for g, n in names.items():
+        if n.endswith("_foot") or n in ("floor", "trunk_box") or "thigh" in n:
+            assert model.geom_contype[g] + model.geom_conaffinity[g] > 0, n

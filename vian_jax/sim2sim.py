@@ -62,6 +62,9 @@ class Perturbation:
     """Extent of the patch along the walk [m from the start]."""
     payload: float = 0.0
     """Mass added to the trunk at its centre of mass [kg]."""
+    collision_off: tuple[str, ...] = ()
+    """Diagnostic: the robot's geoms whose name contains one of these (e.g. "calf" for the shins) get
+    no collisions, to find which contact of the full model makes the C engine differ from MJX's feet-only one."""
 
     def label(self) -> str:
         """Short text for tables."""
@@ -72,6 +75,8 @@ class Perturbation:
             parts.append(f"slippery mu={self.slippery_friction:g} on x in {list(self.slippery_x)}")
         if self.payload:
             parts.append(f"payload {self.payload:g} kg")
+        if self.collision_off:
+            parts.append(f"no collisions of {'/'.join(self.collision_off)}")
         return ", ".join(parts) or "none"
 
 
@@ -137,6 +142,10 @@ def apply_setup(model: mujoco.MjModel, setup: TrialSetup, pert: Perturbation) ->
     if pert.payload:
         trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "trunk")
         model.body_mass[trunk] += pert.payload
+    for g in range(model.ngeom):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        if model.geom_bodyid[g] > 0 and any(part in name for part in pert.collision_off):
+            model.geom_contype[g] = model.geom_conaffinity[g] = 0
 
 
 class _Sensors:
