@@ -173,9 +173,10 @@ class Checkpointer:
         return self.manager.latest_step()
 
     def save(self, env_steps: int, payload: dict) -> None:
-        """Starts saving `payload` as step `env_steps`; the files are written in the background
-        (`wait_until_finished` waits for them; the next save waits for the previous one)."""
+        """Saves `payload` as step `env_steps`; returns when the files are complete on disk (a run
+        killed after its "epoch N" line resumes from epoch N)."""
         self.manager.save(env_steps, args=self._ocp.args.StandardSave(payload))
+        self.manager.wait_until_finished()
 
     def wait_until_finished(self) -> None:
         """Returns when every started save is complete on disk."""
@@ -300,8 +301,7 @@ class TrainResult:
     history: list[EpochReport]
     timings: dict[str, float] = field(default_factory=dict)
     """Wall seconds of `train`'s steps: setup (env reset, randomized models, networks; compiles the
-    reset), restore, compile (the training epoch), epochs (sum), checkpoints (time the loop waited on
-    saves), total."""
+    reset), restore, compile (the training epoch), epochs (sum), checkpoints (the saves), total."""
 
 
 def _split_keys(seed: int):
@@ -498,8 +498,8 @@ def train(
 
     Steps: split the seed's keys; wrap the env and reset it on every local device; make the networks
     and their fresh state (or restore the newest checkpoint); compile the training epoch ahead of
-    time; run the epochs, each checked for non-finite parameters, reported and checkpointed (saves
-    run in the background while the next epoch trains). `TrainResult.timings` says where the time went.
+    time; run the epochs, each checked for non-finite parameters, checkpointed and reported.
+    `TrainResult.timings` says where the time went.
     """
     t_start = time.perf_counter()
     timings: dict[str, float] = {}

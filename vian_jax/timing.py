@@ -17,7 +17,7 @@ The phases of `python -m vian_jax.train` (docs/PERF.md, "Where the time goes"):
   reset (compiled), the networks.
 * compile: the training epoch, compiled ahead of time.
 * epochs: the training epochs themselves (environment steps and PPO updates).
-* checkpoints: time the epoch loop waited for checkpoint saves (they run in the background).
+* checkpoints: the checkpoint saves after each epoch (complete on disk before the epoch is reported).
 * save, plots, evaluation: the policy's parameters (policy/), training.png, the 10 m protocol;
   `to_evaluated_policy_s` in timings.json is the sum up to here.
 * export, video: the robot's file sets (NumPy, ONNX, the controller's) and rollout.mp4.
