@@ -1,7 +1,7 @@
 """Why a backflip policy's C-engine success differs from its MJX success: the C-engine protocol with one
 difference to MJX's training model taken away at a time.
 
-    python experiments/sim2sim_backflip.py RUN_DIR [--trials 20] [--workers 2]
+    python experiments/sim2sim_backflip.py RUN_DIR [--trials 20] [--workers 2] [--set eval.randomize=false ...]
 
 Rows (each the backflip protocol of ``python -m vian_jax.evaluate RUN_DIR engine=mujoco``,
 vian_jax/sim2sim.py, with the run's Table I and the same trial seeds):
@@ -43,6 +43,8 @@ def main() -> None:
     parser.add_argument("run_dir")
     parser.add_argument("--trials", type=int, default=None, help="trials per row (default: the run's eval.num_trials)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="configuration overrides for every row, e.g. eval.randomize=false (the nominal robot)")
     args = parser.parse_args()
 
     from vian_jax import config as config_lib
@@ -51,7 +53,7 @@ def main() -> None:
 
     ensure_brax_compat()
     run_dir = Path(args.run_dir)
-    cfg = config_lib.from_yaml(run_dir / "config.yaml")
+    cfg = config_lib.from_yaml(run_dir / "config.yaml", list(args.set))
     if cfg.task != "backflip":
         raise SystemExit(f"{run_dir}: task {cfg.task!r}; expected a task=backflip run")
     base = sim2sim.Perturbation()
@@ -61,12 +63,12 @@ def main() -> None:
         ("no shin collisions", cfg, sim2sim.PHYSICS_DT, dataclasses.replace(base, collision_off=("calf",))),
         ("feet-only collisions", cfg, sim2sim.PHYSICS_DT,
          dataclasses.replace(base, collision_off=("trunk", "hip", "thigh", "calf"))),
-        ("no latency", config_lib.from_yaml(run_dir / "config.yaml", ["env.randomization.latency=false"]), sim2sim.PHYSICS_DT,
-         base),
+        ("no latency", config_lib.from_yaml(run_dir / "config.yaml", [*args.set, "env.randomization.latency=false"]),
+         sim2sim.PHYSICS_DT, base),
     ]
     rows = []
     mjx = run_dir / "eval.json"
-    if mjx.exists():
+    if mjx.exists() and not args.set:
         rows.append(_row("MJX (eval.json)", json.loads(mjx.read_text())))
     for label, c, dt, pert in variants:
         r = sim2sim.evaluate_backflip(run_dir, cfg=c, num_trials=args.trials, out=run_dir / "sim2sim_backflip_row.json",
