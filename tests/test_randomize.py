@@ -439,9 +439,9 @@ def test_a_push_changes_the_robots_velocity_by_impulse_over_mass():
         data = state.pipeline_state
         state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[2].add(1.0)),  # far above the floor
                               info={**state.info, "episode": _push_episode(offset=offset, interval=2.0)})
-        v = []
+        v, d = [], mujoco.MjData(mj)
         for _ in range(13):
-            d = mjx.get_data(mj, state.pipeline_state)
+            d.qpos[:], d.qvel[:] = np.asarray(state.pipeline_state.qpos), np.asarray(state.pipeline_state.qvel)
             mujoco.mj_forward(mj, d)
             mujoco.mj_subtreeVel(mj, d)
             v.append(d.subtree_linvel[1].copy())
