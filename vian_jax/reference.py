@@ -27,7 +27,7 @@ import math
 import sys
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import flax.struct
 import jax.numpy as jnp
@@ -1069,86 +1069,203 @@ def build_reference(
         vian_jax.period.PeriodError: the clip's period cannot be trusted (names the file and numbers).
         ReferenceBuildError: the clip cannot be used (names the file and the problem).
     """
-    from vian_jax import period as period_lib
-
     track, source, mapping = _as_track(track_or_keypoints)
     track, span = _body_span(track, source)
     fps = float(track.fps)
     raw = gait_series(track, frame)
-    T = raw.shape[0]
+    _check_gait_options(source, grid, ground, contact)
+    est = _gait_period(raw, fps, period, source)
+    p = est.frames
+    raw, ground_on = _ground_heights(raw, p, frame, ground)
+    stance = _clip_stance(raw, p, contact, stance_speed)
+    raw, missing = _fill_feet(raw, p, source)
+    pattern, decomposition = _motion_pattern(raw, p, use_x11, min_samples, seasonal_ma, trend_ma, sigma_limits)
+    scaled = _scale_pattern(pattern, stride_range, lift_range, source)
+    fold = _fold_pattern(scaled, p, grid, 0.0, contact, gamma, stance_speed)
+    t0 = _phase_zero(fold, p, stance)
+    fold = _fold_pattern(scaled, p, grid, t0, contact, gamma, stance_speed)
+    d, stance_meta = (fold.d, {}) if stance is None else _stance_contact(stance, p, fold.d, fold.signal, fold.thr)
+    beta_f = _fold_beta(track.beta, p, grid, t0)
+    period_s = p / fps
+    vel = foot_velocity(fold.f, period_s / grid, periodic=True)
+    meta = _gait_meta(
+        source=source, mapping=mapping, frame=frame, span=span, fps=fps, est=est, period_given=period is not None,
+        ground_on=ground_on, missing=missing, t0=t0, use_x11=use_x11, decomposition=decomposition,
+        stride_range=stride_range, lift_range=lift_range, gamma=gamma, contact=contact, stance_speed=stance_speed,
+        delta=delta, grid=grid, seasonal_ma=seasonal_ma, sigma_limits=sigma_limits, stance_meta=stance_meta,
+    )
+    ref = _reference(fold.f, d, vel, beta_f, period_s, np.zeros((0,), np.int32), True, meta)
+    _warn_gait(ref, source)
+    if not return_details:
+        return ref
+    return ref, _gait_details(track, raw, pattern, scaled, fold, d, t0, est, decomposition, stance, grid, source)
+
+
+def _check_gait_options(source: str, grid: int, ground: str, contact: str) -> None:
+    """Raise when ``grid``, ``ground`` or ``contact`` is not one :func:`build_reference` knows."""
     if grid < 4:
         raise ReferenceBuildError(f"{source}: grid = {grid}; expected at least 4 samples per cycle")
     if ground not in GROUNDS:
         raise ValueError(f"ground = {ground!r}; expected one of {GROUNDS}")
     if contact not in CONTACTS:
         raise ValueError(f"contact = {contact!r}; expected one of {CONTACTS}")
+
+
+def _gait_period(raw: np.ndarray, fps: float, period: float | None, source: str) -> Any:
+    """The clip's :class:`vian_jax.period.PeriodEstimate`: estimated from ``raw``, or ``period`` [s] checked."""
+    from vian_jax import period as period_lib
+
+    T = raw.shape[0]
     if period is None:
-        est = period_lib.estimate_period(raw.reshape(T, -1), fps, source=source)
-    else:
-        frames = float(period) * fps
-        if not frames > 0 or (T - 1) / frames < period_lib.MIN_CYCLES:
-            raise period_lib.PeriodError(
-                f"{source}: period {period} s = {frames:.2f} frames gives {(T - 1) / max(frames, 1e-9):.2f} "
-                f"cycles in {T} frames; expected a positive period and at least {period_lib.MIN_CYCLES:g} cycles"
-            )
-        est = period_lib.PeriodEstimate(frames, float(period), float("nan"), fps, (T - 1) / frames, float("nan"), 0, given=True)
-    p = est.frames
+        return period_lib.estimate_period(raw.reshape(T, -1), fps, source=source)
+    frames = float(period) * fps
+    if not frames > 0 or (T - 1) / frames < period_lib.MIN_CYCLES:
+        raise period_lib.PeriodError(
+            f"{source}: period {period} s = {frames:.2f} frames gives {(T - 1) / max(frames, 1e-9):.2f} "
+            f"cycles in {T} frames; expected a positive period and at least {period_lib.MIN_CYCLES:g} cycles"
+        )
+    return period_lib.PeriodEstimate(
+        frames, float(period), float("nan"), fps, (T - 1) / frames, float("nan"), 0, given=True
+    )
+
+
+def _ground_heights(raw: np.ndarray, p: float, frame: str, ground: str) -> tuple[np.ndarray, str]:
+    """``raw`` with heights on the stance feet's ground line (level, "stance"; in place), and what they are on."""
     ground_on = ground if frame == "level" else "body frame"
     if ground_on == "stance":
         g, off = ground_line(raw[..., 1], p)
         raw[..., 1] -= g[:, None] + off
-    stance = None
-    if contact == "speed":  # frame by frame on the clip's own series, before gaps are filled and cycles folded
-        stance = stance_times(ground_speed_score(raw[..., 0], p, stance_speed), p, stance_speed)
+    return raw, ground_on
+
+
+def _clip_stance(raw: np.ndarray, p: float, contact: str, stance_speed: float) -> StanceTimes | None:
+    """The speed rule's touch-downs and lift-offs on the clip's frames, before gap filling (None: height rule)."""
+    if contact != "speed":
+        return None
+    return stance_times(ground_speed_score(raw[..., 0], p, stance_speed), p, stance_speed)
+
+
+def _fill_feet(raw: np.ndarray, p: float, source: str) -> tuple[np.ndarray, np.ndarray]:
+    """``raw`` with missing foot samples filled from the clip's mean cycle (warns), and the mask of those samples."""
+    from vian_jax import period as period_lib
+
     missing = ~np.isfinite(raw)
     if missing.any():
         per_foot = ", ".join(f"{n} {m:.0%}" for n, m in zip(FOOT_NAMES, missing.any(axis=2).mean(axis=0)))
         warnings.warn(
             f"{source}: feet missing in {missing.any(axis=2).mean():.0%} of the foot samples ({per_foot}); "
             "filled from the clip's mean cycle for X-11",
-            stacklevel=2,
+            stacklevel=3,
         )
         raw = period_lib.fill_gaps_periodic(raw, p)
+    return raw, missing
 
-    decomposition = None
-    if use_x11:
-        decomposition = period_lib.decompose_on_frames(
-            raw, p, min_samples=min_samples, seasonal_ma=seasonal_ma, trend_ma=trend_ma, sigma_limits=sigma_limits
-        )
-        pattern = decomposition.seasonal
-    else:
-        pattern = raw - raw.mean(axis=0)
+
+def _motion_pattern(
+    raw: np.ndarray,
+    p: float,
+    use_x11: bool,
+    min_samples: int,
+    seasonal_ma: str,
+    trend_ma: int | None,
+    sigma_limits: tuple[float, float],
+) -> tuple[np.ndarray, Any]:
+    """The pattern S and the X-11 decomposition: its seasonal component (``use_x11``), else raw minus its mean, None."""
+    from vian_jax import period as period_lib
+
+    if not use_x11:
+        return raw - raw.mean(axis=0), None
+    decomposition = period_lib.decompose_on_frames(
+        raw, p, min_samples=min_samples, seasonal_ma=seasonal_ma, trend_ma=trend_ma, sigma_limits=sigma_limits
+    )
+    return decomposition.seasonal, decomposition
+
+
+def _scale_pattern(pattern: np.ndarray, stride_range: float, lift_range: float, source: str) -> np.ndarray:
+    """:func:`scale_to_robot` with X_lim = (``stride_range``, ``lift_range``); its error names ``source``."""
     try:
-        scaled = scale_to_robot(pattern, (float(stride_range), float(lift_range)))
+        return scale_to_robot(pattern, (float(stride_range), float(lift_range)))
     except ReferenceBuildError as e:
         raise ReferenceBuildError(f"{source}: {e}") from None
 
-    def fold_all(t0: float):
-        f, std, _ = fold_cycles(scaled, p, grid, t0=t0)
-        f = f.copy()
-        f[..., 0] -= f[..., 0].mean(axis=0)
-        shift = f[..., 1].min(axis=0)
-        f[..., 1] -= shift
-        d, line = contact_from_height(f[..., 1], gamma)
-        d, signal, thr = contact_rule(f, contact, gamma=gamma, stance_speed=stance_speed)
-        return f, std, shift, d, line, signal, thr
 
-    f, std, shift, d, line, signal, thr = fold_all(0.0)
-    td = stance_onsets(d, signal, thr)[0]
+class _Fold(NamedTuple):
+    """One cycle folded from the scaled pattern, with its contact."""
+
+    f: np.ndarray
+    """(n, 4, 2) mean cycle, x zero-mean, heights with minimum 0 [m]."""
+    std: np.ndarray
+    """(n, 4, 2) std across cycles [m]."""
+    shift: np.ndarray
+    """(4,) what the heights were shifted down by [m]."""
+    d: np.ndarray
+    """(n, 4) contact by the chosen rule."""
+    line: np.ndarray
+    """(4,) the height rule's threshold line [m]."""
+    signal: np.ndarray
+    """(n, 4) the signal the chosen rule thresholds."""
+    thr: np.ndarray
+    """(4,) the chosen rule's threshold."""
+
+
+def _fold_pattern(
+    scaled: np.ndarray, p: float, grid: int, t0: float, contact: str, gamma: float, stance_speed: float
+) -> _Fold:
+    """``scaled`` folded onto ``grid`` phases from frame ``t0`` (x zero-mean, heights from 0) and its contact."""
+    f, std, _ = fold_cycles(scaled, p, grid, t0=t0)
+    f = f.copy()
+    f[..., 0] -= f[..., 0].mean(axis=0)
+    shift = f[..., 1].min(axis=0)
+    f[..., 1] -= shift
+    _, line = contact_from_height(f[..., 1], gamma)
+    d, signal, thr = contact_rule(f, contact, gamma=gamma, stance_speed=stance_speed)
+    return _Fold(f, std, shift, d, line, signal, thr)
+
+
+def _phase_zero(fold: _Fold, p: float, stance: StanceTimes | None) -> float:
+    """The frame of phase 0: FR's mean touch-down on the clip (speed rule), else its touch-down in the phase-0 fold."""
+    td = stance_onsets(fold.d, fold.signal, fold.thr)[0]
     t0 = float(td * p) if np.isfinite(td) else 0.0
     if stance is not None and stance.touchdown[0].size:
         t0 = p * _circular_mean(np.mod(stance.touchdown[0] / p, 1.0))
-    f, std, shift, d, line, signal, thr = fold_all(t0)
-    stance_meta = {}
-    if stance is not None:
-        d, stance_meta = _stance_contact(stance, p, d, signal, thr)
-    beta_f, _, _ = fold_cycles(np.asarray(track.beta, dtype=np.float64), p, grid, t0=t0)
-    beta_f = beta_f - beta_f.mean()
-    period_s = p / fps
-    vel = foot_velocity(f, period_s / grid, periodic=True)
+    return t0
 
+
+def _fold_beta(beta: Any, p: float, grid: int, t0: float) -> np.ndarray:
+    """The body angle folded like the feet, minus its mean [rad]."""
+    beta_f, _, _ = fold_cycles(np.asarray(beta, dtype=np.float64), p, grid, t0=t0)
+    return beta_f - beta_f.mean()
+
+
+def _gait_meta(
+    *,
+    source: str,
+    mapping: str,
+    frame: str,
+    span: tuple[int, int],
+    fps: float,
+    est: Any,
+    period_given: bool,
+    ground_on: str,
+    missing: np.ndarray,
+    t0: float,
+    use_x11: bool,
+    decomposition: Any,
+    stride_range: float,
+    lift_range: float,
+    gamma: float,
+    contact: str,
+    stance_speed: float,
+    delta: float,
+    grid: int,
+    seasonal_ma: str,
+    sigma_limits: tuple[float, float],
+    stance_meta: dict,
+) -> dict:
+    """The gait reference's ``meta``: source, period, ground, options and the stance figures."""
+    p = est.frames
     tma = None if decomposition is None else decomposition.trend_ma
-    meta = {
+    return {
         "source": source,
         "mapping": mapping,
         "kind": "gait",
@@ -1157,12 +1274,12 @@ def build_reference(
         "fps": f"{fps:g}",
         "frames": f"{span[0]}..{span[1] - 1}",
         "period_frames": f"{p:.6g}",
-        "period_s": f"{period_s:.6g}",
+        "period_s": f"{p / fps:.6g}",
         "period_acf_frames": f"{est.acf_frames:.6g}",
         "period_peak_frames": f"{est.peak_frames:.6g}",
         "period_median_frames": f"{est.median_frames:.6g}",
         "period_confidence": f"{est.confidence:.3g}",
-        "period_given": str(period is not None),
+        "period_given": str(period_given),
         "ground": ground_on,
         "filled_fraction": f"{missing.any(axis=2).mean():.4g}",
         "n_cycles": f"{est.n_cycles:.4g}",
@@ -1182,43 +1299,76 @@ def build_reference(
         "format_version": str(FORMAT_VERSION),
         **stance_meta,
     }
-    ref = Reference(
+
+
+def _reference(
+    f: np.ndarray,
+    d: np.ndarray,
+    vel: np.ndarray,
+    beta: np.ndarray,
+    period_s: float,
+    keys: np.ndarray,
+    periodic: bool,
+    meta: dict,
+) -> Reference:
+    """The :class:`Reference` of these arrays (float32; key frames int32) and ``meta``."""
+    return Reference(
         foot=_f32(f),
         contact=_f32(d),
         foot_vel=_f32(vel),
-        beta=_f32(beta_f),
+        beta=_f32(beta),
         period=jnp.asarray(period_s, jnp.float32),
-        keyframes=jnp.zeros((0,), jnp.int32),
-        periodic=True,
+        keyframes=jnp.asarray(np.asarray(keys, dtype=np.int32)),
+        periodic=periodic,
         meta=_meta(meta),
     )
+
+
+def _warn_gait(ref: Reference, source: str) -> None:
+    """Warn (:class:`GaitWarning`) about each contradiction :func:`gait_summary` finds in ``ref``."""
     for w in gait_summary(ref).warnings:
-        warnings.warn(f"{source}: {w}", GaitWarning, stacklevel=2)
-    if not return_details:
-        return ref
+        warnings.warn(f"{source}: {w}", GaitWarning, stacklevel=3)
+
+
+def _gait_details(
+    track: Any,
+    raw: np.ndarray,
+    pattern: np.ndarray,
+    scaled: np.ndarray,
+    fold: _Fold,
+    d: np.ndarray,
+    t0: float,
+    est: Any,
+    decomposition: Any,
+    stance: StanceTimes | None,
+    grid: int,
+    source: str,
+) -> ReferenceDetails:
+    """The gait's :class:`ReferenceDetails`: the clip's series, each frame's phase and the one-cycle contact there."""
+    T = raw.shape[0]
+    p = est.frames
     phase = np.mod((np.arange(T) - t0) / p, 1.0)
     idx = np.round(phase * grid).astype(int) % grid
     scaled_shifted = scaled.copy()
-    scaled_shifted[..., 1] -= shift
-    details = ReferenceDetails(
-        t=np.arange(T) / fps,
+    scaled_shifted[..., 1] -= fold.shift
+    return ReferenceDetails(
+        t=np.arange(T) / float(track.fps),
         raw=raw,
         pattern=pattern,
         scaled=scaled_shifted,
         contact=d[idx],
-        threshold=line,
+        threshold=fold.line,
         beta=np.asarray(track.beta, dtype=np.float64),
         periodic=True,
         trend=None if decomposition is None else decomposition.trend,
         seasonal=None if decomposition is None else decomposition.seasonal,
         irregular=None if decomposition is None else decomposition.irregular,
         phase=phase,
-        cycle_std=std,
+        cycle_std=fold.std,
         period=est,
         source=source,
         stance=stance,
     )
-    return ref, details
 
 
 def _stance_contact(stance: StanceTimes, p: float, d: np.ndarray, signal: np.ndarray, thr: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -1307,8 +1457,6 @@ def build_aperiodic_reference(
     with another grid the arrays are linearly resampled and key frames rounded to the nearest sample.
     ``period`` is the clip's duration (T - 1) / fps.
     """
-    from vian_jax import keyframes as kf
-
     track, source, mapping = _as_track(track_or_keypoints)
     track, span = _finite_span(track, source)
     fps = float(track.fps)
@@ -1317,40 +1465,121 @@ def build_aperiodic_reference(
     if T < 3:
         raise ReferenceBuildError(f"{source}: {T} frames; expected at least 3")
     sigma = float(smooth) * fps
-    sm = scipy.ndimage.gaussian_filter1d(raw, sigma, axis=0, mode="nearest") if sigma > 0 else raw
-    pattern = sm - sm.mean(axis=0)
-    try:
-        scaled = scale_to_robot(pattern, (float(stride_range), float(lift_range)))
-    except ReferenceBuildError as e:
-        raise ReferenceBuildError(f"{source}: {e}") from None
-    scaled[..., 1] -= scaled[..., 1].min(axis=0)
-    world = world_feet(track)[..., 1]
-    world_s = scipy.ndimage.gaussian_filter1d(world, sigma, axis=0, mode="nearest") if sigma > 0 else world
-    d, _ = contact_from_height(world_s, gamma)
+    pattern, scaled = _aperiodic_feet(raw, sigma, stride_range, lift_range, source)
+    d, world_s = _aperiodic_contact(track, sigma, gamma)
     beta = np.asarray(track.beta, dtype=np.float64)
     beta_ref = beta - beta[0]
+    keys = _aperiodic_keyframes(raw, track, leg_root, delta_angle, keyframe_smooth, min_spacing)
+    duration = (T - 1) / fps
+    n, f, dd, bb, grid_keys = _resample_clip(scaled, d, beta_ref, keys.frames, grid, source)
+    vel = foot_velocity(f, duration / (n - 1), periodic=False)
+    meta = _aperiodic_meta(
+        source=source, mapping=mapping, fps=fps, span=span, duration=duration, stride_range=stride_range,
+        lift_range=lift_range, gamma=gamma, delta=delta, n=n, smooth=smooth, keys=keys,
+    )
+    ref = _reference(f, dd, vel, bb, duration, grid_keys, False, meta)
+    if not return_details:
+        return ref
+    return ref, _aperiodic_details(track, raw, pattern, scaled, d, beta, keys, world_s, source)
+
+
+def _smooth_frames(y: np.ndarray, sigma: float) -> np.ndarray:
+    """``y`` smoothed along frames by a Gaussian of ``sigma`` frames std (``y`` itself for sigma <= 0)."""
+    return scipy.ndimage.gaussian_filter1d(y, sigma, axis=0, mode="nearest") if sigma > 0 else y
+
+
+def _aperiodic_feet(
+    raw: np.ndarray, sigma: float, stride_range: float, lift_range: float, source: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The smoothed feet minus their mean (the pattern), and that pattern scaled to the robot, heights from 0."""
+    sm = _smooth_frames(raw, sigma)
+    pattern = sm - sm.mean(axis=0)
+    scaled = _scale_pattern(pattern, stride_range, lift_range, source)
+    scaled[..., 1] -= scaled[..., 1].min(axis=0)
+    return pattern, scaled
+
+
+def _aperiodic_contact(track: Any, sigma: float, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Contact by :func:`contact_from_height` on the smoothed foot heights in the image, and those heights [px]."""
+    world_s = _smooth_frames(world_feet(track)[..., 1], sigma)
+    d, _ = contact_from_height(world_s, gamma)
+    return d, world_s
+
+
+class _KeyFrames(NamedTuple):
+    """The aperiodic clip's key frames and the settings that chose them."""
+
+    theta: np.ndarray
+    """(T,) mean joint angle [rad]."""
+    frames: np.ndarray
+    """(k,) key frames as frame indices of the clip."""
+    root: float
+    """Leg root as a fraction of the body length."""
+    delta_angle: float
+    """Threshold on the angle's second difference [rad / frame^2]."""
+    smooth: float
+    """Smoothing [frames]."""
+    spacing: int
+    """Least distance between key frames [frames]."""
+
+
+def _aperiodic_keyframes(
+    raw: np.ndarray,
+    track: Any,
+    leg_root: float | None,
+    delta_angle: float | None,
+    keyframe_smooth: float | None,
+    min_spacing: float,
+) -> _KeyFrames:
+    """Key frames by :func:`vian_jax.keyframes.select_keyframes` on the mean joint angle, defaults filled in."""
+    from vian_jax import keyframes as kf
+
+    fps = float(track.fps)
     root = kf.DEFAULT_ROOT if leg_root is None else float(leg_root)
     theta = kf.mean_joint_angle(raw, track.body_length, root=root)
     d_angle = kf.DEFAULT_DELTA_ANGLE_S2 / fps**2 if delta_angle is None else float(delta_angle)
     k_smooth = kf.DEFAULT_SMOOTH_S * fps if keyframe_smooth is None else float(keyframe_smooth)
     spacing = max(1, int(round(min_spacing * fps)))
-    key_frames = kf.select_keyframes(theta, delta_angle=d_angle, smooth=k_smooth, min_spacing=spacing)
+    frames = kf.select_keyframes(theta, delta_angle=d_angle, smooth=k_smooth, min_spacing=spacing)
+    return _KeyFrames(theta, frames, root, d_angle, k_smooth, spacing)
 
-    duration = (T - 1) / fps
+
+def _resample_clip(
+    scaled: np.ndarray, d: np.ndarray, beta_ref: np.ndarray, key_frames: np.ndarray, grid: int | None, source: str
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The samples n and feet, contact, beta and key frames on ``grid`` samples over the clip (None: the frames)."""
+    T = scaled.shape[0]
     n = T if grid is None else int(grid)
     if n < 2:
         raise ReferenceBuildError(f"{source}: grid = {grid}; expected at least 2 samples")
     if n == T:
-        f, dd, bb, keys = scaled, d, beta_ref, key_frames
-    else:
-        u_old = np.linspace(0.0, 1.0, T)
-        u_new = np.linspace(0.0, 1.0, n)
-        f = scipy.interpolate.interp1d(u_old, scaled, axis=0)(u_new)
-        bb = np.interp(u_new, u_old, beta_ref)
-        dd = d[np.round(u_new * (T - 1)).astype(int)]
-        keys = np.unique(np.round(key_frames * (n - 1) / (T - 1)).astype(np.int64))
-    vel = foot_velocity(f, duration / (n - 1), periodic=False)
-    meta = {
+        return n, scaled, d, beta_ref, key_frames
+    u_old = np.linspace(0.0, 1.0, T)
+    u_new = np.linspace(0.0, 1.0, n)
+    f = scipy.interpolate.interp1d(u_old, scaled, axis=0)(u_new)
+    bb = np.interp(u_new, u_old, beta_ref)
+    dd = d[np.round(u_new * (T - 1)).astype(int)]
+    keys = np.unique(np.round(key_frames * (n - 1) / (T - 1)).astype(np.int64))
+    return n, f, dd, bb, keys
+
+
+def _aperiodic_meta(
+    *,
+    source: str,
+    mapping: str,
+    fps: float,
+    span: tuple[int, int],
+    duration: float,
+    stride_range: float,
+    lift_range: float,
+    gamma: float,
+    delta: float,
+    n: int,
+    smooth: float,
+    keys: _KeyFrames,
+) -> dict:
+    """The aperiodic reference's ``meta``: source, duration, options and the key frames."""
+    return {
         "source": source,
         "mapping": mapping,
         "kind": "aperiodic",
@@ -1365,28 +1594,30 @@ def build_aperiodic_reference(
         "grid": str(n),
         "smooth_s": f"{smooth:g}",
         "contact_on": "image height",
-        "keyframe_delta_angle": f"{d_angle:g}",
-        "keyframe_smooth_frames": f"{k_smooth:g}",
-        "keyframe_min_spacing_frames": str(spacing),
-        "keyframe_leg_root": f"{root:g}",
-        "keyframe_frames": ",".join(str(int(k)) for k in key_frames),
+        "keyframe_delta_angle": f"{keys.delta_angle:g}",
+        "keyframe_smooth_frames": f"{keys.smooth:g}",
+        "keyframe_min_spacing_frames": str(keys.spacing),
+        "keyframe_leg_root": f"{keys.root:g}",
+        "keyframe_frames": ",".join(str(int(k)) for k in keys.frames),
         "x11": "False",
         "format_version": str(FORMAT_VERSION),
     }
-    ref = Reference(
-        foot=_f32(f),
-        contact=_f32(dd),
-        foot_vel=_f32(vel),
-        beta=_f32(bb),
-        period=jnp.asarray(duration, jnp.float32),
-        keyframes=jnp.asarray(np.asarray(keys, dtype=np.int32)),
-        periodic=False,
-        meta=_meta(meta),
-    )
-    if not return_details:
-        return ref
-    details = ReferenceDetails(
-        t=np.arange(T) / fps,
+
+
+def _aperiodic_details(
+    track: Any,
+    raw: np.ndarray,
+    pattern: np.ndarray,
+    scaled: np.ndarray,
+    d: np.ndarray,
+    beta: np.ndarray,
+    keys: _KeyFrames,
+    world_height: np.ndarray,
+    source: str,
+) -> ReferenceDetails:
+    """The aperiodic clip's :class:`ReferenceDetails`: its series on the clip's frames and its key frames."""
+    return ReferenceDetails(
+        t=np.arange(raw.shape[0]) / float(track.fps),
         raw=raw,
         pattern=pattern,
         scaled=scaled,
@@ -1394,12 +1625,11 @@ def build_aperiodic_reference(
         threshold=np.full((4,), np.nan),
         beta=beta,
         periodic=False,
-        theta_mean=theta,
-        keyframe_frames=key_frames,
-        world_height=world_s,
+        theta_mean=keys.theta,
+        keyframe_frames=keys.frames,
+        world_height=world_height,
         source=source,
     )
-    return ref, details
 
 
 # ----------------------------------------------------------------------------------------------
