@@ -15,6 +15,8 @@
 #   backflip          python -m vian_jax.train task=backflip               (~3.3 min)
 #   <part>_5ms        any training part with env.sim_dt=0.005 (the default since commit 8e3d1b0)
 #   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, the default before 8e3d1b0)
+#   <part>_2p5ms      any training part with env.sim_dt=0.0025 (8 physics steps per control step; the backflip
+#                     transfers to the C engine at 2.5 ms or less, docs/deploy.md)
 #   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
 #   <part>_steps      any training part with Table I's terrain steps (env.scene=steps env.randomization.terrain_steps=true),
 #                     e.g. horse_steps, dog_steps; evaluate the returned run folder in the C engine on the CPU with
@@ -83,6 +85,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
         case $part in
             *_5ms) extra+=(env.sim_dt=0.005); part=${part%_5ms} ;;
             *_4ms) extra+=(env.sim_dt=0.004); part=${part%_4ms} ;;
+            *_2p5ms) extra+=(env.sim_dt=0.0025); part=${part%_2p5ms} ;;
             *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
             *_steps) extra+=(env.scene=steps env.randomization.terrain_steps=true); part=${part%_steps} ;;
             *_s[0-9]) extra+=(seed="${part##*_s}"); part=${part%_s[0-9]} ;;
