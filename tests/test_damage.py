@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -230,7 +231,7 @@ def test_benchmark_smoke_one_clip_one_setting(tmp_path):
     assert row["clip"] == "dog_trot" and row["setting"] == "clean" and row["refused"] is None
     assert abs(row["period_err_pct"]) < 5 and set(row["duty_err"]) == set(FEET) and row["phase_err"]["FR"] == 0.0
     md = out_md.read_text()
-    assert "| dog_trot | clean |" in md and "2026-12-15" in md and res["meta"]["versions"]["commit"]
+    assert "| dog_trot | clean |" in md and re.search(r"Measured \d{4}-\d{2}-\d{2} ", md) and res["meta"]["versions"]["commit"]
 
 
 @needs_mocap
