@@ -122,6 +122,14 @@ def _field(spec: dict, key: str, path: Path, shape: tuple[int, ...] | None = Non
     return value
 
 
+def _read_sizes(spec: dict, path: Path) -> tuple[int, int, int]:
+    """A deploy file's format version (checked) and its (history, observation_size, action_size)."""
+    if spec.get("format_version") != DEPLOY_VERSION:
+        raise DeployFileError(f"{path}: format_version {spec.get('format_version')!r}, expected {DEPLOY_VERSION}")
+    return (int(_field(spec, "history", path)), int(_field(spec, "observation_size", path)),
+            int(_field(spec, "action_size", path)))
+
+
 class Controller:
     """The exported gait policy with its observation history, phase clock, IK and bounds."""
 
@@ -129,11 +137,7 @@ class Controller:
         import onnxruntime
 
         path = Path(spec_path)
-        if spec.get("format_version") != DEPLOY_VERSION:
-            raise DeployFileError(f"{path}: format_version {spec.get('format_version')!r}, expected {DEPLOY_VERSION}")
-        self.history = int(_field(spec, "history", path))
-        self.obs_size = int(_field(spec, "observation_size", path))
-        self.action_size = int(_field(spec, "action_size", path))
+        self.history, self.obs_size, self.action_size = _read_sizes(spec, path)
         if self.obs_size != 12 * self.history + 43 or self.action_size != 21:
             raise DeployFileError(f"{path}: observation_size {self.obs_size} / action_size {self.action_size} do not"
                                   f" match the gait layout with history {self.history} (expected {12 * self.history + 43} / 21)")
@@ -332,11 +336,7 @@ class BackflipController(Controller):
         import onnxruntime
 
         path = Path(spec_path)
-        if spec.get("format_version") != DEPLOY_VERSION:
-            raise DeployFileError(f"{path}: format_version {spec.get('format_version')!r}, expected {DEPLOY_VERSION}")
-        self.history = int(_field(spec, "history", path))
-        self.obs_size = int(_field(spec, "observation_size", path))
-        self.action_size = int(_field(spec, "action_size", path))
+        self.history, self.obs_size, self.action_size = _read_sizes(spec, path)
         self.dt = float(_field(spec, "control_dt_s", path))
         plan = _field(spec, "plan", path)
         self.poses = np.asarray(plan["poses"], np.float64)

@@ -167,6 +167,17 @@ def export_onnx_policy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig
     return path
 
 
+def _spec_header(env, cfg: TrainConfig) -> dict:
+    """The fields every policy_deploy.json starts with: format, run, ONNX file, observation size."""
+    return {
+        "format_version": DEPLOY_VERSION,
+        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
+        "onnx": {"file": ONNX_FILE, "input": ONNX_INPUT, "output": ONNX_OUTPUT,
+                 "normalization": "inside the graph (Brax running statistics)"},
+        "observation_size": int(env.state_size),
+    }
+
+
 def deploy_spec(env, cfg: TrainConfig) -> dict:
     """What vian_jax.deploy.Controller needs besides policy.onnx, for a gait run (JSON-ready).
 
@@ -186,11 +197,7 @@ def deploy_spec(env, cfg: TrainConfig) -> dict:
     m, ecfg, ref = env.mj_model, env.config, env.reference
     dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
     return {
-        "format_version": DEPLOY_VERSION,
-        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
-        "onnx": {"file": ONNX_FILE, "input": ONNX_INPUT, "output": ONNX_OUTPUT,
-                 "normalization": "inside the graph (Brax running statistics)"},
-        "observation_size": int(env.state_size),
+        **_spec_header(env, cfg),
         "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "sin_cos_heading_error",
                                "gyro_trunk", "feet_fk_trunk", "sin_cos_2pi_phase", "last_action"],
         "action_size": int(env.action_size),
@@ -240,11 +247,7 @@ def backflip_deploy_spec(env, cfg: TrainConfig) -> dict:
 
     ecfg, plan = env.config, env.plan
     return {
-        "format_version": DEPLOY_VERSION,
-        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
-        "onnx": {"file": ONNX_FILE, "input": ONNX_INPUT, "output": ONNX_OUTPUT,
-                 "normalization": "inside the graph (Brax running statistics)"},
-        "observation_size": int(env.state_size),
+        **_spec_header(env, cfg),
         "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "gyro_trunk", "feet_fk_trunk",
                                "pitch_unwrapped / 2pi, sin, cos", "one_hot_next_keyframe (K)", "segment_progress",
                                "next_nominal_pose - nominal", "last_action"],
