@@ -8,8 +8,10 @@ vmapped step, random actions drawn inside the scan, compile timed separately, th
 ``--repeats`` runs after ``block_until_ready``):
 
 * ``gait``: ``vian_jax.envs.make("gait")`` without randomization, ``jit(scan(vmap(env.step)))``.
-* ``gait_dr``: the same env inside Brax's ``DomainRandomizationVmapWrapper`` with the task's
-  randomization_fn (model rows batched per env, latency and external force on): what training runs.
+* ``gait_dr``: the same env inside ``vian_jax.envs.wrappers.RandomizedVmap`` with the task's
+  randomization_fn (model rows batched per env and carried in the env state, latency and external
+  force on): what training runs. (Figures in docs/PERF.md before 2026-12-17 used Brax's
+  ``DomainRandomizationVmapWrapper``, which held the models as constants of the program.)
 * ``gait_dr_push``: ``gait_dr`` with Table I's rows plus the trunk pushes (``randomization.pushes``,
   off by default): what the push row costs per env step.
 * ``raw``: ``mjx.step`` of the env's own model (``env.sys``, same batch, ctrl held at the
@@ -97,9 +99,10 @@ def bench_gait(batch: int, steps: int, repeats: int, randomized: bool, overrides
     env = _gait_env(randomized, overrides)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     if randomized:
-        from brax.envs.wrappers.training import DomainRandomizationVmapWrapper
+        from vian_jax.envs.wrappers import RandomizedVmap, reset_keys
 
-        wrapped = DomainRandomizationVmapWrapper(env, lambda m: env.randomization_fn(m, jax.random.split(jax.random.PRNGKey(1), batch)))
+        wrapped = RandomizedVmap(env, env.randomization_fn)
+        keys = reset_keys(keys, jax.random.split(jax.random.PRNGKey(1), batch))
         reset, step = jax.jit(wrapped.reset), wrapped.step
     else:
         reset, step = jax.jit(jax.vmap(env.reset)), jax.vmap(env.step)

@@ -5,8 +5,8 @@ Two kinds of rows:
 * **Model parameters** (mass, inertia, motor strength, motor friction, lateral friction, battery,
   joint friction, CoM offset, terrain steps) are written into the ``mjx.Model`` by
   :func:`domain_randomize`, in Brax's ``randomization_fn(model, rng) -> (model, in_axes)`` form
-  (:func:`make_randomization_fn`). Brax's ``DomainRandomizationVmapWrapper`` calls it once, when
-  the environment is wrapped, with one key per parallel environment: each environment keeps its
+  (:func:`make_randomization_fn`). ``vian_jax.envs.wrappers.RandomizedVmap`` calls it once, in the
+  first reset, with one key per parallel environment: each environment keeps its
   parameters for the whole training run (the paper's Table I caption: "at the beginning of each
   training").
 * **Per-episode values** (latency, external force) are not model parameters. The environment

@@ -5,8 +5,8 @@ latency, contacts, termination and the reward dispatch (docs/env.md).
 ``State.pipeline_state`` and calls ``mjx.step`` directly. It does not go through Brax's
 ``PipelineEnv``/``brax.mjx.pipeline``: that pipeline converts every physics step's data into Brax
 transforms, velocities and contacts, work nobody here reads. The model lives in ``self.sys`` (an
-``mjx.Model``) so that Brax's ``DomainRandomizationVmapWrapper`` can swap in the randomized
-models. Tasks (vian_jax/envs/gait.py, vian_jax/envs/backflip.py) subclass it and share its step's
+``mjx.Model``) so that a domain-randomization wrapper (``vian_jax.envs.wrappers.RandomizedVmap``,
+or Brax's ``DomainRandomizationVmapWrapper``) can swap in the randomized models. Tasks (vian_jax/envs/gait.py, vian_jax/envs/backflip.py) subclass it and share its step's
 parts: the standing start, the measurements after the physics, the consistency measures, the
 reward total, and the clean observation and metrics.
 """
