@@ -130,12 +130,24 @@ def _read_sizes(spec: dict, path: Path) -> tuple[int, int, int]:
             int(_field(spec, "action_size", path)))
 
 
+def _read_drive(ctrl, spec: dict, path: Path, onnx_path: str | Path) -> None:
+    """Sets the fields both controllers drive the robot with: joint target bounds (q_lo, q_hi), PD
+    gains (kp, kd), torque_limit, and the ONNX session with its input name."""
+    import onnxruntime
+
+    rng = _field(spec, "joint_target_range", path, (12, 2))
+    ctrl.q_lo, ctrl.q_hi = rng[:, 0], rng[:, 1]
+    ctrl.kp = _field(spec, "kp", path, (12,))
+    ctrl.kd = _field(spec, "kd", path, (12,))
+    ctrl.torque_limit = _field(spec, "torque_limit", path, (12,))
+    ctrl.session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    ctrl.input_name = spec["onnx"]["input"]
+
+
 class Controller:
     """The exported gait policy with its observation history, phase clock, IK and bounds."""
 
     def __init__(self, spec: dict, onnx_path: str | Path, spec_path: str | Path = DEPLOY_FILE):
-        import onnxruntime
-
         path = Path(spec_path)
         self.history, self.obs_size, self.action_size = _read_sizes(spec, path)
         if self.obs_size != 12 * self.history + 43 or self.action_size != 21:
@@ -158,13 +170,7 @@ class Controller:
         self.nominal_q = _field(spec, "nominal_joints", path, (12,))
         self.nominal_feet = _field(spec, "nominal_feet", path, (4, 3))
         self.geometry = legs.LegGeometry.from_json(_field(spec, "legs", path))
-        rng = _field(spec, "joint_target_range", path, (12, 2))
-        self.q_lo, self.q_hi = rng[:, 0], rng[:, 1]
-        self.kp = _field(spec, "kp", path, (12,))
-        self.kd = _field(spec, "kd", path, (12,))
-        self.torque_limit = _field(spec, "torque_limit", path, (12,))
-        self.session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
-        self.input_name = spec["onnx"]["input"]
+        _read_drive(self, spec, path, onnx_path)
         self.reset()
 
     @classmethod
@@ -333,8 +339,6 @@ class BackflipController(Controller):
     """
 
     def __init__(self, spec: dict, onnx_path: str | Path, spec_path: str | Path = DEPLOY_FILE):
-        import onnxruntime
-
         path = Path(spec_path)
         self.history, self.obs_size, self.action_size = _read_sizes(spec, path)
         self.dt = float(_field(spec, "control_dt_s", path))
@@ -355,13 +359,7 @@ class BackflipController(Controller):
         self.interval_range = tuple(action["interval_range"])
         self.nominal_q = _field(spec, "nominal_joints", path, (12,))
         self.geometry = legs.LegGeometry.from_json(_field(spec, "legs", path))
-        rng = _field(spec, "joint_target_range", path, (12, 2))
-        self.q_lo, self.q_hi = rng[:, 0], rng[:, 1]
-        self.kp = _field(spec, "kp", path, (12,))
-        self.kd = _field(spec, "kd", path, (12,))
-        self.torque_limit = _field(spec, "torque_limit", path, (12,))
-        self.session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
-        self.input_name = spec["onnx"]["input"]
+        _read_drive(self, spec, path, onnx_path)
         self.reset()
 
     def reset(self) -> None:
