@@ -7,7 +7,10 @@ Rows (each at every batch size B, timed as a jitted ``lax.scan`` of ``--steps`` 
 vmapped step, random actions drawn inside the scan, compile timed separately, the median of
 ``--repeats`` runs after ``block_until_ready``):
 
-* ``gait``: ``vian_jax.envs.make("gait")`` without randomization, ``jit(scan(vmap(env.step)))``.
+* ``gait``: ``vian_jax.envs.make("gait", scene="flat")`` without randomization, ``jit(scan(vmap(env.step)))``.
+  Every row is on flat ground, as Playground's Go1 row and the figures in docs/PERF.md were measured
+  (the gaits train on the terrain steps by default; ``--env scene=steps`` gives the steps scene, its
+  steps randomized in the ``gait_dr`` rows; experiments/steps_contacts.py compares the two).
 * ``gait_dr``: the same env inside ``vian_jax.envs.wrappers.RandomizedVmap`` with the task's
   randomization_fn (model rows batched per env and carried in the env state, latency and external
   force on): what training runs. (Figures in docs/PERF.md before 2026-12-17 used Brax's
@@ -87,7 +90,7 @@ def parse_env_overrides(items: list[str]) -> dict[str, Any]:
 def _gait_env(randomized: bool, overrides: dict[str, Any]):
     from vian_jax import envs
 
-    over = dict(overrides)
+    over = {"scene": "flat", **overrides}  # flat ground unless --env scene=... (module docstring)
     over["randomization"] = {**over.get("randomization", {}), "enabled": randomized}
     return envs.make("gait", **over)
 

@@ -4,7 +4,8 @@
 #
 # PART (run in the order given; each one is cut at its own time limit so one stuck part cannot
 # take the call's 600 s):
-#   horse, dog        python -m vian_jax.train gait=<g>                   (~3.3 min each on an H100)
+#   horse, dog        python -m vian_jax.train gait=<g>: Table I with its terrain steps, the gaits' default
+#                     (~3.3 min each on an H100 on flat ground, before the steps default; add _flat for that)
 #   <kind>_<clip>     Table II's learned rows (docs/paper_table.md): kind vian (= the bare clip name),
 #                     vian_time (reference.index=time), rl or rl_time (variant=rl: the raw trajectories
 #                     in time, the paper's baseline), rl_folded (variant=rl_folded: the raw reference
@@ -18,9 +19,13 @@
 #   <part>_2p5ms      any training part with env.sim_dt=0.0025 (8 physics steps per control step; the backflip
 #                     transfers to the C engine at 2.5 ms or less, docs/deploy.md)
 #   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
-#   <part>_steps      any training part with Table I's terrain steps (env.scene=steps env.randomization.terrain_steps=true),
-#                     e.g. horse_steps, dog_steps; evaluate the returned run folder in the C engine on the CPU with
+#   <part>_steps      any training part with Table I's terrain steps (env.scene=steps env.randomization.terrain_steps=null,
+#                     the row on because the scene has steps): the gaits' default now, so horse_steps trains what horse
+#                     does; the name is kept for the parts run under it when flat ground was the default (they passed
+#                     terrain_steps=true). Evaluate a returned run folder in the C engine on the CPU with
 #                     python -m vian_jax.evaluate RUN_DIR engine=mujoco (docs/deploy.md)
+#   <part>_flat       any training part on flat ground (env.scene=flat; the terrain steps row follows the scene and
+#                     is off), e.g. horse_flat, dog_flat: the default before the terrain steps
 #   <part>_s<N>       any training part with seed=N (N = 0..9)
 #   <part>_<N>m       any training part with ppo.num_timesteps=N million (e.g. horse_30m)
 #   <part>_mb<K>      any training part with ppo.num_minibatches=K and ppo.batch_size=8192/K (the same
@@ -34,6 +39,8 @@
 #   bench_env_5ms     the same with --env sim_dt=0.005 (the default since commit 8e3d1b0), rows gait gait_dr raw playground
 #   bench_env_4ms     the same with --env sim_dt=0.004 (5 physics steps per control step)
 #   bench_env_small   bench_env's gait, gait_dr, raw and playground rows at 1024 and 4096 envs
+#   bench_env_steps   bench_env's gait, gait_dr and raw rows in the steps scene (--env scene=steps; bench_env's rows
+#                     are on flat ground otherwise), its steps randomized in gait_dr: what the gaits train on
 #   bench_x11         experiments/bench_x11.py --no-x13 (~1 min)
 # Every training part writes $OUT/<part>.log and $OUT/run_<part>.tgz (run folder without checkpoints);
 # $OUT/walls.txt has each part's exit status and wall time. A device call lasts at most 600 s:
@@ -87,7 +94,8 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
             *_4ms) extra+=(env.sim_dt=0.004); part=${part%_4ms} ;;
             *_2p5ms) extra+=(env.sim_dt=0.0025); part=${part%_2p5ms} ;;
             *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
-            *_steps) extra+=(env.scene=steps env.randomization.terrain_steps=true); part=${part%_steps} ;;
+            *_steps) extra+=(env.scene=steps env.randomization.terrain_steps=null); part=${part%_steps} ;;
+            *_flat) extra+=(env.scene=flat); part=${part%_flat} ;;
             *_s[0-9]) extra+=(seed="${part##*_s}"); part=${part%_s[0-9]} ;;
             *_[0-9]m | *_[0-9][0-9]m | *_[0-9][0-9][0-9]m)
                 local m=${part##*_}; m=${m%m}; extra+=(ppo.num_timesteps="${m}000000"); part=${part%_*} ;;
@@ -124,7 +132,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
 bench=() rest=() n_train=0
 for part in "$@"; do
     case $part in
-        bench_env | bench_env_5ms | bench_env_4ms | bench_env_small | bench_x11) bench+=("$part") ;;
+        bench_env | bench_env_5ms | bench_env_4ms | bench_env_small | bench_env_steps | bench_x11) bench+=("$part") ;;
         playground_ppo) rest+=("$part") ;;
         *) train_overrides "$part" >/dev/null || { echo "device_run.sh: unknown part '$part' (see the header)" >&2; exit 2; }
            rest+=("$part") ;;
@@ -140,6 +148,7 @@ for part in "${bench[@]}" "${rest[@]}"; do
         bench_env_5ms) bench_env_part bench_env_5ms --rows gait gait_dr raw playground --env sim_dt=0.005 ;;
         bench_env_4ms) bench_env_part bench_env_4ms --rows gait gait_dr raw playground --env sim_dt=0.004 ;;
         bench_env_small) bench_env_part bench_env_small --rows gait gait_dr raw playground --batches 1024 4096 ;;
+        bench_env_steps) bench_env_part bench_env_steps --rows gait gait_dr raw --env scene=steps ;;
         bench_x11) timed bench_x11 150 python3 experiments/bench_x11.py --no-x13 --out "$OUT/bench_x11_gpu.json" ;;
         *) read -ra ovr <<<"$(train_overrides "$part")"
            if [ "${GPUS:-1}" -gt 1 ]; then  # one part per GPU, GPUS at a time

@@ -11,9 +11,9 @@ numeric ``max_contact_points`` = 8 (assets/a1_mjcf/scene_steps.xml) makes MJX ke
 smallest distance after the collision pass, which always include every touching one.
 
 Rows, each the gait env under Brax's DomainRandomizationVmapWrapper with Table I and the terrain
-steps (``env.scene=steps env.randomization.terrain_steps=true``), timed as in bench_env.py:
+steps (``env.scene=steps env.randomization.terrain_steps=true``, the gaits' default), timed as in bench_env.py:
 
-* ``flat``: the flat scene (Table I without the steps), for scale;
+* ``flat``: the flat scene (``env.scene=flat``: Table I without the steps), for scale;
 * ``steps_all_slots``: the steps scene with every slot (the numeric removed);
 * ``steps``: the steps scene as the file gives it (8 slots).
 
@@ -55,7 +55,7 @@ def _env(name: str, model):
     from vian_jax.envs.base import apply_overrides
     from vian_jax.envs.gait import GaitConfig, GaitEnv
 
-    over = {} if name == "flat" else {"scene": "steps", "randomization": {"terrain_steps": True}}
+    over = {"scene": "flat"} if name == "flat" else {"scene": "steps", "randomization": {"terrain_steps": True}}
     return GaitEnv(apply_overrides(GaitConfig(), over, "experiments/steps_contacts.py"), mj_model=model)
 
 

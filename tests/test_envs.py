@@ -203,10 +203,33 @@ def test_config_errors():
         envs.make("gait", action={"scale_range": (1.2, 1.5)})
     with pytest.raises(TypeError, match="history"):
         envs.make("gait", history=2.5)
-    with pytest.raises(ValueError, match="terrain_steps"):
-        envs.make("gait", randomization={"terrain_steps": True})
+    with pytest.raises(ValueError, match="terrain_steps: needs scene='steps'.*got scene='flat'"):
+        envs.make("gait", scene="flat", randomization={"terrain_steps": True})  # true on flat ground: refused
     with pytest.raises(KeyError, match="unknown task"):
         envs.make("walk")
+
+
+def test_gaits_default_to_table_i_terrain_steps_and_flat_is_one_override():
+    """The gait's default is the paper's Table I with its terrain steps: the steps scene, its steps randomized
+    (terrain_steps null: on exactly when the scene has steps). scene='flat' alone is flat ground with the row
+    off; terrain_steps=false keeps the steps fixed. The backflip stays on flat ground without the row."""
+    from vian_jax.robot import constants as c
+
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    steps = envs.make("gait")
+    assert steps.config.randomization.terrain_steps is True and steps.step_geom_ids.size == c.NUM_STEPS
+    models, axes = steps.randomization_fn(steps.sys, keys)
+    assert axes.geom_size == 0 and np.ptp(np.asarray(models.geom_size[:, steps.step_geom_ids, 2])) > 0
+    flat = envs.make("gait", scene="flat")
+    assert flat.config.randomization.terrain_steps is False and flat.step_geom_ids.size == 0
+    models, axes = flat.randomization_fn(flat.sys, keys)
+    assert axes.geom_size is None and axes.body_mass == 0  # the other rows as before
+    fixed = envs.make("gait", randomization={"terrain_steps": False})
+    assert fixed.step_geom_ids.size == c.NUM_STEPS and fixed.randomization_fn(fixed.sys, keys)[1].geom_size is None
+    flip = envs.make("backflip")
+    assert flip.config.scene == "flat" and flip.config.randomization.terrain_steps is False
+    cfg = envs.default_config("gait")
+    assert cfg.scene == "steps" and cfg.randomization.terrain_steps is None
 
 
 def test_config_is_an_omegaconf_structured_config():

@@ -123,6 +123,19 @@ def test_in_axes_and_switches(steps_model, sampled):
         RandomizationConfig(mass_range=(1.2, 0.8))
 
 
+def test_terrain_steps_null_follows_the_scene():
+    """terrain_steps null (the gait's default) is on exactly in the steps scene; true and false stay as given."""
+    auto = RandomizationConfig(terrain_steps=None)
+    assert auto.for_scene("steps").terrain_steps is True and auto.for_scene("flat").terrain_steps is False
+    assert auto.for_scene("full").terrain_steps is False and auto.terrain_steps is None  # a copy; auto unchanged
+    for given in (True, False):
+        cfg = RandomizationConfig(terrain_steps=given)
+        assert cfg.for_scene("steps") is cfg and cfg.for_scene("flat") is cfg
+    assert RandomizationConfig().terrain_steps is False  # the shared default (the backflip's): off
+    with pytest.raises(ValueError, match="RandomizationConfig.terrain_steps: expected true, false or null, got 'yes'"):
+        RandomizationConfig(terrain_steps="yes")
+
+
 def test_episode_rows():
     cfg = RandomizationConfig()
     keys = jax.random.split(jax.random.PRNGKey(2), 200)
@@ -171,7 +184,7 @@ def test_latency_lags():
 
 @pytest.fixture(scope="module")
 def physics():
-    env = GaitEnv(GaitConfig())
+    env = GaitEnv(GaitConfig(scene="flat"))  # the robot's rows on flat ground (the terrain steps: test_terrain_steps_rows)
     assert env.ctrl_buffer_len == 3
     n = env.n_substeps
     mx = env.sys

@@ -90,8 +90,12 @@ def test_resume_continues_from_checkpoint(smoke_run, tmp_path):
 
 def test_x11_variant_evaluates_open_loop(tmp_path):
     run_dir = tmp_path / "x11"
-    out = _cli("vian_jax.train", "gait=dog", "variant=x11", "preset=smoke", "video=false", f"run_dir={run_dir}").stdout
+    # also the command line's one override for flat ground: env.scene=flat alone (terrain_steps null follows it)
+    out = _cli("vian_jax.train", "gait=dog", "variant=x11", "preset=smoke", "video=false", "env.scene=flat",
+               f"run_dir={run_dir}").stdout
     assert "open loop" in out
+    stored = config_lib.from_yaml(run_dir / "config.yaml").env
+    assert stored["scene"] == "flat" and stored["randomization"]["terrain_steps"] is None
     assert not (run_dir / "checkpoints").exists()
     results = json.loads((run_dir / "eval.json").read_text())
     assert results["variant"] == "x11"
@@ -174,10 +178,73 @@ def test_run_folder_without_the_full_env_config_warns(tmp_path, overrides, env):
     shown = str(env).replace("{", r"\{").replace("}", r"\}")
     with pytest.warns(UserWarning, match=rf"config.yaml: field 'env' records only the overrides {shown}, .*env.sim_dt=0.004"):
         loaded = config_lib.from_yaml(path)
-    assert loaded.env == env
+    assert loaded.env == {**env, "scene": "flat"}  # such a run trained on flat ground: it keeps it
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the physics step given: nothing to warn about
-        assert config_lib.from_yaml(path, ["env.sim_dt=0.004"]).env == {**env, "sim_dt": 0.004}
+        assert config_lib.from_yaml(path, ["env.sim_dt=0.004"]).env == {**env, "scene": "flat", "sim_dt": 0.004}
+
+
+def _flat_era_env() -> dict:
+    """The `env` a gait run's config.yaml recorded before the steps default (from commit bf7d3a0 on): every
+    field, with scene flat and terrain_steps false, the only two that the steps default changed."""
+    from vian_jax import train
+
+    env = train.resolved_env(config_lib.compose(["gait=horse", "env.scene=flat", "env.randomization.terrain_steps=false"]))
+    assert env == {**train.resolved_env(config_lib.compose(["gait=horse"])), "scene": "flat",
+                   "randomization": {**env["randomization"], "terrain_steps": False}}
+    return env
+
+
+@pytest.mark.parametrize("record", ["overrides only (before bf7d3a0)", "full env, flat era"])
+def test_a_run_folder_from_before_the_steps_default_keeps_its_flat_ground(tmp_path, record):
+    """An old gait run evaluates as it trained, on flat ground without the terrain steps, in MJX and in the C
+    engine, and not in this version's steps scene; `env.scene=steps env.randomization.terrain_steps=true` puts it on
+    the randomized steps. A config.yaml without the scene field (overrides only) takes flat, not the new default."""
+    import warnings
+
+    from vian_jax import sim2sim, train
+
+    cfg = config_lib.compose(["gait=horse", f"run_dir={tmp_path}"])
+    env = {"steering": {"gain": 1}} if record.startswith("overrides") else _flat_era_env()
+    path = tmp_path / "config.yaml"
+    path.write_text(config_lib.to_yaml(config_lib.replace(cfg, env=env)))
+    assert ("scene" in path.read_text()) == (not record.startswith("overrides"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the overrides-only record warns about the physics step (tested above)
+        loaded = config_lib.from_yaml(path)
+        on_steps = config_lib.from_yaml(path, ["env.scene=steps", "env.randomization.terrain_steps=true"])
+    mjx_env = train.make_env(loaded, None)
+    assert mjx_env.config.scene == "flat" and mjx_env.step_geom_ids.size == 0
+    assert mjx_env.config.randomization.terrain_steps is False
+    c_engine = sim2sim.env_config(loaded)
+    assert c_engine.scene == "flat" and c_engine.randomization.terrain_steps is False
+    assert train.make_env(on_steps, None).config.randomization.terrain_steps is True
+    assert sim2sim.env_config(on_steps).scene == "steps"
+
+
+def test_env_scene_flat_alone_is_flat_ground_and_the_default_is_the_steps(tmp_path):
+    """What the command line composes: no override gives the steps scene with its steps randomized, in the env
+    and in the C engine's configuration; `env.scene=flat` alone gives flat ground with the row off, and
+    config.yaml records terrain_steps null (it follows the scene, also on evaluation overrides)."""
+    import yaml
+
+    from vian_jax import sim2sim, train
+
+    for overrides, scene, row in ((["env.scene=flat"], "flat", False), ([], "steps", True)):
+        cfg = config_lib.compose(["gait=horse", *overrides, f"run_dir={tmp_path / scene}"])
+        cfg, run_dir, _ = train._prepare_run_dir(cfg)
+        run_dir.mkdir()
+        (run_dir / "config.yaml").write_text(config_lib.to_yaml(cfg))  # as train.run writes it
+        loaded = config_lib.from_yaml(run_dir / "config.yaml")
+        env = train.make_env(loaded, None)
+        assert env.config.scene == scene and env.config.randomization.terrain_steps is row
+        assert (env.step_geom_ids.size > 0) == row and (env.randomization_fn is not None)
+        assert sim2sim.env_config(loaded).randomization.terrain_steps is row
+        stored = yaml.safe_load((run_dir / "config.yaml").read_text())["env"]
+        assert stored["scene"] == scene and stored["randomization"]["terrain_steps"] is None
+        if scene == "steps":  # a steps run evaluated on flat ground: env.scene=flat alone there too
+            flat = config_lib.from_yaml(run_dir / "config.yaml", ["env.scene=flat"])
+            assert train.make_env(flat, None).config.randomization.terrain_steps is False
 
 
 def test_env_overrides_need_no_plus_and_update_reward_weights():

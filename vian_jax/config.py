@@ -364,7 +364,8 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
 
     Run folders written before commit bf7d3a0 (2026-12-12) record only the `env` overrides, not the
     environment's full configuration; their env takes this version's defaults, and a warning says so
-    (unless `overrides` set `env.sim_dt`, the default that changed then).
+    (unless `overrides` set `env.sim_dt`, the default that changed then), except the scene: a stored
+    `env` without `scene` keeps the flat ground every run had before the gaits' steps default.
     """
     stored = OmegaConf.load(path)
     env = stored.get("env")
@@ -381,6 +382,8 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
         )
     if "reference" not in stored:  # a run folder from before reference.index: folded cycles
         stored.reference = {"index": "cycle"}
+    if "scene" not in env:  # a stored env without its scene trained before the gaits' steps default: flat ground
+        stored.env = {**env, "scene": "flat"}
     node = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored, OmegaConf.from_dotlist(list(overrides)))
     return to_object(node)
 

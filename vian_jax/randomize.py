@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Optional
 
 import flax.struct
 import jax
@@ -81,8 +81,9 @@ class RandomizationConfig:
     """Constant force on the trunk (per episode, each world axis independently)."""
     external_force_range: tuple[float, float] = (-3.0, 3.0)
     """External force range per axis [N]."""
-    terrain_steps: bool = False
-    """Randomize the box steps (needs scene "steps"; each step's height and width independently)."""
+    terrain_steps: Optional[bool] = False
+    """Randomize the box steps (each step's height and width independently; true needs scene "steps");
+    null: on exactly when the scene has steps (the gait's default, so env.scene=flat alone turns it off)."""
     step_height_range: tuple[float, float] = (0.02, 0.06)
     """Step height range [m]."""
     step_width_range: tuple[float, float] = (0.18, 0.23)
@@ -120,12 +121,18 @@ class RandomizationConfig:
         for name in ("motor_friction_range", "joint_friction_range", "latency_range", "push_impulse_range"):
             if float(getattr(self, name)[0]) < 0.0:
                 raise ValueError(f"{_FILE} RandomizationConfig.{name}: expected values >= 0, got {getattr(self, name)!r}")
+        if not (self.terrain_steps is None or isinstance(self.terrain_steps, bool)):
+            raise ValueError(f"{_FILE} RandomizationConfig.terrain_steps: expected true, false or null, got {self.terrain_steps!r}")
         if self.battery_nominal <= 0.0:
             raise ValueError(f"{_FILE} RandomizationConfig.battery_nominal: expected > 0 V, got {self.battery_nominal!r}")
 
     def on(self, row: str) -> bool:
         """True when ``row`` (a switch field name) is randomized (master switch included)."""
         return bool(self.enabled and getattr(self, row))
+
+    def for_scene(self, scene: str) -> "RandomizationConfig":
+        """These rows in ``scene``: terrain_steps null becomes true for "steps" and false otherwise."""
+        return self if self.terrain_steps is not None else dataclasses.replace(self, terrain_steps=scene == "steps")
 
 
 # --------------------------------------------------------------------------------------------

@@ -3,8 +3,8 @@
 ``python -m vian_jax.evaluate RUN_DIR engine=mujoco`` (docs/deploy.md). Per trial:
 
 * the model is the full-collision A1 (assets/a1_mjcf/scene_full.xml: trunk, hips, thighs and calves
-  collide too; MuJoCo's default solver settings), or the same with the box steps of
-  ``env.scene=steps``, at its own physics step (:data:`PHYSICS_DT`, 2 ms);
+  collide too; MuJoCo's default solver settings), with the box steps where the run has them
+  (``env.scene=steps``, the gaits' default), at its own physics step (:data:`PHYSICS_DT`, 2 ms);
 * Table I is applied to that ``MjModel``: the run's randomization rows, sampled by the same
   function as in training (:func:`vian_jax.randomize.domain_randomize`), one draw per trial, plus
   the per-episode latency (in whole physics steps) and constant trunk force;
@@ -288,11 +288,13 @@ def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_step
 
 
 def env_config(cfg: TrainConfig):
-    """The run's gait environment configuration (its stored ``env`` applied to the defaults)."""
+    """The run's gait environment configuration (its stored ``env`` applied to the defaults), its
+    randomization rows decided for its scene as the MJX env decides them (terrain_steps null: on with steps)."""
     from vian_jax import envs
     from vian_jax.envs import base
 
-    return base.apply_overrides(envs.default_config(cfg.task), dict(cfg.env), "env")
+    ecfg = base.apply_overrides(envs.default_config(cfg.task), dict(cfg.env), "env")
+    return dataclasses.replace(ecfg, randomization=ecfg.randomization.for_scene(ecfg.scene))
 
 
 _MEASURES: dict = {}

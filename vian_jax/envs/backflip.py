@@ -499,7 +499,7 @@ class BackflipEnv(base.A1Env):
         if not isinstance(self.config, BackflipConfig):
             raise TypeError(f"{_WHERE}: expected a BackflipConfig, got {type(self.config).__name__}")
         cfg = self.config
-        if cfg.randomization.on("terrain_steps"):
+        if cfg.randomization.for_scene(cfg.scene).on("terrain_steps"):
             raise ValueError(f"{_WHERE}.randomization.terrain_steps: the backflip is on flat ground; switch the row off")
         reference = default_reference() if reference is None else reference
         _check_reference(reference)

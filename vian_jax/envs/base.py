@@ -193,6 +193,8 @@ class A1Env(brax_base.Env):
 
     def __init__(self, mj_model: mujoco.MjModel | None = None):
         cfg = self.config
+        # terrain_steps null follows the scene (RandomizationConfig.for_scene): the env keeps the decided rows
+        cfg = self.config = dataclasses.replace(cfg, randomization=cfg.randomization.for_scene(cfg.scene))
         where = self.config_where
         n = cfg.ctrl_dt / cfg.sim_dt
         if cfg.sim_dt <= 0 or abs(n - round(n)) > 1e-6 or round(n) < 1:
@@ -203,7 +205,8 @@ class A1Env(brax_base.Env):
             raise ValueError(f"{where}.contact_mode: expected 'distance' or 'height', got {cfg.contact_mode!r}")
         if cfg.randomization.on("terrain_steps") and cfg.scene != "steps":
             raise ValueError(
-                f"{where}.randomization.terrain_steps: needs scene='steps' (box steps to randomize), got scene={cfg.scene!r}"
+                f"{where}.randomization.terrain_steps: needs scene='steps' (box steps to randomize), got scene={cfg.scene!r};"
+                " for flat ground set terrain_steps to null (it follows the scene) or false"
             )
         self.n_substeps = int(round(n))
         self._check_reward_methods()

@@ -88,8 +88,8 @@ class SteeringConfig:
 class GaitConfig:
     """Configuration of the gait task (one object; embeds in Hydra/OmegaConf structured configs)."""
 
-    scene: str = "flat"
-    """Scene variant for vian_jax.robot.model.load_model: 'flat' (training), 'steps', 'full'."""
+    scene: str = "steps"
+    """Scene variant for vian_jax.robot.model.load_model: 'steps' (Table I's box steps), 'flat', 'full'."""
     ctrl_dt: float = c.CTRL_DT
     """Control period [s] (50 Hz)."""
     sim_dt: float = c.SIM_DT
@@ -113,8 +113,8 @@ class GaitConfig:
     """Fall and corridor limits."""
     steering: SteeringConfig = dataclasses.field(default_factory=SteeringConfig)
     """Heading command that follows the corridor."""
-    randomization: RandomizationConfig = dataclasses.field(default_factory=RandomizationConfig)
-    """Domain randomization rows (paper Table I)."""
+    randomization: RandomizationConfig = dataclasses.field(default_factory=lambda: RandomizationConfig(terrain_steps=None))
+    """Domain randomization rows (paper Table I; terrain_steps null: on exactly when the scene has steps)."""
 
     def __post_init__(self) -> None:
         base.check_config_types(self, _WHERE)
