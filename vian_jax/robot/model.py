@@ -1,10 +1,11 @@
 """Loading the A1 scenes (MuJoCo and MJX) and the geometry of the terrain steps.
 
 Variants:
-    ``"flat"``: assets/a1_mjcf/scene.xml, feet-only contacts, MJX-tuned (training).
+    ``"flat"``: assets/a1_mjcf/scene.xml, feet-only contacts, MJX-tuned (training on flat ground).
     ``"full"``: assets/a1_mjcf/scene_full.xml, trunk/hip/thigh/calf also collide (C engine checks).
     ``"steps"``: assets/a1_mjcf/scene_steps.xml, the flat scene plus ``NUM_STEPS`` box steps
-    (``step_0`` ...) across +x; with ``num_steps`` another count is built from scene.xml via MjSpec.
+    (``step_0`` ...) across +x (the gaits' training scene by default); with ``num_steps`` another
+    count is built from scene.xml via MjSpec.
 
 Steps are randomized per environment by writing ``model.geom_pos`` / ``model.geom_size`` of the
 step geoms (ids from :func:`step_geom_ids`) with the output of :func:`step_geometry`.
