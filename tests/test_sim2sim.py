@@ -38,6 +38,12 @@ def test_c_engine_evaluation_end_to_end(run_dir):
         assert 0.0 <= t["stamp_consistency"] <= 1.0 and np.isfinite(t["speed"])
         assert t["time"] <= 1.0 + 1e-9
     assert not (run_dir / "eval.json").read_text() == path.read_text()  # the MJX evaluation stays
+    # the run trained on the default ground, Table I's steps: the C engine walks the full model with them, randomized
+    from vian_jax import config as config_lib
+    from vian_jax import sim2sim
+
+    assert results["engine"]["scene"] == "steps"
+    assert sim2sim._randomization(config_lib.from_yaml(run_dir / "config.yaml")).on("terrain_steps")
 
 
 def test_unknown_engine_is_one_error_line(run_dir):
