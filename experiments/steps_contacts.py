@@ -22,7 +22,9 @@ random actions, and ``steps_all_slots`` once more from states 1e-6 rad away in o
 prints the largest difference of qpos after 1, 10 and all control steps: the limit changes the
 trajectories no more than float round-off does (the solver sums its rows in another order; random
 actions make robots fall, and a falling robot amplifies any difference).
-Prints the slot and constraint-row counts of each model and writes everything as JSON.
+The rows are compiled first and then timed in turn, repeat by repeat, so that a load that changes
+during the run (a shared machine) weighs on each row alike. Prints the slot and constraint-row
+counts of each model and writes everything as JSON.
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"device": f"{dev.platform}:{dev.device_kind}", "jax": jax.__version__, "mujoco": mujoco.__version__,
             "batch": args.batch, "steps": args.steps, "repeats": args.repeats}
     print(f"[steps_contacts] {meta}", flush=True)
-    rows, qpos = {}, {}
+    rows, qpos, programs = {}, {}, {}
     for name, model in _models().items():
         d = mjx.make_data(model)
         env = _env(name, model)
@@ -102,23 +104,23 @@ def main(argv: list[str] | None = None) -> int:
         state = jax.jit(venv.reset)(jax.random.split(jax.random.PRNGKey(0), args.batch))
         run = _rollout(venv.step, env.action_size, args.steps)
         t0 = time.perf_counter()
-        compiled = run.lower(state, jax.random.PRNGKey(2)).compile()
-        compile_s = time.perf_counter() - t0
-        times = []
-        for _ in range(args.repeats):
+        programs[name] = (run.lower(state, jax.random.PRNGKey(2)).compile(), state)
+        rows[name] = {"contact_slots": int(d._impl.contact.dist.shape[0]), "constraint_rows": int(d._impl.nefc),
+                      "compile_s": time.perf_counter() - t0, "times_s": []}
+    for _ in range(args.repeats):  # the rows in turn, so that a load changing during the run weighs on each alike
+        for name, (compiled, state) in programs.items():
             t0 = time.perf_counter()
             out = compiled(state, jax.random.PRNGKey(2))
             jax.block_until_ready(out)
-            times.append(time.perf_counter() - t0)
-        qpos[name] = np.asarray(out[1])
-        if name == "steps_all_slots":
-            nudged = state.replace(pipeline_state=state.pipeline_state.replace(qpos=state.pipeline_state.qpos.at[:, 8].add(1e-6)))
-            qpos["nudged"] = np.asarray(compiled(nudged, jax.random.PRNGKey(2))[1])
-        med = statistics.median(times)
-        rows[name] = {"contact_slots": int(d._impl.contact.dist.shape[0]), "constraint_rows": int(d._impl.nefc),
-                      "compile_s": compile_s, "times_s": times, "env_steps_per_s": args.batch * args.steps / med}
-        print(f"[steps_contacts] {name:>16}: {rows[name]['contact_slots']:>3} contact slots, {rows[name]['constraint_rows']:>3}"
-              f" constraint rows, {rows[name]['env_steps_per_s']:>10,.0f} env steps/s (compile {compile_s:.0f} s)", flush=True)
+            rows[name]["times_s"].append(time.perf_counter() - t0)
+            qpos[name] = np.asarray(out[1])
+    compiled, state = programs["steps_all_slots"]
+    nudged = state.replace(pipeline_state=state.pipeline_state.replace(qpos=state.pipeline_state.qpos.at[:, 8].add(1e-6)))
+    qpos["nudged"] = np.asarray(compiled(nudged, jax.random.PRNGKey(2))[1])
+    for name, r in rows.items():
+        r["env_steps_per_s"] = args.batch * args.steps / statistics.median(r["times_s"])
+        print(f"[steps_contacts] {name:>16}: {r['contact_slots']:>3} contact slots, {r['constraint_rows']:>3}"
+              f" constraint rows, {r['env_steps_per_s']:>10,.0f} env steps/s (compile {r['compile_s']:.0f} s)", flush=True)
     limit = np.abs(qpos["steps"] - qpos["steps_all_slots"]).max(axis=(1, 2))
     nudge = np.abs(qpos["nudged"] - qpos["steps_all_slots"]).max(axis=(1, 2))
     at = sorted({1, min(10, args.steps), args.steps})
