@@ -222,7 +222,7 @@ def test_reference_index_follows_the_variant_unless_given():
     assert config_lib.reference_index(config_lib.TrainConfig(variant="rl")) == "time"
     for bad, msg in ((["reference.index=frame"], "expected one of"),
                      (["variant=rl_folded", "reference.index=time"], "is variant=rl"),
-                     (["task=backflip", "reference.index=time"], "only gaits")):
+                     (["task=backflip", "reference.index=time"], "plays its reference by cycle only")):
         with pytest.raises(ValueError, match=msg):
             config_lib.compose(bad)
 

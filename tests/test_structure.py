@@ -179,8 +179,9 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
 # --------------------------------------------------------------------------------------------
 # Tasks: registered once (vian_jax.tasks.REGISTRY), read from there by the pipeline.
 
-#: Modules that build, train, evaluate and film any task: none may branch on the task's name.
-TASK_FREE = ("train", "evaluate", "video", "runs")
+#: Modules that build, train, evaluate, film, export, deploy or configure any task: none may branch
+#: on the task's name (what differs per task is a field of its `Task`, or of its conf/task/<task>.yaml).
+TASK_FREE = ("train", "evaluate", "video", "runs", "export", "deploy", "sim2sim", "config", "cli")
 
 
 def _task_name_branches(path: Path) -> list[str]:
@@ -209,7 +210,7 @@ def _task_name_branches(path: Path) -> list[str]:
     return found
 
 
-def test_train_evaluate_video_and_runs_do_not_branch_on_the_task():
+def test_the_pipeline_modules_do_not_branch_on_the_task():
     found = [hit for mod in TASK_FREE for hit in _task_name_branches(ROOT / f"{mod}.py")]
     assert not found, "task-specific branches (they belong in the task's vian_jax/tasks/<task>.py):\n" + "\n".join(found)
 

@@ -174,16 +174,14 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
 
 def smoke_note(cfg: Any) -> str:
     """What a run of preset=smoke has shown, and what it cannot (printed at its end)."""
+    from vian_jax import tasks
+
     e = cfg.eval
     note = (
         f"[vian_jax] preset=smoke: every stage ran end to end (reference, compile, {cfg.ppo.num_timesteps} PPO steps,"
         f" export, evaluation over {e.num_trials} trials, video). It cannot train a policy, so success 0.00 is expected"
     )
-    if cfg.task == "gait":
-        note += (
-            f": a trial of {e.time_limit:g} s cannot cover the task's {e.distance:g} m (that would take"
-            f" {e.distance / e.time_limit:g} m/s)"
-        )
+    note += tasks.get(cfg.task).smoke_note(cfg)  # the task's reason its short trials cannot succeed
     return note + ". Without the preset a run trains tens of millions of steps (a GPU job) and evaluates 20 randomized trials."
 
 

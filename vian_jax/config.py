@@ -32,6 +32,18 @@ def task_names() -> tuple[str, ...]:
     return tuple(sorted(p.stem for p in TASK_CONF_DIR.glob("*.yaml")))
 
 
+def task_reference_index(task: str) -> str | None:
+    """The reference index a task fixes in its Hydra defaults (``reference.index`` in
+    conf/task/<task>.yaml: cycle for a task whose reference has no cycles to play in time, the
+    backflip's key frames), or None where the task leaves it to the variant (a gait)."""
+    import yaml
+
+    path = TASK_CONF_DIR / f"{task}.yaml"
+    defaults = yaml.safe_load(path.read_text()) if path.exists() else None
+    reference = (defaults or {}).get("reference") or {}
+    return reference.get("index")
+
+
 @dataclass
 class PPOConfig:
     """Brax PPO hyperparameters (defaults: MuJoCo Playground's quadruped settings, paper's Adam lr)."""
@@ -105,7 +117,8 @@ class ReferenceConfig:
     index: Optional[str] = None
     """cycle: the clip's cycles folded into one mean cycle, sampled by phase; time: the clip's own
     cycles one after another, looped, sampled by clip time. None: the variant's own (rl: time;
-    vian, x11, rl_folded: cycle). Run folders from before this field existed load as cycle."""
+    vian, x11, rl_folded: cycle); a task without cycles fixes cycle (conf/task/backflip.yaml). Run
+    folders from before this field existed load as cycle."""
     contact: str = "speed"
     """Gait contact rule (vian_jax.reference.build_reference): speed, a foot moving over the ground at under
     0.3 of the body's speed, decided frame by frame before the fold; height, the paper's gamma rule on the
@@ -230,8 +243,10 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
         raise ValueError(f"reference.contact={cfg.reference.contact!r}: expected speed or height")
     if cfg.variant == "rl_folded" and cfg.reference.index == "time":
         raise ValueError("variant=rl_folded reference.index=time: the raw reference in time is variant=rl")
-    if cfg.task != "gait" and cfg.reference.index == "time":
-        raise ValueError(f"reference.index=time: only gaits have cycles to play in time, got task={cfg.task!r}")
+    fixed = task_reference_index(cfg.task)
+    if fixed is not None and cfg.reference.index not in (None, fixed):
+        raise ValueError(f"reference.index={cfg.reference.index}: task={cfg.task} plays its reference by {fixed} only"
+                         f" ({TASK_CONF_DIR.name}/{cfg.task}.yaml; only a gait has cycles to play in time)")
     _check_numbers(cfg)
     p = cfg.ppo
     if p.policy_distribution not in ("tanh_normal", "normal"):
@@ -317,11 +332,12 @@ def uses_x11(cfg: TrainConfig) -> bool:
 
 
 def reference_index(cfg: TrainConfig) -> str:
-    """The run's reference indexing: `reference.index`, or where that is None the variant's own
-    (time for rl, the paper's baseline on the unprocessed trajectories; cycle otherwise and for backflips)."""
+    """The run's reference indexing: `reference.index`, or where that is None the one its task fixes
+    (:func:`task_reference_index`: cycle for backflips), else the variant's own (time for rl, the
+    paper's baseline on the unprocessed trajectories; cycle otherwise)."""
     if cfg.reference.index is not None:
         return cfg.reference.index
-    return "time" if cfg.variant == "rl" and cfg.task == "gait" else "cycle"
+    return task_reference_index(cfg.task) or ("time" if cfg.variant == "rl" else "cycle")
 
 
 def to_object(node) -> TrainConfig:

@@ -16,7 +16,8 @@ inverse kinematics (:mod:`vian_jax.legs`, the environment's own definition) and 
 range. ``reset()`` starts a new walk: the next reading becomes the start (phase, history, heading).
 
 A backflip run folder (task=backflip) gets :class:`BackflipController` from the same
-``Controller.load(run_dir)``: it repeats vian_jax/envs/backflip.py instead (joint history, gravity and
+``Controller.load(run_dir)`` (the file names its controller class; this module reads nothing of
+the training code): it repeats vian_jax/envs/backflip.py instead (joint history, gravity and
 gyro, FK feet, the unwrapped pitch from the IMU, the key-frame clock, the next nominal pose, last
 action), and maps the 13 actions to the next key frame's joint targets and the segment's interval.
 """
@@ -175,8 +176,9 @@ class Controller:
 
     @classmethod
     def load(cls, run_dir: str | Path) -> "Controller":
-        """The controller of a run folder (its policy_deploy.json and policy.onnx): a :class:`Controller`
-        for a gait run, a :class:`BackflipController` for a task=backflip run."""
+        """The controller of a run folder (its policy_deploy.json and policy.onnx): the class the file
+        names in its field ``controller`` (written from the task's ``Task.deploy_controller``): a
+        :class:`Controller` for a gait run, a :class:`BackflipController` for a task=backflip run."""
         run_dir = Path(run_dir)
         spec_path = run_dir / DEPLOY_FILE
         if not spec_path.exists():
@@ -188,10 +190,11 @@ class Controller:
         onnx_path = run_dir / _field(spec, "onnx", spec_path)["file"]
         if not onnx_path.exists():
             raise FileNotFoundError(f"{onnx_path}: the policy named by {spec_path} is missing")
-        task = spec.get("task", "gait")
-        if task not in _CONTROLLERS:
-            raise DeployFileError(f"{spec_path}: field 'task' is {task!r}, expected one of {sorted(_CONTROLLERS)}")
-        return _CONTROLLERS[task](spec, onnx_path, spec_path)
+        name = spec.get("controller") or _BEFORE_CONTROLLER_FIELD.get(spec.get("task", "gait"))
+        if name not in CONTROLLERS:
+            raise DeployFileError(f"{spec_path}: field 'controller' is {spec.get('controller')!r} (task"
+                                  f" {spec.get('task')!r}), expected one of {sorted(CONTROLLERS)}")
+        return CONTROLLERS[name](spec, onnx_path, spec_path)
 
     # ---- state -----------------------------------------------------------------------------
 
@@ -435,4 +438,7 @@ class BackflipController(Controller):
                            pitch=self.beta, observation=obs)
 
 
-_CONTROLLERS = {"gait": Controller, "backflip": BackflipController}
+#: The controllers, by the class name a deploy file gives in its field ``controller``.
+CONTROLLERS: dict[str, type[Controller]] = {cls.__name__: cls for cls in (Controller, BackflipController)}
+#: Deploy files written before the field ``controller`` existed name only their task.
+_BEFORE_CONTROLLER_FIELD = {"gait": "Controller", "backflip": "BackflipController"}

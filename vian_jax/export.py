@@ -167,112 +167,56 @@ def export_onnx_policy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig
     return path
 
 
-def _spec_header(env, cfg: TrainConfig) -> dict:
-    """The fields every policy_deploy.json starts with: format, run, ONNX file, observation size."""
+def deploy_spec(env, cfg: TrainConfig) -> dict:
+    """What the run's deployed controller (`vian_jax.deploy`) needs besides policy.onnx (JSON-ready).
+
+    The fields every task's file holds (format, run, ONNX file, the controller's class, observation
+    and action sizes, control period, history, joints, the leg geometry for the FK feet, the
+    joint-target range and the PD gains of the model's position actuators: kp; kd = the joint
+    damping; torque limit), then the task's own (its `Task.deploy_spec`: the observation layout and
+    action mapping of its env, its reference or key-frame plan).
+    """
+    import mujoco
+
+    from vian_jax import tasks
+    from vian_jax.robot import constants as c
+    from vian_jax.robot import kinematics
+
+    task = tasks.get(cfg.task)
+    if task.deploy_spec is None:
+        raise ValueError(f"deploy_spec: task {cfg.task!r} has no deployed controller (its Task.deploy_spec is None)")
+    m, ecfg = env.mj_model, env.config
+    dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
     return {
         "format_version": DEPLOY_VERSION,
         "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
+        "controller": task.deploy_controller,
         "onnx": {"file": ONNX_FILE, "input": ONNX_INPUT, "output": ONNX_OUTPUT,
                  "normalization": "inside the graph (Brax running statistics)"},
         "observation_size": int(env.state_size),
-    }
-
-
-def deploy_spec(env, cfg: TrainConfig) -> dict:
-    """What vian_jax.deploy.Controller needs besides policy.onnx, for a gait run (JSON-ready).
-
-    The observation layout and action mapping of vian_jax/envs/gait.py, the reference foot
-    trajectory, the leg geometry for the inverse kinematics, the joint-target range and the PD
-    gains of the model's position actuators (kp; kd = the joint damping; torque limit).
-    """
-    import mujoco
-
-    from vian_jax.robot import constants as c
-    from vian_jax.robot import kinematics
-
-    if cfg.task == "backflip":
-        return backflip_deploy_spec(env, cfg)
-    if cfg.task != "gait":
-        raise ValueError(f"deploy_spec: task {cfg.task!r}: the deployed controller covers the gait and backflip tasks")
-    m, ecfg, ref = env.mj_model, env.config, env.reference
-    dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
-    return {
-        **_spec_header(env, cfg),
-        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "sin_cos_heading_error",
-                               "gyro_trunk", "feet_fk_trunk", "sin_cos_2pi_phase", "last_action"],
         "action_size": int(env.action_size),
         "control_dt_s": float(ecfg.ctrl_dt),
         "history": int(ecfg.history),
-        "init_phase": float(ecfg.init_phase),
-        "action": {"scale_range": list(ecfg.action.scale_range), "offset_max": list(ecfg.action.offset_max),
-                   "rate_range": list(ecfg.action.rate_range)},
-        "steering": {"gain": float(ecfg.steering.gain), "max_heading": float(ecfg.steering.max_heading)},
-        "reference": {"foot": np.asarray(ref.foot).tolist(), "period_s": float(ref.period), "periodic": bool(ref.periodic),
-                      "cycles": int(getattr(ref, "cycles", 1))},
-        "foot_order": list(c.LEG_NAMES),
         "joint_names": list(c.JOINT_NAMES),
         "nominal_joints": np.asarray(c.NOMINAL_JOINTS).tolist(),
-        "nominal_feet": np.asarray(env.nominal_feet).tolist(),
         "legs": kinematics.GEOMETRY.to_json(),
         "joint_target_range": np.asarray(m.actuator_ctrlrange).tolist(),
         "kp": np.asarray(m.actuator_gainprm[:, 0]).tolist(),
         "kd": np.asarray(m.dof_damping[dofs]).tolist(),
         "torque_limit": np.asarray(m.actuator_forcerange[:, 1]).tolist(),
         "mujoco_version": mujoco.__version__,
-    }
-
-
-def _actuator_gains(m) -> dict:
-    """Joint-target range and PD gains of the model's position actuators (kd = the joint damping)."""
-    dofs = m.jnt_dofadr[m.actuator_trnid[:, 0]]
-    return {
-        "joint_target_range": np.asarray(m.actuator_ctrlrange).tolist(),
-        "kp": np.asarray(m.actuator_gainprm[:, 0]).tolist(),
-        "kd": np.asarray(m.dof_damping[dofs]).tolist(),
-        "torque_limit": np.asarray(m.actuator_forcerange[:, 1]).tolist(),
-    }
-
-
-def backflip_deploy_spec(env, cfg: TrainConfig) -> dict:
-    """What vian_jax.deploy.BackflipController needs besides policy.onnx (JSON-ready).
-
-    The observation layout and action mapping of vian_jax/envs/backflip.py, its nominal key-frame
-    plan (poses, segment durations, roles, video times), the leg geometry for the FK feet, the
-    joint-target range and the PD gains.
-    """
-    import mujoco
-
-    from vian_jax.robot import constants as c
-    from vian_jax.robot import kinematics
-
-    ecfg, plan = env.config, env.plan
-    return {
-        **_spec_header(env, cfg),
-        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "gyro_trunk", "feet_fk_trunk",
-                               "pitch_unwrapped / 2pi, sin, cos", "one_hot_next_keyframe (K)", "segment_progress",
-                               "next_nominal_pose - nominal", "last_action"],
-        "action_size": int(env.action_size),
-        "action_layout": ["joint offsets of the next key frame (12, x joint_range)", "interval factor (1)"],
-        "control_dt_s": float(ecfg.ctrl_dt),
-        "history": int(ecfg.history),
-        "plan": {"poses": np.asarray(plan.poses).tolist(), "intervals": np.asarray(plan.intervals).tolist(),
-                 "video_times": np.asarray(plan.video_times).tolist(), "roles": list(plan.roles),
-                 "time_scale": float(ecfg.plan.time_scale)},
-        "action": {"joint_range": list(ecfg.action.joint_range), "interval_range": list(ecfg.action.interval_range)},
-        "joint_names": list(c.JOINT_NAMES),
-        "nominal_joints": np.asarray(c.NOMINAL_JOINTS).tolist(),
-        "legs": kinematics.GEOMETRY.to_json(),
-        **_actuator_gains(env.mj_model),
-        "mujoco_version": mujoco.__version__,
+        **task.deploy_spec(env, cfg),
     }
 
 
 def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> list[Path]:
-    """Writes RUN_DIR/policy.onnx and, for gait and backflip runs, RUN_DIR/policy_deploy.json (the
-    controller's file set); returns the paths written."""
+    """Writes RUN_DIR/policy.onnx and, for a task with a deployed controller (`Task.deploy_spec`),
+    RUN_DIR/policy_deploy.json (the controller's file set); returns the paths written."""
+    from vian_jax import tasks
+
     run_dir = Path(run_dir)
     paths = [export_onnx_policy(run_dir, params, env, cfg)]
-    if cfg.task in ("gait", "backflip"):
+    if tasks.get(cfg.task).deploy_spec is not None:
         paths.append(run_dir / DEPLOY_FILE)
         paths[-1].write_text(json.dumps(deploy_spec(env, cfg), indent=1))
     return paths

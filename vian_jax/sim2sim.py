@@ -1,4 +1,4 @@
-"""Sim-to-sim: the deployed controller walks the 10 m protocol in the MuJoCo C engine.
+"""Sim-to-sim: the deployed controller runs the task's evaluation protocol in the MuJoCo C engine.
 
 ``python -m vian_jax.evaluate RUN_DIR engine=mujoco`` (docs/deploy.md). Per trial:
 
@@ -8,24 +8,20 @@
 * Table I is applied to that ``MjModel``: the run's randomization rows, sampled by the same
   function as in training (:func:`vian_jax.randomize.domain_randomize`), one draw per trial, plus
   the per-episode latency (in whole physics steps) and constant trunk force;
-* the robot is driven only through :class:`vian_jax.deploy.Controller` (policy.onnx and
+* the robot is driven only through the task's deployed controller (:class:`vian_jax.deploy.Controller`
+  for a gait, :class:`vian_jax.deploy.BackflipController` for a backflip; policy.onnx and
   policy_deploy.json, the deployed artefact): every 20 ms it gets the joint encoders, the IMU's
   orientation and gyro and the lateral position (the odometry of the heading command) from MuJoCo
   sensors, and its joint targets reach the position actuators ``latency`` physics steps later;
 * optional perturbations (:class:`Perturbation`): a trunk push (an impulse over 0.1 s through
   ``xfrc_applied``), a slippery patch of floor, a payload on the trunk.
 
-Outcomes and measures are the MJX evaluation's (:func:`vian_jax.tasks.gait.trial_metrics`), with the
-environment's own fall and corridor tests; the robot's foot contact is MuJoCo's contact list (a foot
-geom touching the floor or a step). Trials run in ``workers`` processes.
-
-A backflip run (task=backflip) gets the protocol of vian_jax/backflip_eval.py instead
-(:func:`evaluate_backflip`): the flat full-collision model, trials as long as the MJX evaluation's
-(the nominal plan, the hold time and 1 s), the deployed :class:`vian_jax.deploy.BackflipController`,
-and per step the env's own definitions (unwrapped pitch, the geometric crash check, the success
-detector, the reference angle) with MuJoCo's foot contacts; its per-trial measures and summary are
-backflip_eval's, plus the C engine's record of non-foot geoms touching the floor (shins, thighs,
-hips, trunk), which the feet-only MJX model cannot have.
+What a trial records and how the trials are judged is the task's (``Task.c_engine``, a
+`vian_jax.tasks.base.CEngine`): the gait's 10 m walk with the MJX evaluation's measures
+(:func:`vian_jax.tasks.gait.c_engine_trial`), the environment's own fall and corridor tests and
+MuJoCo's contact list for the feet; the backflip's flip (:func:`vian_jax.tasks.backflip.c_engine_trial`)
+with the env's pitch, crash and success definitions, plus the non-foot geoms that touch the floor.
+Trials run in ``workers`` processes.
 """
 
 from __future__ import annotations
@@ -251,251 +247,59 @@ class Walk:
         return contact
 
 
-def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_steps: int, physics_dt: float = PHYSICS_DT,
-              pert: Perturbation = Perturbation()) -> dict[str, np.ndarray]:
-    """One trial; per-step arrays (steps,) as :func:`vian_jax.tasks.gait.gait_trace` records them, plus ``phase``."""
-    env, measure = _measures(run_dir, cfg)
-    ecfg = env.config
-    walk = Walk(run_dir, ecfg.scene, setup, physics_dt, pert)
-    data, ctrl, start = walk.data, walk.ctrl, walk.start
-    feet_prev = ctrl.feet_fk(walk.q0)
-    out = {k: np.zeros(num_steps) for k in ("stamp", "motion", "motion_weight", "out_of_corridor", "alive", "done", "phase")}
-    out["xy"] = np.zeros((num_steps, 2))
-    alive = 1.0
-    for t in range(num_steps):
-        out["alive"][t] = alive
-        if alive == 0.0:  # the trial ended: keep its last values (trial_metrics reads only up to the end)
-            for k in ("xy", "stamp", "motion", "motion_weight", "out_of_corridor", "phase"):
-                out[k][t] = out[k][t - 1]
-            out["done"][t] = 1.0
-            continue
-        cmd = walk.step()
-        bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
-        feet = ctrl.feet_fk(data.qpos[7:19])
-        contact = walk.foot_contact(ecfg.contact_threshold)
-        stamp, move_c, move_n, fell, left = (np.asarray(v) for v in measure(
-            data.qpos, data.qvel, feet, feet_prev, np.float32(cmd.phase), contact, start))
-        feet_prev = feet
-        out["xy"][t] = data.qpos[:2] - start[:2]
-        out["stamp"][t] = float(stamp)
-        out["motion"][t], out["motion_weight"][t] = float(move_c), float(move_n)
-        out["out_of_corridor"][t] = float(left)
-        out["phase"][t] = cmd.phase
-        done = bool(fell or left or bad)
-        out["done"][t] = float(done)
-        alive = 0.0 if done else alive
-    return out
-
-
 def env_config(cfg: TrainConfig):
-    """The run's gait environment configuration (its stored ``env`` applied to the defaults)."""
+    """The run's environment configuration (its stored ``env`` applied to the task's defaults)."""
     from vian_jax import envs
     from vian_jax.envs import base
 
     return base.apply_overrides(envs.default_config(cfg.task), dict(cfg.env), "env")
 
 
-_MEASURES: dict = {}
+def c_engine_protocol(cfg: TrainConfig, where: str | Path = "sim2sim"):
+    """The run's task and its C-engine protocol (`vian_jax.tasks.base.CEngine`); ValueError naming
+    ``where`` when the task has none or no deployed controller."""
+    from vian_jax import tasks
+
+    task = tasks.get(cfg.task)
+    if task.c_engine is None or task.deploy_spec is None:
+        raise ValueError(f"{where}: task {cfg.task!r} has no C-engine evaluation (its Task.c_engine or deploy_spec is None)")
+    return task, task.c_engine
 
 
-def _measures(run_dir: str | Path, cfg: TrainConfig):
-    """The run's gait env (unrandomized) and a jitted function of one control step's state that applies
-    its definitions: (stamp consistency, movement consistency, its active feet, fell, left the corridor).
-    Built once per process and run."""
-    import types
+_ENVS: dict = {}
 
-    import jax
-    import jax.numpy as jnp
 
-    from vian_jax import rewards
-    from vian_jax.reference import load_reference, sample
+def _env_and_measure(run_dir: str | Path, cfg: TrainConfig, model: mujoco.MjModel):
+    """The run's evaluation env (unrandomized) and its task's jitted per-step measure, built once per
+    process and run (the first trial's model gives the body ids; every trial's model has the same)."""
+    from vian_jax import runs
+    from vian_jax.reference import load_reference
 
     key = (str(run_dir), repr(cfg))
-    if key in _MEASURES:
-        return _MEASURES[key]
-    ref = load_reference(Path(run_dir) / "reference.npz")
-    env = _metric_env(cfg, ref)
-    ecfg = env.config
-
-    @jax.jit
-    def measure(qpos, qvel, feet, feet_prev, phase, contact, start):
-        trunk = env.trunk_state(types.SimpleNamespace(qpos=qpos, qvel=qvel))
-        r = sample(ref, phase)
-        foot_vel = ((feet - feet_prev) / ecfg.ctrl_dt)[:, jnp.array([0, 2])]
-        move_c, move_n = rewards.movement_consistency(r["foot_vel"], foot_vel, ecfg.reward.motion_delta)
-        return (rewards.stamp_consistency(r["contact"], contact), move_c, move_n,
-                env.fell(trunk, env.feet_world(trunk, feet)), env.out_of_corridor(trunk, start))
-
-    _MEASURES[key] = env, measure
-    return _MEASURES[key]
+    if key not in _ENVS:
+        env = runs.eval_env(cfg, load_reference(Path(run_dir) / "reference.npz"), randomize=False)
+        _ENVS[key] = env, c_engine_protocol(cfg, run_dir)[1].measure(env, model)
+    return _ENVS[key]
 
 
-def _metric_env(cfg: TrainConfig, reference):
-    """The run's gait env (unrandomized), for its trunk-state, fall and corridor definitions."""
-    from vian_jax import runs
-
-    return runs.eval_env(cfg, reference, randomize=False)
+def run_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_steps: int, physics_dt: float = PHYSICS_DT,
+              pert: Perturbation = Perturbation()) -> dict[str, np.ndarray]:
+    """One trial of the run's task (its ``CEngine.trial``): the deployed controller walking the
+    C-engine model of the env's scene from the env's start; per-step arrays (steps,)."""
+    walk = Walk(run_dir, env_config(cfg).scene, setup, physics_dt, pert)
+    env, measure = _env_and_measure(run_dir, cfg, walk.model)
+    return c_engine_protocol(cfg, run_dir)[1].trial(walk, env, measure, num_steps)
 
 
 def _trial_job(args) -> dict[str, np.ndarray]:
-    if args[1].task == "backflip":
-        return run_backflip_trial(*args)
     return run_trial(*args)
-
-
-# --------------------------------------------------------------------------------------------
-# The backflip (vian_jax/backflip_eval.py's protocol in the C engine).
-
-_FLIP_MEASURES: dict = {}
-
-
-def _flip_measures(run_dir: str | Path, cfg: TrainConfig, model: mujoco.MjModel):
-    """The run's backflip env (unrandomized) and a jitted function of one control step's state that
-    applies its definitions: the unwrapped pitch, roll, the geometric crash check (body clearance),
-    the success detector and the reference angle on the env's clock. Built once per process and run."""
-    import jax
-    import jax.numpy as jnp
-
-    from vian_jax import rewards, runs
-    from vian_jax.envs import backflip as bf
-    from vian_jax.envs import base
-    from vian_jax.reference import load_reference, sample
-
-    key = (str(run_dir), repr(cfg))
-    if key in _FLIP_MEASURES:
-        return _FLIP_MEASURES[key]
-    ref = load_reference(Path(run_dir) / "reference.npz")
-    env = runs.make_env(cfg, ref, randomize=False)
-    ecfg = env.config
-    ids = {k: (np.asarray(v) if not isinstance(v, float) else v) for k, v in bf.BackflipEnv._body_ids(model).items()}
-    video_times = jnp.asarray(env.plan.video_times)
-    reference = env.reference
-
-    @jax.jit
-    def measure(progress, beta_prev, qpos, xpos, xmat, any_foot, step, seg, s):
-        quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
-        beta = bf.unwrap_step(beta_prev, bf.pitch_angle(base.quat_to_mat(quat)))
-        roll = base.quat_to_rpy(quat)[0]
-        clearance = bf.body_clearance(xpos, xmat, ids)
-        crash = clearance < ecfg.termination.crash_margin
-        progress, landing = bf.success_update(progress, beta, roll, qpos[2], any_foot, crash, ecfg.ctrl_dt, ecfg.success)
-        if ecfg.reward.reference_clock == "plan":
-            tau = bf.video_time(seg, s, video_times)
-        else:
-            tau = bf.elapsed_video_time(step * ecfg.ctrl_dt, ecfg.plan.time_scale, video_times)
-        beta_ref = sample(reference, tau / reference.period)["beta"]
-        return progress, beta, {
-            "success": progress.success, "max_rotation": progress.max_rotation, "pitch_rotation": beta,
-            "landing": landing.astype(jnp.float32), "landed": progress.landed, "tilt": bf.tilt_from_upright(beta, roll),
-            "crash": crash.astype(jnp.float32), "angle_consistency": rewards.angle(beta_ref, beta),
-            "angle_error": jnp.abs(beta_ref - beta), "body_clearance": clearance,
-        }
-
-    _FLIP_MEASURES[key] = env, measure
-    return _FLIP_MEASURES[key]
-
-
-def flip_duration(env) -> float:
-    """Trial length of the backflip protocol [s]: the nominal plan, hold_time and 1 s (backflip_eval.evaluate_backflip)."""
-    return float(env.nominal_duration + env.config.success.hold_time + 1.0)
-
-
-def run_backflip_trial(run_dir: str | Path, cfg: TrainConfig, setup: TrialSetup, num_steps: int,
-                       physics_dt: float = PHYSICS_DT, pert: Perturbation = Perturbation()) -> dict[str, np.ndarray]:
-    """One backflip trial; per-step arrays (steps,) of :data:`vian_jax.backflip_eval.TRACE_KEYS`, ``alive``
-    and ``done`` (as :func:`vian_jax.backflip_eval.rollout_backflip` records them), plus ``keyframe``,
-    ``body_clearance`` and ``body_contact`` (1 while a non-foot geom touches the floor; first names in
-    ``body_contact_geoms``)."""
-    import jax.numpy as jnp
-
-    from vian_jax.envs import backflip as bf
-
-    walk = Walk(run_dir, "flat", setup, physics_dt, pert)
-    env, measure = _flip_measures(run_dir, cfg, walk.model)
-    ecfg = env.config
-    data, ctrl, start = walk.data, walk.ctrl, walk.start
-    keys = ("success", "max_rotation", "pitch_rotation", "landing", "landed", "tilt", "crash", "angle_consistency",
-            "angle_error", "x_position", "y_position", "trunk_height", "alive", "done", "keyframe", "body_clearance",
-            "body_contact")
-    out = {k: np.zeros(num_steps) for k in keys}
-    progress, beta, alive, first_touch = bf.initial_progress(), jnp.zeros(()), 1.0, []
-    for t in range(num_steps):
-        out["alive"][t] = alive
-        if alive == 0.0:  # the trial ended: keep its last values (trial_metrics reads only up to the end)
-            for k in keys:
-                if k not in ("alive", "done"):
-                    out[k][t] = out[k][t - 1]
-            out["done"][t] = 1.0
-            continue
-        cmd = walk.step()
-        bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
-        any_foot = float(np.max(walk.foot_contact(ecfg.contact_threshold)))
-        qpos = np.where(np.isfinite(data.qpos), data.qpos, 0.0)
-        progress, beta, m = measure(progress, beta, qpos, data.xpos.copy(), data.xmat.reshape(-1, 3, 3).copy(),
-                                    np.float32(any_foot), np.int32(t + 1), np.int32(cmd.keyframe),
-                                    np.float32(cmd.segment_progress))
-        for k, v in m.items():
-            out[k][t] = float(v)
-        touching = walk.body_contacts()
-        if touching and not first_touch:
-            first_touch = [f"{(t + 1) * ctrl.dt:.2f} s"] + touching
-        out["body_contact"][t] = float(bool(touching))
-        out["x_position"][t], out["y_position"][t] = data.qpos[0] - start[0], data.qpos[1] - start[1]
-        out["trunk_height"][t] = data.qpos[2]
-        out["keyframe"][t] = cmd.keyframe
-        done = bool(m["crash"] > 0.5 or bad)
-        out["done"][t] = float(done)
-        alive = 0.0 if done else alive
-    out["body_contact_geoms"] = np.array(" ".join(first_touch))
-    return out
-
-
-def evaluate_backflip(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = None, out: str | Path | None = None,
-                      overrides: list[str] | tuple[str, ...] = (), physics_dt: float = PHYSICS_DT,
-                      pert: Perturbation = Perturbation(), workers: int = 2, duration: float | None = None) -> dict:
-    """The backflip protocol of vian_jax/backflip_eval.py in the C engine through the deployed controller:
-    the same trial length, per-trial measures and summary; writes and returns the results."""
-    from vian_jax import runs
-    from vian_jax.tasks import backflip as backflip_eval  # (the shim vian_jax.backflip_eval imports evaluate)
-    from vian_jax.reference import load_reference
-
-    run_dir = Path(run_dir)
-    ev = cfg.eval
-    n = num_trials or ev.num_trials
-    env = runs.make_env(cfg, load_reference(run_dir / "reference.npz"), randomize=False)
-    dt = float(env.dt)
-    duration = flip_duration(env) if duration is None else duration
-    steps = int(math.ceil(duration / dt))
-    traj = rollouts(run_dir, cfg, n, steps, physics_dt, pert, workers)
-    trials = backflip_eval.trial_metrics(traj, dt, float(env.config.success.hold_time))
-    for j, trial in enumerate(trials):
-        live = slice(0, trial["steps"])
-        trial["min_body_clearance"] = float(np.min(traj["body_clearance"][live, j]))
-        trial["body_contact_steps"] = int(np.sum(traj["body_contact"][live, j] > 0.5))
-        trial["first_body_contact"] = str(traj["body_contact_geoms"][j]) or None
-    results = {
-        "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
-        "engine": {"name": "mujoco", "version": mujoco.__version__, "model": "scene_full.xml (full collisions, default solver)",
-                   "scene": "flat", "physics_dt_s": physics_dt,
-                   "policy": "policy.onnx via vian_jax.deploy.BackflipController (onnxruntime)"},
-        "perturbation": {**dataclasses.asdict(pert), "label": pert.label()},
-        **backflip_eval.summarize_backflip(trials),
-        "protocol": {"num_trials": n, "seed": ev.seed, "duration_s": steps * dt, "randomize": bool(_randomization(cfg).enabled),
-                     "deterministic": True},
-        "trials": trials,
-    }
-    if overrides:
-        results["overrides"] = list(overrides)
-    Path(out or runs.results_path(run_dir, [ENGINE_SUFFIX])).write_text(json.dumps(results, indent=2))
-    return results
 
 
 def rollouts(run_dir: str | Path, cfg: TrainConfig, num_trials: int, num_steps: int, physics_dt: float = PHYSICS_DT,
              pert: Perturbation = Perturbation(), workers: int = 2) -> dict[str, np.ndarray]:
     """All trials' per-step arrays stacked as (steps, trials, ...), trials over ``workers`` processes."""
     ev, rcfg = cfg.eval, _randomization(cfg)
-    scene = "flat" if cfg.task == "backflip" else env_config(cfg).scene
-    setups = sample_trials(c_engine_model(scene, physics_dt), rcfg, num_trials, ev.seed, physics_dt)
+    setups = sample_trials(c_engine_model(env_config(cfg).scene, physics_dt), rcfg, num_trials, ev.seed, physics_dt)
     jobs = [(str(run_dir), cfg, s, num_steps, physics_dt, pert) for s in setups]
     if workers > 1 and num_trials > 1:
         with multiprocessing.get_context("spawn").Pool(min(workers, num_trials)) as pool:
@@ -513,42 +317,39 @@ def _randomization(cfg: TrainConfig):
 
 def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = None, out: str | Path | None = None,
              overrides: list[str] | tuple[str, ...] = (), physics_dt: float = PHYSICS_DT, pert: Perturbation = Perturbation(),
-             workers: int = 2) -> dict:
-    """The 10 m protocol in the C engine through the deployed controller; writes and returns the results."""
-    from vian_jax import export, runs
-    from vian_jax.tasks import gait
+             workers: int = 2, duration: float | None = None) -> dict:
+    """The run's evaluation protocol in the C engine through its deployed controller (its task's
+    `CEngine`: the gait's 10 m walk, the backflip's flip); writes and returns the results.
 
-    if cfg.task not in ("gait", "backflip"):
-        raise ValueError(f"{run_dir}: task {cfg.task!r}: the C-engine evaluation covers the gait and backflip tasks")
+    ``duration`` [s] replaces the protocol's trial length (default: the MJX evaluation's)."""
+    from vian_jax import export, runs
+    from vian_jax.reference import load_reference
+
+    task, protocol = c_engine_protocol(cfg, run_dir)
     run_dir = Path(run_dir)
     if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():
         print(f"[vian_jax] {run_dir}: writing the controller's file set (policy.onnx, {export.DEPLOY_FILE})", flush=True)
         export.export_run(run_dir)
-    if cfg.task == "backflip":
-        return evaluate_backflip(run_dir, cfg=cfg, num_trials=num_trials, out=out, overrides=overrides,
-                                 physics_dt=physics_dt, pert=pert, workers=workers)
     ev = cfg.eval
     n = num_trials or ev.num_trials
-    dt = float(env_config(cfg).ctrl_dt)
-    steps = int(round(ev.time_limit / dt))
+    env = runs.eval_env(cfg, load_reference(run_dir / "reference.npz"), randomize=False)
+    dt = float(env.dt)
+    steps = protocol.num_steps(env, cfg) if duration is None else int(math.ceil(duration / dt))
     traj = rollouts(run_dir, cfg, n, steps, physics_dt, pert, workers)
-    trials = gait.trial_metrics(traj, dt, ev.distance, ev.corridor)
+    shared = {"num_trials": n, "seed": ev.seed, "duration_s": steps * dt, "randomize": bool(_randomization(cfg).enabled),
+              "deterministic": True}
     results = {
         "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
         "engine": {"name": "mujoco", "version": mujoco.__version__, "model": "scene_full.xml (full collisions, default solver)",
                    "scene": env_config(cfg).scene, "physics_dt_s": physics_dt,
-                   "policy": "policy.onnx via vian_jax.deploy.Controller (onnxruntime)"},
+                   "policy": f"policy.onnx via vian_jax.deploy.{task.deploy_controller} (onnxruntime)"},
         "perturbation": {**dataclasses.asdict(pert), "label": pert.label()},
-        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
-                     "randomize": ev.randomize, "deterministic": True, "seed": ev.seed},
-        **gait.summarize(trials),
-        "trials": trials,
+        **protocol.results(traj, env, cfg, shared),
     }
     if overrides:
         results["overrides"] = list(overrides)
     Path(out or runs.results_path(run_dir, [ENGINE_SUFFIX])).write_text(json.dumps(results, indent=2))
     return results
-
 
 
 def split_engine(overrides: list[str] | tuple[str, ...]) -> tuple[str, list[str]]:

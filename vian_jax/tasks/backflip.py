@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vian_jax.envs.backflip import BackflipConfig, BackflipEnv
-from vian_jax.tasks.base import Task
+from vian_jax.tasks.base import CEngine, Task
 
 _FILE = "vian_jax/tasks/backflip.py"
 
@@ -109,6 +109,11 @@ def summarize_backflip(trials: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def trial_duration(env) -> float:
+    """A trial's default length [s]: the nominal plan, ``success.hold_time`` and 1 s."""
+    return float(env.nominal_duration + env.config.success.hold_time + 1.0)
+
+
 def evaluate_backflip(env, policy: Callable, *, num_trials: int = 20, seed: int = 1234, duration: float | None = None,
                       randomization_fn: Callable | None = None) -> dict[str, Any]:
     """Evaluates ``policy`` on the backflip ``env`` (a BackflipEnv) in ``num_trials`` trials.
@@ -130,9 +135,7 @@ def evaluate_backflip(env, policy: Callable, *, num_trials: int = 20, seed: int 
         the ``protocol`` and ``trials`` (per-trial dicts of :func:`trial_metrics`).
     """
     cfg = env.config
-    if duration is None:
-        duration = env.nominal_duration + cfg.success.hold_time + 1.0
-    steps = int(math.ceil(duration / env.dt))
+    steps = int(math.ceil((trial_duration(env) if duration is None else duration) / env.dt))
     rfn = env.randomization_fn if randomization_fn is None else randomization_fn
     traj = rollout_backflip(env, policy, jax.random.PRNGKey(seed), num_trials, steps, rfn)
     trials = trial_metrics(traj, float(env.dt), float(cfg.success.hold_time))
@@ -198,9 +201,7 @@ def open_loop_check(env=None, *, duration: float | None = None, mass_scale: floa
 
     n_sub = env.n_substeps
     delay = int(round(latency_s / cfg.sim_dt))
-    if duration is None:
-        duration = env.nominal_duration + cfg.success.hold_time + 1.0
-    steps = int(math.ceil(duration / cfg.ctrl_dt))
+    steps = int(math.ceil((trial_duration(env) if duration is None else duration) / cfg.ctrl_dt))
     seg, s = jnp.ones((), jnp.int32), jnp.zeros(())
     q_from = jnp.asarray(q0, jnp.float32)
     poses = jnp.asarray(env.plan.poses)
@@ -259,6 +260,127 @@ def open_loop_check(env=None, *, duration: float | None = None, mass_scale: floa
 
 
 # --------------------------------------------------------------------------------------------
+# The deployed controller (vian_jax.deploy.BackflipController) and the protocol in the C engine
+# (vian_jax.sim2sim): the flat full-collision model, trials as long as the MJX evaluation's, and per
+# step the env's own definitions (unwrapped pitch, the geometric crash check, the success detector,
+# the reference angle) with MuJoCo's foot contacts, plus the C engine's record of non-foot geoms
+# touching the floor (shins, thighs, hips, trunk), which the feet-only MJX model cannot have.
+
+
+def deploy_spec(env, cfg) -> dict[str, Any]:
+    """The backflip's fields of policy_deploy.json (vian_jax.export.deploy_spec): the observation layout
+    and action mapping of vian_jax/envs/backflip.py and its nominal key-frame plan (poses, segment
+    durations, roles, video times)."""
+    ecfg, plan = env.config, env.plan
+    return {
+        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "gyro_trunk", "feet_fk_trunk",
+                               "pitch_unwrapped / 2pi, sin, cos", "one_hot_next_keyframe (K)", "segment_progress",
+                               "next_nominal_pose - nominal", "last_action"],
+        "action_layout": ["joint offsets of the next key frame (12, x joint_range)", "interval factor (1)"],
+        "plan": {"poses": np.asarray(plan.poses).tolist(), "intervals": np.asarray(plan.intervals).tolist(),
+                 "video_times": np.asarray(plan.video_times).tolist(), "roles": list(plan.roles),
+                 "time_scale": float(ecfg.plan.time_scale)},
+        "action": {"joint_range": list(ecfg.action.joint_range), "interval_range": list(ecfg.action.interval_range)},
+    }
+
+
+def c_engine_measure(env, model):
+    """A jitted function of one control step's C-engine state that applies the env's definitions: the
+    unwrapped pitch, roll, the geometric crash check (body clearance), the success detector and the
+    reference angle on the env's clock (``model``: the C engine's, for the body ids of the crash check)."""
+    from vian_jax import rewards
+    from vian_jax.envs import backflip as bf
+    from vian_jax.envs import base
+    from vian_jax.reference import sample
+
+    ecfg = env.config
+    ids = {k: (np.asarray(v) if not isinstance(v, float) else v) for k, v in bf.BackflipEnv._body_ids(model).items()}
+    video_times = jnp.asarray(env.plan.video_times)
+    reference = env.reference
+
+    @jax.jit
+    def measure(progress, beta_prev, qpos, xpos, xmat, any_foot, step, seg, s):
+        quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
+        beta = bf.unwrap_step(beta_prev, bf.pitch_angle(base.quat_to_mat(quat)))
+        roll = base.quat_to_rpy(quat)[0]
+        clearance = bf.body_clearance(xpos, xmat, ids)
+        crash = clearance < ecfg.termination.crash_margin
+        progress, landing = bf.success_update(progress, beta, roll, qpos[2], any_foot, crash, ecfg.ctrl_dt, ecfg.success)
+        if ecfg.reward.reference_clock == "plan":
+            tau = bf.video_time(seg, s, video_times)
+        else:
+            tau = bf.elapsed_video_time(step * ecfg.ctrl_dt, ecfg.plan.time_scale, video_times)
+        beta_ref = sample(reference, tau / reference.period)["beta"]
+        return progress, beta, {
+            "success": progress.success, "max_rotation": progress.max_rotation, "pitch_rotation": beta,
+            "landing": landing.astype(jnp.float32), "landed": progress.landed, "tilt": bf.tilt_from_upright(beta, roll),
+            "crash": crash.astype(jnp.float32), "angle_consistency": rewards.angle(beta_ref, beta),
+            "angle_error": jnp.abs(beta_ref - beta), "body_clearance": clearance,
+        }
+
+    return measure
+
+
+def c_engine_trial(walk, env, measure, num_steps: int) -> dict[str, np.ndarray]:
+    """One backflip trial in the C engine; per-step arrays (steps,) of :data:`TRACE_KEYS`, ``alive`` and
+    ``done`` (as :func:`rollout_backflip` records them), plus ``keyframe``, ``body_clearance`` and
+    ``body_contact`` (1 while a non-foot geom touches the floor; first names in ``body_contact_geoms``)."""
+    from vian_jax.envs import backflip as bf
+
+    ecfg = env.config
+    data, ctrl, start = walk.data, walk.ctrl, walk.start
+    keys = (*TRACE_KEYS, "alive", "done", "keyframe", "body_clearance", "body_contact")
+    out = {k: np.zeros(num_steps) for k in keys}
+    progress, beta, alive, first_touch = bf.initial_progress(), jnp.zeros(()), 1.0, []
+    for t in range(num_steps):
+        out["alive"][t] = alive
+        if alive == 0.0:  # the trial ended: keep its last values (trial_metrics reads only up to the end)
+            for k in keys:
+                if k not in ("alive", "done"):
+                    out[k][t] = out[k][t - 1]
+            out["done"][t] = 1.0
+            continue
+        cmd = walk.step()
+        bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+        any_foot = float(np.max(walk.foot_contact(ecfg.contact_threshold)))
+        qpos = np.where(np.isfinite(data.qpos), data.qpos, 0.0)
+        progress, beta, m = measure(progress, beta, qpos, data.xpos.copy(), data.xmat.reshape(-1, 3, 3).copy(),
+                                    np.float32(any_foot), np.int32(t + 1), np.int32(cmd.keyframe),
+                                    np.float32(cmd.segment_progress))
+        for k, v in m.items():
+            out[k][t] = float(v)
+        touching = walk.body_contacts()
+        if touching and not first_touch:
+            first_touch = [f"{(t + 1) * ctrl.dt:.2f} s"] + touching
+        out["body_contact"][t] = float(bool(touching))
+        out["x_position"][t], out["y_position"][t] = data.qpos[0] - start[0], data.qpos[1] - start[1]
+        out["trunk_height"][t] = data.qpos[2]
+        out["keyframe"][t] = cmd.keyframe
+        done = bool(m["crash"] > 0.5 or bad)
+        out["done"][t] = float(done)
+        alive = 0.0 if done else alive
+    out["body_contact_geoms"] = np.array(" ".join(first_touch))
+    return out
+
+
+def c_engine_steps(env, cfg) -> int:
+    """A trial's control periods: those of :func:`evaluate_backflip` (the nominal plan, hold_time and 1 s)."""
+    return int(math.ceil(trial_duration(env) / env.dt))
+
+
+def c_engine_results(traj: dict, env, cfg, protocol: dict) -> dict[str, Any]:
+    """:func:`evaluate_backflip`'s measures and summary of the C engine's trials, plus per trial the least
+    body clearance, the steps with a non-foot geom on the floor and the first such contact."""
+    trials = trial_metrics(traj, float(env.dt), float(env.config.success.hold_time))
+    for j, trial in enumerate(trials):
+        live = slice(0, trial["steps"])
+        trial["min_body_clearance"] = float(np.min(traj["body_clearance"][live, j]))
+        trial["body_contact_steps"] = int(np.sum(traj["body_contact"][live, j] > 0.5))
+        trial["first_body_contact"] = str(traj["body_contact_geoms"][j]) or None
+    return {**summarize_backflip(trials), "protocol": protocol, "trials": trials}
+
+
+# --------------------------------------------------------------------------------------------
 # The task's registration (vian_jax.tasks.REGISTRY).
 
 
@@ -279,4 +401,7 @@ def protocol(env, policy: Callable, cfg, num_trials: int | None = None) -> dict[
 
 TASK = Task(name="backflip", env_class=BackflipEnv, config_class=BackflipConfig, build_reference=build_reference,
             evaluate=protocol, format_table=format_backflip_table,
-            summary="a standing backflip from the clip's key frames (aperiodic reference)")
+            summary="a standing backflip from the clip's key frames (aperiodic reference)",
+            deploy_spec=deploy_spec, deploy_controller="BackflipController",
+            c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
+                             results=c_engine_results))

@@ -10,7 +10,9 @@ Per trial (definitions in docs/method.md):
 * movement consistency: over steps and feet where the reference foot speed is at least delta, the
   mean cosine between the reference's and the robot's body-frame foot velocity.
 
-The same measures judge the C engine's trials (vian_jax.sim2sim). The env and its configuration are
+The same measures judge the C engine's trials (vian_jax.sim2sim runs this module's ``c_engine_*``
+functions through the deployed controller, vian_jax.deploy.Controller, whose file's gait fields are
+:func:`deploy_spec`). The env and its configuration are
 vian_jax.envs.gait; the reference is the clip's gait cycle (X-11 or raw, by the variant), played by
 phase or, with ``reference.index=time``, as the clip's own cycles in time.
 """
@@ -26,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vian_jax.envs.gait import GaitConfig, GaitEnv
-from vian_jax.tasks.base import Task
+from vian_jax.tasks.base import CEngine, Task
 
 
 def gait_trace(first, nxt) -> dict:
@@ -129,6 +131,109 @@ def format_table(results: dict) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+# The deployed controller (vian_jax.deploy.Controller) and the protocol in the C engine (vian_jax.sim2sim).
+
+
+def deploy_spec(env, cfg) -> dict:
+    """The gait's fields of policy_deploy.json (vian_jax.export.deploy_spec): the observation layout and
+    action mapping of vian_jax/envs/gait.py, the reference foot trajectory and the nominal feet."""
+    from vian_jax.robot import constants as c
+
+    ecfg, ref = env.config, env.reference
+    return {
+        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "sin_cos_heading_error",
+                               "gyro_trunk", "feet_fk_trunk", "sin_cos_2pi_phase", "last_action"],
+        "init_phase": float(ecfg.init_phase),
+        "action": {"scale_range": list(ecfg.action.scale_range), "offset_max": list(ecfg.action.offset_max),
+                   "rate_range": list(ecfg.action.rate_range)},
+        "steering": {"gain": float(ecfg.steering.gain), "max_heading": float(ecfg.steering.max_heading)},
+        "reference": {"foot": np.asarray(ref.foot).tolist(), "period_s": float(ref.period), "periodic": bool(ref.periodic),
+                      "cycles": int(getattr(ref, "cycles", 1))},
+        "foot_order": list(c.LEG_NAMES),
+        "nominal_feet": np.asarray(env.nominal_feet).tolist(),
+    }
+
+
+def c_engine_measure(env, model):
+    """A jitted function of one control step's C-engine state that applies the env's definitions:
+    (stamp consistency, movement consistency, its active feet, fell, left the corridor)."""
+    import types
+
+    from vian_jax import rewards
+    from vian_jax.reference import sample
+
+    ref, ecfg = env.reference, env.config
+
+    @jax.jit
+    def measure(qpos, qvel, feet, feet_prev, phase, contact, start):
+        trunk = env.trunk_state(types.SimpleNamespace(qpos=qpos, qvel=qvel))
+        r = sample(ref, phase)
+        foot_vel = ((feet - feet_prev) / ecfg.ctrl_dt)[:, jnp.array([0, 2])]
+        move_c, move_n = rewards.movement_consistency(r["foot_vel"], foot_vel, ecfg.reward.motion_delta)
+        return (rewards.stamp_consistency(r["contact"], contact), move_c, move_n,
+                env.fell(trunk, env.feet_world(trunk, feet)), env.out_of_corridor(trunk, start))
+
+    return measure
+
+
+def c_engine_trial(walk, env, measure, num_steps: int) -> dict[str, np.ndarray]:
+    """One trial in the C engine; per-step arrays (steps,) as :func:`gait_trace` records them, plus ``phase``.
+    The robot's foot contact is MuJoCo's contact list (a foot geom touching the floor or a step)."""
+    ecfg = env.config
+    data, ctrl, start = walk.data, walk.ctrl, walk.start
+    feet_prev = ctrl.feet_fk(walk.q0)
+    out = {k: np.zeros(num_steps) for k in ("stamp", "motion", "motion_weight", "out_of_corridor", "alive", "done", "phase")}
+    out["xy"] = np.zeros((num_steps, 2))
+    alive = 1.0
+    for t in range(num_steps):
+        out["alive"][t] = alive
+        if alive == 0.0:  # the trial ended: keep its last values (trial_metrics reads only up to the end)
+            for k in ("xy", "stamp", "motion", "motion_weight", "out_of_corridor", "phase"):
+                out[k][t] = out[k][t - 1]
+            out["done"][t] = 1.0
+            continue
+        cmd = walk.step()
+        bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+        feet = ctrl.feet_fk(data.qpos[7:19])
+        contact = walk.foot_contact(ecfg.contact_threshold)
+        stamp, move_c, move_n, fell, left = (np.asarray(v) for v in measure(
+            data.qpos, data.qvel, feet, feet_prev, np.float32(cmd.phase), contact, start))
+        feet_prev = feet
+        out["xy"][t] = data.qpos[:2] - start[:2]
+        out["stamp"][t] = float(stamp)
+        out["motion"][t], out["motion_weight"][t] = float(move_c), float(move_n)
+        out["out_of_corridor"][t] = float(left)
+        out["phase"][t] = cmd.phase
+        done = bool(fell or left or bad)
+        out["done"][t] = float(done)
+        alive = 0.0 if done else alive
+    return out
+
+
+def c_engine_steps(env, cfg) -> int:
+    """A trial's control periods: the evaluation's time limit."""
+    return int(round(cfg.eval.time_limit / float(env.dt)))
+
+
+def c_engine_results(traj: dict, env, cfg, protocol: dict) -> dict:
+    """The 10 m protocol's measures of the C engine's trials (:func:`trial_metrics`, :func:`summarize`)."""
+    ev = cfg.eval
+    trials = trial_metrics(traj, float(env.dt), ev.distance, ev.corridor)
+    return {
+        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor, **protocol},
+        **summarize(trials),
+        "trials": trials,
+    }
+
+
+def smoke_note(cfg) -> str:
+    """Why a smoke run's gait evaluation cannot succeed: its trials are too short for the distance."""
+    e = cfg.eval
+    return (f": a trial of {e.time_limit:g} s cannot cover the task's {e.distance:g} m (that would take"
+            f" {e.distance / e.time_limit:g} m/s)")
+
+
+# --------------------------------------------------------------------------------------------
 # The task's registration (vian_jax.tasks.REGISTRY).
 
 
@@ -160,4 +265,8 @@ def protocol(env, policy, cfg, num_trials: int | None = None) -> dict:
 
 TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_reference=build_reference,
             index_reference=index_reference, evaluate=protocol, format_table=format_table,
-            summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)")
+            summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)",
+            deploy_spec=deploy_spec, deploy_controller="Controller",
+            c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
+                             results=c_engine_results),
+            smoke_note=smoke_note)

@@ -2,6 +2,9 @@
 # Aperiodic task from the built-in backflip clip's key frames (vian_jax/envs/backflip.py, docs/backflip.md).
 task: backflip
 clip: backflip
+# the key frames are one pass, no cycles to play in time: the only index (vian_jax.config.task_reference_index)
+reference:
+  index: cycle
 ppo:
   # the plan lasts about 1.1 s, success needs 1 s upright after landing: 3 s episodes (50 Hz)
   episode_length: 150
