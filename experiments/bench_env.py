@@ -7,8 +7,8 @@ Rows (each at every batch size B, timed as a jitted ``lax.scan`` of ``--steps`` 
 vmapped step, random actions drawn inside the scan, compile timed separately, the median of
 ``--repeats`` runs after ``block_until_ready``):
 
-* ``gait``: ``vian_jax.envs.make("gait")`` without randomization, ``jit(scan(vmap(env.step)))``.
-* ``gait_dr``: the same env inside ``vian_jax.envs.wrappers.RandomizedVmap`` with the task's
+* ``gait``: ``vian_jax.sim.envs.make("gait")`` without randomization, ``jit(scan(vmap(env.step)))``.
+* ``gait_dr``: the same env inside ``vian_jax.sim.envs.wrappers.RandomizedVmap`` with the task's
   randomization_fn (model rows batched per env and carried in the env state, latency and external
   force on): what training runs. (Figures in docs/PERF.md before 2026-12-17 used Brax's
   ``DomainRandomizationVmapWrapper``, which held the models as constants of the program.)
@@ -74,7 +74,7 @@ def _env_rollout(step: Callable, action_size: int, steps: int) -> Callable:
 
 
 def parse_env_overrides(items: list[str]) -> dict[str, Any]:
-    """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.envs.make("gait", **...)``."""
+    """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.sim.envs.make("gait", **...)``."""
     from omegaconf import OmegaConf
 
     for item in items:
@@ -85,7 +85,7 @@ def parse_env_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def _gait_env(randomized: bool, overrides: dict[str, Any]):
-    from vian_jax import envs
+    from vian_jax.sim import envs
 
     over = dict(overrides)
     over["randomization"] = {**over.get("randomization", {}), "enabled": randomized}
@@ -99,7 +99,7 @@ def bench_gait(batch: int, steps: int, repeats: int, randomized: bool, overrides
     env = _gait_env(randomized, overrides)
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     if randomized:
-        from vian_jax.envs.wrappers import RandomizedVmap, reset_keys
+        from vian_jax.sim.envs.wrappers import RandomizedVmap, reset_keys
 
         wrapped = RandomizedVmap(env, env.randomization_fn)
         keys = reset_keys(keys, jax.random.split(jax.random.PRNGKey(1), batch))
@@ -116,8 +116,8 @@ def bench_gait(batch: int, steps: int, repeats: int, randomized: bool, overrides
 def bench_raw(batch: int, steps: int, repeats: int, from_file: bool, overrides: dict[str, Any]) -> dict[str, Any]:
     from mujoco import mjx
 
-    from vian_jax.robot import constants as c
-    from vian_jax.robot.model import load_model
+    from vian_jax.sim.robot import constants as c
+    from vian_jax.sim.robot.model import load_model
 
     env = _gait_env(False, overrides)
     n_sub = env.n_substeps

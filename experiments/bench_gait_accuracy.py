@@ -103,8 +103,8 @@ def _gamma_rule_bias(m: np.ndarray, truth: dict) -> dict:
     """The paper's contact rule (`reference.contact_from_height`, default gamma) on the 3D toe heights
     of the segment, minus the truth: duty factor and touch-down phase (after FR's, circular) per foot.
     The rule's own bias, before any camera."""
-    from vian_jax.examples.mocap import TOE_MARKERS, stance_figures
-    from vian_jax.reference import contact_from_height
+    from vian_jax.examples.mocap import stance_figures, TOE_MARKERS
+    from vian_jax.motion.reference import contact_from_height
 
     d, _ = contact_from_height(np.stack([m[:, TOE_MARKERS[f], 1] for f in TOE_MARKERS], axis=1))
     g = stance_figures({f: d[:, i] > 0.5 for i, f in enumerate(TOE_MARKERS)})
@@ -115,7 +115,7 @@ def _gamma_rule_bias(m: np.ndarray, truth: dict) -> dict:
 
 
 def _beats(truth: dict) -> list[str]:
-    from vian_jax.reference import footfall_order
+    from vian_jax.motion.reference import footfall_order
 
     return list(footfall_order(np.array([truth["phase_offsets"][f] for f in ("FR", "FL", "RR", "RL")])))
 
@@ -127,9 +127,9 @@ def _circ(d: np.ndarray) -> np.ndarray:
 
 def run_case(job: tuple[str, str, int, str, float | None]) -> dict:
     """One source under one setting: film, write, read back, build the reference, score."""
-    from vian_jax import reference as R
     from vian_jax.examples.damage import damage, load_scene, preset
-    from vian_jax.keypoints import body_frame, load_keypoints
+    from vian_jax.motion import reference as R
+    from vian_jax.motion.keypoints import body_frame, load_keypoints
 
     source, setting, seed, tmp, fps = job
     feet = R.FOOT_NAMES
@@ -367,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line (see the module docstring)."""
     import dataclasses
 
-    from vian_jax.examples.damage import PRESETS, Damage
+    from vian_jax.examples.damage import Damage, PRESETS
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mocap", type=Path, default=MOCAP, help="folder of dog_*_joint_pos.txt")

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from vian_jax.examples import generate
-from vian_jax.keypoints import fix_pair_swaps, write_dlc_csv
-from vian_jax.keypoints.mapping import BUILTIN_MAPPINGS, FEET
+from vian_jax.motion.keypoints import fix_pair_swaps, write_dlc_csv
+from vian_jax.motion.keypoints.mapping import BUILTIN_MAPPINGS, FEET
 
 FPS = 60.0
 

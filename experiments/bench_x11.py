@@ -1,4 +1,4 @@
-"""Benchmark: vian_jax.x11 (vmapped, jitted) against the X-13ARIMA-SEATS binary, plus float32 drift.
+"""Benchmark: vian_jax.motion.x11 (vmapped, jitted) against the X-13ARIMA-SEATS binary, plus float32 drift.
 
 For each period (default 12 and 17) and configuration (default: s3x5 / H13; auto: msr / automatic
 Henderson), X-11 of N series x L samples (default 1000 x 256) runs as one jitted, vmapped call in
@@ -13,7 +13,7 @@ automatic decisions flip) and checks JAX float64 against X-13 on every series X-
 Runs on whatever device JAX picks (CPU here, GPU unchanged). Prints a table; writes JSON to --out.
 
 Scaling in the series length (the long-clip case of the reference pipeline: a few series of many
-samples, float64, s3x5 and Henderson P + 1 as ``vian_jax.period.decompose_on_frames`` runs it):
+samples, float64, s3x5 and Henderson P + 1 as ``vian_jax.motion.period.decompose_on_frames`` runs it):
 
     python experiments/bench_x11.py --scaling 1000,10000,100000 --out runs/bench_x11_scaling.json
 
@@ -43,7 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 from x13_oracle import find_x13, run_x13  # noqa: E402
 
-from vian_jax import x11  # noqa: E402
+from vian_jax.motion import x11  # noqa: E402
 
 CONFIGS = {
     "default": dict(seasonal_ma="s3x5", trend_ma=13),

@@ -44,7 +44,7 @@
 # (one part compiles while another trains); for results, not for timings (they share the card).
 # PART_LIMIT=S cuts each training part at S seconds (default 300); TRAIN_EXTRA="k=v ..." adds overrides to
 # every training part (e.g. video=false).
-# Each run folder's timings.json says where its time went (vian_jax.timing); $OUT/timings.txt
+# Each run folder's timings.json says where its time went (vian_jax.learn.timing); $OUT/timings.txt
 # collects their one-line summaries.
 set -o pipefail
 cd "$(dirname "$0")/.." || exit 1

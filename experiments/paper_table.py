@@ -91,7 +91,7 @@ def main() -> None:
         return
 
     from vian_jax import config as config_lib
-    from vian_jax import train
+    from vian_jax.learn import train
 
     rows = ORDER if not args.only else [parse_row(r) for r in args.only]
     results: list[dict] = []
@@ -125,7 +125,7 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = Fal
     """Evaluates each run folder again (its config.yaml plus `overrides`), or with `stored` reads its
     eval.json; one result per folder."""
     from vian_jax import config as config_lib
-    from vian_jax import evaluate
+    from vian_jax.learn import evaluate
 
     results = []
     for run_dir in run_dirs:

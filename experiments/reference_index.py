@@ -21,9 +21,9 @@ import numpy as np
 
 def compare(clip: str, use_x11: bool, mapping: str | None = None) -> dict:
     """The time-vs-cycle differences of `clip` (see the module docstring)."""
-    from vian_jax import reference as R
-    from vian_jax.keypoints import body_frame, load_keypoints
-    from vian_jax.runs import clip_path
+    from vian_jax.learn.runs import clip_path
+    from vian_jax.motion import reference as R
+    from vian_jax.motion.keypoints import body_frame, load_keypoints
 
     track = body_frame(load_keypoints(clip_path(clip), mapping=mapping))
     ref, details = R.build_reference(track, use_x11=use_x11, return_details=True)

@@ -4,7 +4,7 @@ difference to MJX's training model taken away at a time.
     python experiments/sim2sim_backflip.py RUN_DIR [--trials 20] [--workers 2] [--set eval.randomize=false ...]
 
 Rows (each the backflip protocol of ``python -m vian_jax.evaluate RUN_DIR engine=mujoco``,
-vian_jax/sim2sim.py, with the run's Table I and the same trial seeds):
+vian_jax/learn/sim2sim.py, with the run's Table I and the same trial seeds):
 
 * ``C engine``: as evaluated (full collisions, 2 ms physics step);
 * ``5 ms step``: the MJX env's physics step;
@@ -48,8 +48,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from vian_jax import config as config_lib
-    from vian_jax import sim2sim
     from vian_jax._compat import ensure_brax_compat
+    from vian_jax.learn import sim2sim
 
     ensure_brax_compat()
     run_dir = Path(args.run_dir)

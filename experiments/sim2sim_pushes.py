@@ -2,7 +2,7 @@
 
     python experiments/sim2sim_pushes.py RUN_DIR [--forces 0 50 100 150 200] [--slippery 0.2] [--payload 3] [--trials 20]
 
-Each row is the C-engine 10 m protocol (vian_jax.sim2sim: full-collision model, Table I, the deployed
+Each row is the C-engine 10 m protocol (vian_jax.learn.sim2sim: full-collision model, Table I, the deployed
 controller) with one perturbation: a lateral push of F newtons for 0.1 s at t = 3 s (--push-time) (impulse 0.1 F N s),
 the feet's friction set to mu on x in [2, 4] m, or a mass on the trunk. Rows go to
 RUN_DIR/sim2sim_perturbations.json and .md, success against push size to RUN_DIR/sim2sim_pushes.png.
@@ -28,8 +28,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from vian_jax import config as config_lib
-    from vian_jax import sim2sim
     from vian_jax._compat import ensure_brax_compat
+    from vian_jax.learn import sim2sim
 
     ensure_brax_compat()
     run_dir = Path(args.run_dir)

@@ -41,8 +41,8 @@ import numpy as np
 
 
 def _models():
-    from vian_jax.robot import constants as c
-    from vian_jax.robot.model import load_model
+    from vian_jax.sim.robot import constants as c
+    from vian_jax.sim.robot.model import load_model
 
     spec = mujoco.MjSpec.from_file(str(c.SCENE_STEPS_XML))
     for numeric in list(spec.numerics):
@@ -52,8 +52,8 @@ def _models():
 
 
 def _env(name: str, model):
-    from vian_jax.envs.base import apply_overrides
-    from vian_jax.envs.gait import GaitConfig, GaitEnv
+    from vian_jax.sim.envs.base import apply_overrides
+    from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
 
     over = {} if name == "flat" else {"scene": "steps", "randomization": {"terrain_steps": True}}
     return GaitEnv(apply_overrides(GaitConfig(), over, "experiments/steps_contacts.py"), mj_model=model)

@@ -1,4 +1,4 @@
-"""Backflip task (vian_jax/envs/backflip.py) and its evaluation (vian_jax/backflip_eval.py), on CPU.
+"""Backflip task (vian_jax/sim/envs/backflip.py) and its evaluation (vian_jax/learn/backflip_eval.py), on CPU.
 
 Two MJX compiles (one env without randomization on a hand-made reference with round timings, one
 with the paper's randomization on the built-in clip), shared through module-scoped fixtures.
@@ -13,9 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vian_jax import envs
-from vian_jax.envs import backflip as bf
-from vian_jax.reference import Reference
+from vian_jax.motion.reference import Reference
+from vian_jax.sim import envs
+from vian_jax.sim.envs import backflip as bf
 
 STEPS = 50
 BATCH = 4
@@ -195,8 +195,8 @@ def test_no_success_on_crash_short_turn_or_short_hold():
 def test_body_clearance_standing_and_upside_down():
     import mujoco
 
-    from vian_jax.robot import constants as c
-    from vian_jax.robot.model import load_model
+    from vian_jax.sim.robot import constants as c
+    from vian_jax.sim.robot.model import load_model
 
     m = load_model("flat")
     d = mujoco.MjData(m)
@@ -220,7 +220,7 @@ def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="no method _reward_<key>"):
         envs.make("backflip", reference=hand_reference(), reward={"scales": {"angle": 2.0, "nope": 1.0}})
     with pytest.raises(ValueError, match="aperiodic"):
-        from vian_jax.reference import sine_reference
+        from vian_jax.motion.reference import sine_reference
 
         envs.make("backflip", reference=sine_reference())
 
@@ -289,7 +289,7 @@ def test_randomized_env_finite_and_deterministic(randomized):
     for a, b in zip(jax.tree.leaves(traj1), jax.tree.leaves(traj2)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # one randomized model per env: the critic's parameter block differs between envs
-    from vian_jax import randomize
+    from vian_jax.sim import randomize
 
     params = np.asarray(obs["privileged_state"])[0, :, -len(randomize.PRIVILEGED_NAMES):]
     assert np.all(np.abs(params) <= 1.0 + 1e-5)
@@ -310,7 +310,7 @@ def test_auto_reset_restarts_the_clock(plain):
 
 
 def test_trial_metrics_by_hand():
-    from vian_jax import backflip_eval as be
+    from vian_jax.learn import backflip_eval as be
 
     steps, trials = 10, 2
     traj = {k: np.zeros((steps, trials), np.float32) for k in be.TRACE_KEYS}
@@ -339,7 +339,7 @@ def test_trial_metrics_by_hand():
 
 
 def test_open_loop_plan_flips_in_the_c_engine():
-    from vian_jax import backflip_eval as be
+    from vian_jax.learn import backflip_eval as be
 
     r = be.open_loop_check()
     assert r["roles"] == ("stand", "crouch", "push", "tuck", "reach", "land", "finish")

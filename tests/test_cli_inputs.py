@@ -11,12 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vian_jax import config as config_lib
-from vian_jax import examples
-from vian_jax import reference as R
-from vian_jax import reference_cli
-from vian_jax import train
-from vian_jax.keypoints import KeypointsError
+from vian_jax import config as config_lib, examples
+from vian_jax.learn import train
+from vian_jax.motion import reference as R, reference_cli
+from vian_jax.motion.keypoints import KeypointsError
 
 #: The built-in horse clip's body parts renamed as a real horse project names them.
 RENAMED = {"head": "poll", "rump": "croup", "front_right_foot": "RF_hoof_tip", "front_left_foot": "LF_hoof_tip",
@@ -89,7 +87,7 @@ def test_reference_cli_mapping_pairs_and_settings(renamed_clip, tmp_path, capsys
 def test_reference_cli_mapping_file_and_name(renamed_clip, tmp_path, capsys):
     f = tmp_path / "m.yaml"
     f.write_text("".join(f"{r}: {p}\n" for r, p in MAPPING.items()))
-    from vian_jax.keypoints.mapping import parse_mapping
+    from vian_jax.motion.keypoints.mapping import parse_mapping
 
     assert parse_mapping(str(f), "--mapping") == MAPPING
     assert parse_mapping("horse10", "--mapping") == "horse10"

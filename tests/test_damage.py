@@ -28,7 +28,7 @@ from vian_jax.examples.damage import (
 )
 from vian_jax.examples.generate import GAITS
 from vian_jax.examples.mocap import PELVIS
-from vian_jax.keypoints import FEET, body_frame, load_keypoints, read_dlc
+from vian_jax.motion.keypoints import body_frame, FEET, load_keypoints, read_dlc
 
 MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dog_mocap"
 needs_mocap = pytest.mark.skipif(not MOCAP.is_dir(), reason=f"dog mocap data not found at {MOCAP} (../shared absent)")

@@ -32,9 +32,9 @@ def rollout(run_dir):
     import jax
 
     from vian_jax import config as config_lib
-    from vian_jax import export, train
     from vian_jax._compat import ensure_brax_compat
-    from vian_jax.reference import load_reference
+    from vian_jax.learn import export, train
+    from vian_jax.motion.reference import load_reference
 
     ensure_brax_compat()
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
@@ -60,7 +60,7 @@ def rollout(run_dir):
 
 
 def _reading(rec, t, j):
-    from vian_jax.deploy import Reading
+    from vian_jax.sim.deploy import Reading
 
     qpos, qvel = rec["qpos"][t, j], rec["qvel"][t, j]
     return Reading(time=0.02 * t, q=qpos[7:19], dq=qvel[6:18], quat=qpos[3:7], gyro=qvel[3:6], y_offset=float(qpos[1]))
@@ -87,7 +87,7 @@ def _same_phase(a: float, b: float) -> bool:
 
 
 def test_controller_agrees_with_the_jax_env_step_by_step(run_dir, rollout):
-    from vian_jax.deploy import Controller
+    from vian_jax.sim.deploy import Controller
 
     ctrl = Controller.load(run_dir)
     checked = 0
@@ -107,7 +107,7 @@ def test_controller_agrees_with_the_jax_env_step_by_step(run_dir, rollout):
 
 
 def test_controller_outputs_bounds_and_phase_clock(run_dir, rollout):
-    from vian_jax.deploy import Controller
+    from vian_jax.sim.deploy import Controller
 
     ctrl = Controller.load(run_dir)
     spec = json.loads((run_dir / "policy_deploy.json").read_text())
@@ -129,7 +129,7 @@ def test_controller_outputs_bounds_and_phase_clock(run_dir, rollout):
 
 
 def test_controller_refuses_bad_readings(run_dir, rollout):
-    from vian_jax.deploy import Controller, Reading
+    from vian_jax.sim.deploy import Controller, Reading
 
     ctrl = Controller.load(run_dir)
     ctrl.step(_reading(rollout, 0, 0))
@@ -148,7 +148,7 @@ def test_controller_refuses_bad_readings(run_dir, rollout):
 def test_deploy_imports_numpy_and_onnxruntime_only(run_dir):
     code = (
         "import sys, numpy as np\n"
-        "from vian_jax.deploy import Controller, Reading\n"
+        "from vian_jax.sim.deploy import Controller, Reading\n"
         f"c = Controller.load({str(run_dir)!r})\n"
         "cmd = c.step(Reading(time=0.0, q=np.tile([0, 0.9, -1.8], 4), dq=np.zeros(12), quat=np.array([1.0, 0, 0, 0]), gyro=np.zeros(3)))\n"
         "assert np.all(np.isfinite(cmd.q))\n"
@@ -162,7 +162,7 @@ def test_deploy_imports_numpy_and_onnxruntime_only(run_dir):
 
 
 def test_missing_deploy_files_are_named(tmp_path):
-    from vian_jax.deploy import Controller, DeployFileError
+    from vian_jax.sim.deploy import Controller, DeployFileError
 
     with pytest.raises(FileNotFoundError, match="policy_deploy.json: no controller file set"):
         Controller.load(tmp_path)
@@ -181,8 +181,8 @@ def test_onnx_export_of_both_action_distributions(tmp_path, distribution):
     from brax.envs.fast import Fast
     from brax.training.acme import running_statistics
 
-    from vian_jax import export
     from vian_jax.config import PPOConfig, TrainConfig
+    from vian_jax.learn import export
 
     class FastEnv(Fast):
         dt = 0.02
@@ -218,9 +218,9 @@ def flip_rollout(flip_run_dir):
     import jax
 
     from vian_jax import config as config_lib
-    from vian_jax import export, train
     from vian_jax._compat import ensure_brax_compat
-    from vian_jax.reference import load_reference
+    from vian_jax.learn import export, train
+    from vian_jax.motion.reference import load_reference
 
     ensure_brax_compat()
     cfg = config_lib.from_yaml(flip_run_dir / "config.yaml")
@@ -245,7 +245,7 @@ def flip_rollout(flip_run_dir):
 
 
 def test_backflip_export_writes_the_controller_file_set(flip_run_dir):
-    from vian_jax.deploy import BackflipController, Controller
+    from vian_jax.sim.deploy import BackflipController, Controller
 
     spec = json.loads((flip_run_dir / "policy_deploy.json").read_text())
     assert spec["task"] == "backflip" and spec["action_size"] == 13
@@ -256,7 +256,7 @@ def test_backflip_export_writes_the_controller_file_set(flip_run_dir):
 
 
 def test_backflip_controller_agrees_with_the_jax_env_step_by_step(flip_run_dir, flip_rollout):
-    from vian_jax.deploy import Controller
+    from vian_jax.sim.deploy import Controller
 
     rec = flip_rollout
     assert rec["rotation"].max() > 3.0  # the rollouts turn over: the clock runs through the whole plan
@@ -281,7 +281,7 @@ def test_backflip_controller_agrees_with_the_jax_env_step_by_step(flip_run_dir, 
 
 
 def test_backflip_controller_outputs_bounds_and_clock(flip_run_dir, flip_rollout):
-    from vian_jax.deploy import Controller
+    from vian_jax.sim.deploy import Controller
 
     ctrl = Controller.load(flip_run_dir)
     spec = json.loads((flip_run_dir / "policy_deploy.json").read_text())

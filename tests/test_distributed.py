@@ -8,16 +8,16 @@ import textwrap
 
 import pytest
 
-from vian_jax import distributed
 from vian_jax.config import DistributedConfig
+from vian_jax.learn import distributed
 
 pytestmark = pytest.mark.slow
 
 WORKER = textwrap.dedent(
     """
     import sys, jax, numpy as np
-    from vian_jax import distributed, ppo
     from vian_jax.config import DistributedConfig, PPOConfig
+    from vian_jax.learn import distributed, ppo
     port, pid = sys.argv[1], int(sys.argv[2])
     distributed.initialize(DistributedConfig(coordinator=f"127.0.0.1:{port}", num_processes=2, process_id=pid))
     from brax import envs

@@ -14,10 +14,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from vian_jax import envs
-from vian_jax.envs import gait as gait_lib
-from vian_jax.reference import sample
-from vian_jax.robot import kinematics
+from vian_jax.motion.reference import sample
+from vian_jax.sim import envs
+from vian_jax.sim.envs import gait as gait_lib
+from vian_jax.sim.robot import kinematics
 
 pytestmark = pytest.mark.slow
 
@@ -279,9 +279,9 @@ def test_steps_scene_keeps_every_touching_contact_in_its_eight_slots():
     from mujoco import mjx
     from mujoco.mjx._src import collision_driver
 
-    from vian_jax.randomize import RandomizationConfig, domain_randomize
-    from vian_jax.robot import constants as c
-    from vian_jax.robot.model import STEPS_MAX_CONTACTS, load_model, step_geom_ids
+    from vian_jax.sim.randomize import domain_randomize, RandomizationConfig
+    from vian_jax.sim.robot import constants as c
+    from vian_jax.sim.robot.model import load_model, step_geom_ids, STEPS_MAX_CONTACTS
 
     limited = load_model("steps")
     assert STEPS_MAX_CONTACTS == 8 and int(limited.numeric("max_contact_points").data[0]) == 8

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from vian_jax.examples import NAMES, example_path, example_truth, load_example
+from vian_jax.examples import example_path, example_truth, load_example, NAMES
 from vian_jax.examples.generate import GAITS, main, simulate
-from vian_jax.keypoints import FEET, body_frame, load_keypoints
+from vian_jax.motion.keypoints import body_frame, FEET, load_keypoints
 
 GAIT_NAMES = [n for n in NAMES if n in GAITS]
 

@@ -6,8 +6,8 @@ import pytest
 from brax.envs.fast import Fast
 from brax.training.acme import running_statistics
 
-from vian_jax import export
 from vian_jax.config import PPOConfig, TrainConfig
+from vian_jax.learn import export
 
 
 class FastEnv(Fast):

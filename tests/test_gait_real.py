@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vian_jax import reference as R
 from vian_jax.examples import example_truth, load_example
-from vian_jax.keypoints import body_frame, load_keypoints
+from vian_jax.motion import reference as R
+from vian_jax.motion.keypoints import body_frame, load_keypoints
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 MOCAP = SHARED / "data" / "dog_mocap"
@@ -61,7 +61,7 @@ def _following_camera_horse(tmp_path: Path, missing: float = 0.38, seed: int = 5
     its trunk's bob and a slow drift, so the ground line moves in the image); every foot loses
     ``missing`` of its samples in runs of 8-20 frames (low likelihood)."""
     from vian_jax.examples import generate as G
-    from vian_jax.keypoints.dlc import write_dlc_csv
+    from vian_jax.motion.keypoints.dlc import write_dlc_csv
 
     p = dataclasses.replace(G.GAITS["horse_walk"], duration_s=445 / 30)
     world, contact, _ = G.gait_kinematics(p)
@@ -91,7 +91,7 @@ def test_horse_with_missing_hooves_and_a_following_camera(tmp_path):
         warnings.simplefilter("ignore")
         kp = load_keypoints(path, "vian")
         ref, details = R.build_reference(kp, return_details=True)
-    from vian_jax.period import finite_runs
+    from vian_jax.motion.period import finite_runs
 
     complete = np.isfinite(body_frame(kp).feet).all(axis=(1, 2))
     assert max(b - a for a, b in finite_runs(complete)) < 2 * truth["period_frames"]  # no 2 whole cycles
@@ -170,7 +170,7 @@ def test_contradicting_gait_figures_are_warned_about(capsys):
     assert any("hind feet touch down 0.75 cycle apart" in w for w in g.warnings), g.warnings
     assert "warning: RL touches down" in R.describe(bad)
     assert R.gait_summary(ref).warnings == ()
-    from vian_jax import plots
+    from vian_jax.motion import plots
 
     fig = plots.gait_figure(bad)  # the gait diagram draws the warnings under the bars
     assert any("warning: RL touches down" in t.get_text() for a in fig.axes for t in a.texts)

@@ -1,4 +1,4 @@
-"""Key frames of aperiodic clips (paper eq. for theta_mean; vian_jax.keyframes)."""
+"""Key frames of aperiodic clips (paper eq. for theta_mean; vian_jax.motion.keyframes)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vian_jax import keyframes as kf
+from vian_jax.motion import keyframes as kf
 
 
 def test_keyframe_mask_is_the_papers_inequality_on_hand_made_sequences():
@@ -74,7 +74,7 @@ def test_mean_joint_angle_hand_values():
 
 def test_backflip_keyframes_near_crouch_takeoff_flight_and_landing():
     from vian_jax.examples import example_truth, load_example
-    from vian_jax.keypoints import body_frame
+    from vian_jax.motion.keypoints import body_frame
 
     truth = example_truth("backflip")
     ev = truth["events_s"]

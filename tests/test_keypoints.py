@@ -1,4 +1,4 @@
-"""Keypoint reading, mapping, cleaning, body frame, errors and video overlay (vian_jax.keypoints)."""
+"""Keypoint reading, mapping, cleaning, body frame, errors and video overlay (vian_jax.motion.keypoints)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 import pytest
 
-from vian_jax.keypoints import (
+from vian_jax.motion.keypoints import (
     ROLES,
     KeypointsError,
     KeypointsWarning,
@@ -629,7 +629,7 @@ def test_mapping_guess_from_the_files_own_names(tmp_path):
            "mapping.RR=RH_hoof_tip mapping.RL=LH_hoof_tip" in msg
     assert "--mapping head=poll,rump=croup,FR=RF_hoof_tip,FL=LF_hoof_tip,RR=RH_hoof_tip,RL=LH_hoof_tip" in msg
     # Horse-10-like and SuperAnimal-like spellings; a role with no candidate is left as '?'.
-    from vian_jax.keypoints import guess_mapping
+    from vian_jax.motion.keypoints import guess_mapping
 
     assert guess_mapping(["Nose", "Offfrontfoot", "Nearfrontfoot", "Offhindfoot", "Nearhindfoot", "Ischium"]) == {
         "head": "Nose", "rump": "Ischium", "FR": "Offfrontfoot", "FL": "Nearfrontfoot", "RR": "Offhindfoot",

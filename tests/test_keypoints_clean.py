@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vian_jax.keypoints.clean import Swap, fix_pair_swaps
+from vian_jax.motion.keypoints.clean import fix_pair_swaps, Swap
 
 
 def _fix_pair_swaps_rescan(xy, pairs, min_px, max_len=2, ratio=0.5, roles=None):

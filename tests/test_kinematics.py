@@ -10,9 +10,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from vian_jax.robot import constants as c
-from vian_jax.robot.kinematics import feet_fk, feet_ik, leg_fk, leg_ik
-from vian_jax.robot.model import load_model
+from vian_jax.sim.robot import constants as c
+from vian_jax.sim.robot.kinematics import feet_fk, feet_ik, leg_fk, leg_ik
+from vian_jax.sim.robot.model import load_model
 
 LEGS = jnp.arange(4)
 

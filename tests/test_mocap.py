@@ -17,7 +17,7 @@ from vian_jax.examples.mocap import (
     mocap_truth,
     side_view_track,
 )
-from vian_jax.keypoints import FEET, KeypointsError, body_frame, load_keypoints
+from vian_jax.motion.keypoints import body_frame, FEET, KeypointsError, load_keypoints
 
 
 def _shared() -> Path:

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from vian_jax.robot import constants as c
-from vian_jax.robot.kinematics import feet_fk
-from vian_jax.robot.model import (
+from vian_jax.sim.robot import constants as c
+from vian_jax.sim.robot.kinematics import feet_fk
+from vian_jax.sim.robot.model import (
     feet_terrain_distance,
     load_mjx,
     load_model,

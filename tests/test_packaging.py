@@ -28,7 +28,8 @@ import json
 import jax
 import jax.numpy as jnp
 import vian_jax
-from vian_jax import config, examples, train
+from vian_jax import config, examples
+from vian_jax.learn import train
 
 cfg = config.compose(["gait=horse", "preset=smoke"])
 reference = train.build_reference(cfg)

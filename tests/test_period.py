@@ -1,12 +1,12 @@
 """Gait period (paper: mean peak distance), its autocorrelation cross-check, and the integer-period
-resampling around X-11 (vian_jax.period)."""
+resampling around X-11 (vian_jax.motion.period)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from vian_jax import period as P
+from vian_jax.motion import period as P
 
 
 def _bumps(n: int, centres, width: float = 1.5) -> np.ndarray:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vian_jax import reference as R
+from vian_jax.motion import reference as R
 
 
 def _shared() -> Path:
@@ -49,7 +49,7 @@ def _circ(a, b):
 @pytest.fixture(scope="module", params=sorted(TAKES))
 def take(request, tmp_path_factory):
     from vian_jax.examples.mocap import load_dog_mocap, mocap_truth, side_view_track
-    from vian_jax.keypoints import load_keypoints
+    from vian_jax.motion.keypoints import load_keypoints
 
     fname, frames, beats = TAKES[request.param]
     markers = load_dog_mocap(MOCAP / fname)

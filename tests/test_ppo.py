@@ -12,8 +12,8 @@ import pytest
 from brax import envs
 from brax.envs.wrappers.training import Wrapper
 
-from vian_jax import ppo
 from vian_jax.config import PPOConfig
+from vian_jax.learn import ppo
 
 TINY = dict(
     num_envs=8, episode_length=20, unroll_length=4, batch_size=8, num_minibatches=2,
@@ -142,8 +142,8 @@ def test_two_virtual_devices_train_same_shapes():
         """
         import jax, numpy as np
         from brax import envs
-        from vian_jax import ppo
         from vian_jax.config import PPOConfig
+        from vian_jax.learn import ppo
         assert jax.local_device_count() == 2, jax.devices()
         cfg = PPOConfig(num_envs=8, episode_length=20, unroll_length=4, batch_size=8, num_minibatches=2,
                         num_updates_per_batch=1, policy_hidden=[8], value_hidden=[8], num_timesteps=128, num_epochs=2)

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from vian_jax import envs, randomize
-from vian_jax.envs.base import latency_lags
-from vian_jax.envs.gait import GaitConfig, GaitEnv
-from vian_jax.randomize import RandomizationConfig, domain_randomize
-from vian_jax.robot import constants as c
-from vian_jax.robot.model import load_model, step_geometry
+from vian_jax.sim import envs, randomize
+from vian_jax.sim.envs.base import latency_lags
+from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
+from vian_jax.sim.randomize import domain_randomize, RandomizationConfig
+from vian_jax.sim.robot import constants as c
+from vian_jax.sim.robot.model import load_model, step_geometry
 
 N = 64
 

@@ -1,4 +1,4 @@
-"""Motion adaptor (vian_jax.reference): paper equations on hand values, the pipeline on the built-in
+"""Motion adaptor (vian_jax.motion.reference): paper equations on hand values, the pipeline on the built-in
 clips against the generator's truth, the raw ("RL") variant, aperiodic clips, save/load and the CLI."""
 
 from __future__ import annotations
@@ -9,11 +9,10 @@ import jax
 import numpy as np
 import pytest
 
-from vian_jax import reference as R
-from vian_jax import reference_cli
 from vian_jax.examples import example_truth, load_example
-from vian_jax.keypoints import body_frame
-from vian_jax.period import PeriodError
+from vian_jax.motion import reference as R, reference_cli
+from vian_jax.motion.keypoints import body_frame
+from vian_jax.motion.period import PeriodError
 
 GAITS = ("horse_walk", "dog_trot")
 

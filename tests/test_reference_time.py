@@ -19,8 +19,8 @@ import pytest
 from experiments_util import experiment_path, load_experiment
 
 from vian_jax import config as config_lib
-from vian_jax import reference as R
-from vian_jax.keypoints import BodyTrack
+from vian_jax.motion import reference as R
+from vian_jax.motion.keypoints import BodyTrack
 
 #: The generated walk: 8 cycles of P frames at FPS, foot-cycle ODD (every foot) lifted ODD_LIFT times higher.
 P, FPS, CYCLES, ODD, ODD_LIFT, DUTY = 30, 30.0, 8, 4, 1.8, 0.7
@@ -289,7 +289,7 @@ def test_paper_table_groups_stored_runs_by_row(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("index", ["cycle", "time"])
 def test_env_runs_with_each_indexing(raw_walk, index):
-    from vian_jax import envs
+    from vian_jax.sim import envs
 
     ref, _, tr = raw_walk
     reference = tr if index == "time" else ref

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vian_jax import rewards
+from vian_jax.sim import rewards
 
 
 def test_lin_velocity():

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from jax.tree_util import Partial
 
-from vian_jax import envs
-from vian_jax.reference import sine_reference
-from vian_jax.rollout import rollout
-from vian_jax.tasks.gait import gait_trace, outcomes_known, trial_metrics
+from vian_jax.learn.rollout import rollout
+from vian_jax.learn.tasks.gait import gait_trace, outcomes_known, trial_metrics
+from vian_jax.motion.reference import sine_reference
+from vian_jax.sim import envs
 
 ACTIONS = 21  # the gait env's: foot scales and offsets, phase rate
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from vian_jax import config as config_lib
-from vian_jax import rundir
+from vian_jax.learn import rundir
 
 TINY = ["gait=horse", "preset=smoke", "ppo.num_epochs=4", "ppo.num_timesteps=4096", "video=false",
         "eval.num_trials=1", "eval.time_limit=0.5"]
@@ -297,7 +297,7 @@ def test_resume_override_split():
 
 @pytest.mark.parametrize("damage", ["data cut in half", "empty _METADATA"])
 def test_checkpointer_falls_back_past_a_damaged_newest_checkpoint(tmp_path, damage):
-    from vian_jax.ppo import Checkpointer
+    from vian_jax.learn.ppo import Checkpointer
 
     ck = Checkpointer(tmp_path / "checkpoints")
     template = {"w": np.zeros((64, 64), np.float32), "epoch": np.int64(0)}
@@ -324,7 +324,7 @@ def test_checkpointer_falls_back_past_a_damaged_newest_checkpoint(tmp_path, dama
 
 def test_a_save_cut_short_leaves_the_earlier_checkpoints_usable(tmp_path):
     """What a process killed during a checkpoint write leaves: orbax's unfinished temporary folder."""
-    from vian_jax.ppo import Checkpointer
+    from vian_jax.learn.ppo import Checkpointer
 
     ck = Checkpointer(tmp_path / "checkpoints")
     for step in (1, 2):
@@ -340,7 +340,7 @@ def test_a_save_cut_short_leaves_the_earlier_checkpoints_usable(tmp_path):
 
 
 def test_checkpointer_moves_nothing_when_no_checkpoint_restores(tmp_path):
-    from vian_jax.ppo import CheckpointError, Checkpointer
+    from vian_jax.learn.ppo import Checkpointer, CheckpointError
 
     ck = Checkpointer(tmp_path / "checkpoints")
     ck.save(1, {"w": np.ones((8,), np.float32)})
@@ -351,7 +351,7 @@ def test_checkpointer_moves_nothing_when_no_checkpoint_restores(tmp_path):
 
 
 def test_resume_extends_num_timesteps_in_whole_epochs_and_keeps_the_rest(tmp_path):
-    from vian_jax import train
+    from vian_jax.learn import train
 
     stored = config_lib.compose(["gait=horse", "preset=smoke", f"run_dir={tmp_path}"])  # epochs of 1024 env steps
     (tmp_path / "config.yaml").write_text(config_lib.to_yaml(config_lib.replace(stored, env=train.resolved_env(stored))))

@@ -23,7 +23,7 @@ def _cli(module: str, *args: str, env_extra: dict | None = None) -> subprocess.C
 
 
 def test_c_engine_evaluation_end_to_end(run_dir):
-    from vian_jax.evaluate import results_path
+    from vian_jax.learn.evaluate import results_path
 
     overrides = ["engine=mujoco", "eval.time_limit=1.0"]
     proc = _cli("vian_jax.evaluate", str(run_dir), *overrides, "--trials", "2")
@@ -47,7 +47,8 @@ def test_unknown_engine_is_one_error_line(run_dir):
 
 
 def test_table_i_reaches_the_mjmodel_and_differs_per_trial(run_dir):
-    from vian_jax import randomize, sim2sim
+    from vian_jax.learn import sim2sim
+    from vian_jax.sim import randomize
 
     model = sim2sim.c_engine_model("flat")
     setups = sim2sim.sample_trials(model, randomize.RandomizationConfig(), 3, seed=0, physics_dt=0.002)
@@ -64,7 +65,7 @@ def test_table_i_reaches_the_mjmodel_and_differs_per_trial(run_dir):
 
 
 def test_push_and_payload_act_on_the_trunk(run_dir):
-    from vian_jax import sim2sim
+    from vian_jax.learn import sim2sim
 
     calm = sim2sim.TrialSetup(fields={}, latency_substeps=0, force=np.zeros(3))
     lateral = {}
@@ -98,8 +99,9 @@ def test_play_headless_writes_a_video_or_says_why(run_dir, tmp_path):
 
 
 def test_terrain_steps_reach_the_full_collision_model():
-    from vian_jax import randomize, sim2sim
-    from vian_jax.robot.model import step_geom_ids
+    from vian_jax.learn import sim2sim
+    from vian_jax.sim import randomize
+    from vian_jax.sim.robot.model import step_geom_ids
 
     model = sim2sim.c_engine_model("steps")
     ids = step_geom_ids(model)
@@ -118,9 +120,9 @@ def flip_run_dir(tmp_path_factory):
 
 
 def test_backflip_c_engine_evaluation_end_to_end(flip_run_dir):
-    """The backflip protocol (vian_jax/backflip_eval.py) through the controller in the C engine: the MJX
+    """The backflip protocol (vian_jax/learn/backflip_eval.py) through the controller in the C engine: the MJX
     evaluation's measures and trial length, from the CLI."""
-    from vian_jax.evaluate import results_path
+    from vian_jax.learn.evaluate import results_path
 
     proc = _cli("vian_jax.evaluate", str(flip_run_dir), "engine=mujoco", "--trials", "2")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
@@ -145,7 +147,7 @@ def test_backflip_c_engine_evaluation_end_to_end(flip_run_dir):
 def test_collision_off_switches_off_only_the_named_robot_geoms():
     import mujoco
 
-    from vian_jax import sim2sim
+    from vian_jax.learn import sim2sim
 
     model = sim2sim.c_engine_model("flat")
     calm = sim2sim.TrialSetup(fields={}, latency_substeps=0, force=np.zeros(3))

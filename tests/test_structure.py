@@ -177,11 +177,12 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------
-# Tasks: registered once (vian_jax.tasks.REGISTRY), read from there by the pipeline.
+# Tasks: registered once (vian_jax.learn.tasks.REGISTRY), read from there by the pipeline.
 
 #: Modules that build, train, evaluate, film, export, deploy or configure any task: none may branch
 #: on the task's name (what differs per task is a field of its `Task`, or of its conf/task/<task>.yaml).
-TASK_FREE = ("train", "evaluate", "video", "runs", "export", "deploy", "sim2sim", "config", "cli")
+TASK_FREE = ("learn.train", "learn.evaluate", "learn.video", "learn.runs", "learn.export", "learn.sim2sim", "sim.deploy",
+             "config", "cli")
 
 
 def _task_name_branches(path: Path) -> list[str]:
@@ -211,8 +212,9 @@ def _task_name_branches(path: Path) -> list[str]:
 
 
 def test_the_pipeline_modules_do_not_branch_on_the_task():
-    found = [hit for mod in TASK_FREE for hit in _task_name_branches(ROOT / f"{mod}.py")]
-    assert not found, "task-specific branches (they belong in the task's vian_jax/tasks/<task>.py):\n" + "\n".join(found)
+    files = module_files()
+    found = [hit for mod in TASK_FREE for hit in _task_name_branches(files[f"{PACKAGE}.{mod}"])]
+    assert not found, "task-specific branches (they belong in the task's vian_jax/learn/tasks/<task>.py):\n" + "\n".join(found)
 
 
 def test_the_branch_finder_sees_the_old_shapes(tmp_path):
@@ -225,8 +227,10 @@ def test_the_branch_finder_sees_the_old_shapes(tmp_path):
 def test_every_task_is_registered_once_with_its_parts():
     import yaml
 
-    from vian_jax import config, envs, tasks
-    from vian_jax.envs.base import A1Env
+    from vian_jax import config
+    from vian_jax.learn import tasks
+    from vian_jax.sim import envs
+    from vian_jax.sim.envs.base import A1Env
 
     assert tasks.NAMES and set(tasks.NAMES) == set(config.task_names()), (
         f"registered {tasks.NAMES}, Hydra defaults for {config.task_names()} (vian_jax/conf/task/<task>.yaml)")
@@ -243,8 +247,9 @@ def test_a_registry_line_is_all_the_factories_need(monkeypatch):
     """A task added to the registry alone is what envs.make, the env config and the printed table use."""
     import dataclasses
 
-    from vian_jax import envs, evaluate, tasks
-    from vian_jax.tasks import gait
+    from vian_jax.learn import evaluate, tasks
+    from vian_jax.learn.tasks import gait
+    from vian_jax.sim import envs
 
     pronk = dataclasses.replace(gait.TASK, name="pronk", format_table=lambda results: f"pronk table {results['x']}")
     monkeypatch.setitem(tasks.REGISTRY, "pronk", pronk)
@@ -256,11 +261,11 @@ def test_a_registry_line_is_all_the_factories_need(monkeypatch):
 
 
 def test_the_run_folder_module_loads_neither_jax_nor_mujoco():
-    """vian_jax.runs sits under every command; importing it must stay cheap (the --help pages)."""
+    """vian_jax.learn.runs sits under every command; importing it must stay cheap (the --help pages)."""
     import subprocess
     import sys
 
-    code = "import sys, vian_jax.runs; print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))"
+    code = "import sys, vian_jax.learn.runs; print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "[]", proc.stdout

@@ -55,8 +55,8 @@ def test_smoke_trains_end_to_end(smoke_run):
 def test_exported_numpy_policy_matches_jax(smoke_run):
     import jax
 
-    from vian_jax import export, train
-    from vian_jax.reference import load_reference
+    from vian_jax.learn import export, train
+    from vian_jax.motion.reference import load_reference
 
     run_dir, _ = smoke_run
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
@@ -131,7 +131,7 @@ def test_unknown_env_field_is_a_clear_error_before_anything_is_written(tmp_path)
 
 
 def test_notebook_config_equals_cli_config(smoke_run):
-    from vian_jax import train
+    from vian_jax.learn import train
 
     run_dir, _ = smoke_run
     stored = config_lib.from_yaml(run_dir / "config.yaml")
@@ -145,8 +145,9 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
 
     import yaml
 
-    from vian_jax import envs, train
-    from vian_jax.envs import base
+    from vian_jax.learn import train
+    from vian_jax.sim import envs
+    from vian_jax.sim.envs import base
 
     overrides = {"sim_dt": 0.004, "reward": {"scales": {"motion": 2.0}}}
     cfg = config_lib.compose(["gait=horse", "env.sim_dt=0.004", "env.reward.scales.motion=2", f"run_dir={tmp_path / 'run'}"])
@@ -182,7 +183,8 @@ def test_run_folder_without_the_full_env_config_warns(tmp_path, overrides, env):
 
 def test_env_overrides_need_no_plus_and_update_reward_weights():
     """`env.a.b=v` works on the command line (no Hydra `+`), and a reward weight keeps the others."""
-    from vian_jax import envs, train
+    from vian_jax.learn import train
+    from vian_jax.sim import envs
 
     cfg = config_lib.compose(["task=backflip", "env.reward.reference_clock=plan", "env.reward.scales.rotation=0.5"])
     assert cfg.env == {"reward": {"reference_clock": "plan", "scales": {"rotation": 0.5}}}
@@ -215,7 +217,7 @@ def test_two_videos_in_a_process_without_gl(smoke_run, tmp_path):
     script = (
         "import sys; import mujoco\n"
         "from vian_jax import config, train, video\n"
-        "from vian_jax.reference import load_reference\n"
+        "from vian_jax.motion.reference import load_reference\n"
         "run = __import__('pathlib').Path(sys.argv[1])\n"
         "cfg = config.from_yaml(run / 'config.yaml'); ref = load_reference(run / 'reference.npz')\n"
         "env = train.make_env(cfg, ref)\n"

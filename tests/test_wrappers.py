@@ -9,9 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vian_jax import envs
-from vian_jax.envs.wrappers import INFO_KEY, RandomizedVmap, reset_keys, wrap_for_training
-from vian_jax.reference import sine_reference
+from vian_jax.motion.reference import sine_reference
+from vian_jax.sim import envs
+from vian_jax.sim.envs.wrappers import INFO_KEY, RandomizedVmap, reset_keys, wrap_for_training
 
 N = 4
 
@@ -80,8 +80,10 @@ def test_a_new_seed_reuses_the_compiled_training_epoch(tmp_path):
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         from vian_jax._compat import ensure_brax_compat
         ensure_brax_compat()
-        from vian_jax import config as config_lib, envs, ppo
-        from vian_jax.reference import sine_reference
+        from vian_jax import config as config_lib
+        from vian_jax.learn import ppo
+        from vian_jax.motion.reference import sine_reference
+        from vian_jax.sim import envs
         cfg = config_lib.compose(["preset=smoke"])
         env = envs.make("gait", reference=sine_reference())
         out = ppo.train(env, cfg.ppo, seed=int(sys.argv[1]), randomization_fn=env.randomization_fn)

@@ -1,4 +1,4 @@
-"""vian_jax.x11 without the X-13 binary: hand values of the filters, the nonlinear steps on small
+"""vian_jax.motion.x11 without the X-13 binary: hand values of the filters, the nonlinear steps on small
 arrays, properties at periods X-13 cannot run (P = 7, 17, 24), vmap / jit / float32, and input errors.
 
 Float64 runs use ``jax.enable_x64(True)`` as a context manager, so the x64 flag does not leak into
@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vian_jax import x11
+from vian_jax.motion import x11
 
 
 def _series(n: int, period: int, seed: int, *, noise: float = 0.1, outliers: int = 0):

@@ -1,7 +1,7 @@
-"""Dense n x n reference operators of vian_jax.x11 (spec sections 2, 3, 4), for tests only.
+"""Dense n x n reference operators of vian_jax.motion.x11 (spec sections 2, 3, 4), for tests only.
 
 These are the matrices X-11's linear steps were once built from: each row written out from the
-spec, with no banded structure assumed. ``vian_jax.x11`` applies the same operators as
+spec, with no banded structure assumed. ``vian_jax.motion.x11`` applies the same operators as
 convolutions and fixed end blocks; the tests compare the two at sizes where n x n still fits.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vian_jax import x11
+from vian_jax.motion import x11
 
 
 def ma_matrix(cfg: x11.X11Config) -> np.ndarray:

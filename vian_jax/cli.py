@@ -142,7 +142,8 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     run's configuration and of its task's environment, each with its value as composed from
     ``overrides`` and its docstring."""
     from vian_jax import config as config_lib
-    from vian_jax import envs, runs
+    from vian_jax.learn import runs
+    from vian_jax.sim import envs
 
     cfg = config_lib.compose(list(overrides))
     values = dataclasses.asdict(cfg)
@@ -174,7 +175,7 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
 
 def smoke_note(cfg: Any) -> str:
     """What a run of preset=smoke has shown, and what it cannot (printed at its end)."""
-    from vian_jax import tasks
+    from vian_jax.learn import tasks
 
     e = cfg.eval
     note = (

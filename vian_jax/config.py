@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 VARIANTS = ("vian", "rl", "rl_folded", "x11")
 #: How the env indexes the reference: one folded cycle by phase, or the clip's own cycles by time.
 INDEXES = ("cycle", "time")
-#: Folder of the tasks' Hydra defaults, one <task>.yaml per task registered in vian_jax.tasks.REGISTRY.
+#: Folder of the tasks' Hydra defaults, one <task>.yaml per task registered in vian_jax.learn.tasks.REGISTRY.
 TASK_CONF_DIR = Path(__file__).resolve().parent / "conf" / "task"
 
 
@@ -112,7 +112,7 @@ class EvalConfig:
 
 @dataclass
 class ReferenceConfig:
-    """How the run's gait reference is indexed (vian_jax.reference.time_reference, docs/reference.md)."""
+    """How the run's gait reference is indexed (vian_jax.motion.reference.time_reference, docs/reference.md)."""
 
     index: Optional[str] = None
     """cycle: the clip's cycles folded into one mean cycle, sampled by phase; time: the clip's own
@@ -120,7 +120,7 @@ class ReferenceConfig:
     vian, x11, rl_folded: cycle); a task without cycles fixes cycle (conf/task/backflip.yaml). Run
     folders from before this field existed load as cycle."""
     contact: str = "speed"
-    """Gait contact rule (vian_jax.reference.build_reference): speed, a foot moving over the ground at under
+    """Gait contact rule (vian_jax.motion.reference.build_reference): speed, a foot moving over the ground at under
     0.3 of the body's speed, decided frame by frame before the fold; height, the paper's gamma rule on the
     folded cycle. Run folders from before this field existed load as speed."""
 
@@ -150,13 +150,13 @@ class TrainConfig:
     mapping: Any = None
     """Body-part mapping of a user's clip: a built-in name, a dict role -> body part
     (`mapping.head=nose mapping.FR=RF_hoof_tip ...`) or a YAML/JSON file of them (read into the
-    dict, so config.yaml records the mapping itself); None auto-detects (vian_jax.keypoints.mapping)."""
+    dict, so config.yaml records the mapping itself); None auto-detects (vian_jax.motion.keypoints.mapping)."""
     fps: Optional[float] = None
     """Frame rate of a user's clip, when the file has no sidecar [Hz]."""
     individual: Optional[str] = None
     """The animal to read from a multi-animal file (required when it has several)."""
     period: Optional[float] = None
-    """Gait period of the clip [s]; None measures it (vian_jax.period)."""
+    """Gait period of the clip [s]; None measures it (vian_jax.motion.period)."""
     likelihood_cutoff: float = 0.6
     """Keypoints below this likelihood are missing (DeepLabCut's pcutoff default)."""
     max_gap: int = 6
@@ -177,7 +177,7 @@ class TrainConfig:
     randomize: bool = True
     """Domain randomization (paper Table I) during training."""
     env: dict[str, Any] = field(default_factory=dict)
-    """Overrides of the task's environment config (see vian_jax.envs)."""
+    """Overrides of the task's environment config (see vian_jax.sim.envs)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
     eval: EvalConfig = field(default_factory=EvalConfig)
@@ -274,7 +274,7 @@ def _field(cfg: TrainConfig, name: str):
 
 
 def _check_numbers(cfg: TrainConfig) -> None:
-    """Positive counts, ranges and PPO's batch divisibility (see `vian_jax.ppo.layout`)."""
+    """Positive counts, ranges and PPO's batch divisibility (see `vian_jax.learn.ppo.layout`)."""
     for name in _POSITIVE:
         if not _field(cfg, name) > 0:
             raise ValueError(f"{name}={_field(cfg, name)}: expected a number > 0")
@@ -342,7 +342,7 @@ def reference_index(cfg: TrainConfig) -> str:
 
 def to_object(node) -> TrainConfig:
     """An OmegaConf node (from Hydra) to a validated `TrainConfig`, its reference index resolved."""
-    from vian_jax.keypoints import parse_mapping
+    from vian_jax.motion.keypoints import parse_mapping
 
     obj = OmegaConf.to_object(node)
     if not isinstance(obj, TrainConfig):
@@ -353,7 +353,7 @@ def to_object(node) -> TrainConfig:
 
 def env_overrides(overrides: list[str] | tuple[str, ...]) -> list[str]:
     """`env.a.b=v` -> `++env.a.b=v`, `mapping.head=nose` -> `++mapping.head=nose`: `env` (environment-
-    config overrides, checked by vian_jax.envs.make) and `mapping` (roles, checked by to_object) are
+    config overrides, checked by vian_jax.sim.envs.make) and `mapping` (roles, checked by to_object) are
     free dicts, so their keys need not exist in the schema."""
     return [f"++{o}" if o.startswith(("env.", "mapping.")) else o for o in overrides]
 
@@ -386,7 +386,7 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
     env = stored.get("env")
     env = OmegaConf.to_container(env) if isinstance(env, DictConfig) else {}
     if "sim_dt" not in env and not any(o.startswith("env.sim_dt=") for o in overrides):
-        from vian_jax.robot import constants
+        from vian_jax.sim.robot import constants
 
         warnings.warn(
             f"{path}: field 'env' records only the overrides {env}, not the "

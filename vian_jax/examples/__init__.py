@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from vian_jax.keypoints import Keypoints, load_keypoints
+from vian_jax.motion.keypoints import Keypoints, load_keypoints
 
 #: The example clips' names.
 NAMES: tuple[str, ...] = ("horse_walk", "dog_trot", "backflip")

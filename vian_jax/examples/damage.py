@@ -41,11 +41,11 @@ import numpy as np
 import scipy.interpolate
 from scipy.ndimage import uniform_filter1d
 
-from vian_jax.examples.generate import BODYPARTS, GAITS, Corruption, corrupt, gait_kinematics, gait_truth
-from vian_jax.examples.mocap import FPS, HEAD, PELVIS, ground_frame, load_dog_mocap, mocap_truth
-from vian_jax.keypoints.dlc import DEFAULT_SCORER, write_dlc_csv, write_labelled_csv
-from vian_jax.keypoints.errors import KeypointsError
-from vian_jax.keypoints.mapping import FEET
+from vian_jax.examples.generate import BODYPARTS, corrupt, Corruption, gait_kinematics, gait_truth, GAITS
+from vian_jax.examples.mocap import FPS, ground_frame, HEAD, load_dog_mocap, mocap_truth, PELVIS
+from vian_jax.motion.keypoints.dlc import DEFAULT_SCORER, write_dlc_csv, write_labelled_csv
+from vian_jax.motion.keypoints.errors import KeypointsError
+from vian_jax.motion.keypoints.mapping import FEET
 
 #: Built-in gaits that can be filmed (their 3D kinematics are generated).
 EXAMPLE_SOURCES: tuple[str, ...] = tuple(GAITS)
@@ -131,7 +131,7 @@ def steady_segment(
 
 def _truth_phases(truth: dict) -> dict:
     """Adds "footfall_beats" (feet striking together joined by "+", as `reference.footfall_order`)."""
-    from vian_jax.reference import footfall_order
+    from vian_jax.motion.reference import footfall_order
 
     off = np.array([truth["phase_offsets"][f] for f in FEET])
     return {**truth, "footfall_beats": list(footfall_order(off))}

@@ -49,8 +49,8 @@ from pathlib import Path
 import numpy as np
 
 from vian_jax.examples import DATA_DIR, NAMES
-from vian_jax.keypoints.dlc import write_dlc_csv
-from vian_jax.keypoints.mapping import BUILTIN_MAPPINGS, FEET, ROLES
+from vian_jax.motion.keypoints.dlc import write_dlc_csv
+from vian_jax.motion.keypoints.mapping import BUILTIN_MAPPINGS, FEET, ROLES
 
 G = 9.81
 #: Body-part names of the examples (the "vian" mapping), in ROLES order.

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vian_jax.examples.generate import BODYPARTS, Camera, Corruption, corrupt, project
-from vian_jax.keypoints.dlc import DEFAULT_SCORER, write_dlc_csv
-from vian_jax.keypoints.errors import KeypointsError
-from vian_jax.keypoints.mapping import FEET, ROLES
+from vian_jax.examples.generate import BODYPARTS, Camera, corrupt, Corruption, project
+from vian_jax.motion.keypoints.dlc import DEFAULT_SCORER, write_dlc_csv
+from vian_jax.motion.keypoints.errors import KeypointsError
+from vian_jax.motion.keypoints.mapping import FEET, ROLES
 
 FPS = 60.0
 N_MARKERS = 27

@@ -1,5 +1,5 @@
 # @package _global_
-# Aperiodic task from the built-in backflip clip's key frames (vian_jax/envs/backflip.py, docs/backflip.md).
+# Aperiodic task from the built-in backflip clip's key frames (vian_jax/sim/envs/backflip.py, docs/backflip.md).
 task: backflip
 clip: backflip
 # the key frames are one pass, no cycles to play in time: the only index (vian_jax.config.task_reference_index)
@@ -25,5 +25,5 @@ ppo:
   policy_distribution: normal
   init_noise_std: 0.3
   num_epochs: 10
-# BackflipConfig overrides (vian_jax/envs/backflip.py); the defaults are the tuned plan.
+# BackflipConfig overrides (vian_jax/sim/envs/backflip.py); the defaults are the tuned plan.
 env: {}

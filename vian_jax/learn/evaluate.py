@@ -1,0 +1,98 @@
+"""`python -m vian_jax.evaluate RUN_DIR`: a run's policy in its task's evaluation protocol (gaits: the
+paper's 20 randomized trials of "move forward 10 m").
+
+The protocol and its measures are the task's own (vian_jax.learn.tasks): for gaits success, speed, stamp
+and movement consistency (vian_jax.learn.tasks.gait), for the backflip its flip measures
+(vian_jax.learn.tasks.backflip). Results go to RUN_DIR/eval.json and a printed table.
+
+    python -m vian_jax.evaluate RUN_DIR                       # the run's own configuration -> eval.json
+    python -m vian_jax.evaluate RUN_DIR env.sim_dt=0.005 eval.seed=99   # overrides -> eval_<overrides>.json
+    python -m vian_jax.evaluate RUN_DIR engine=mujoco         # the deployed controller in the C engine (vian_jax.learn.sim2sim)
+
+Overrides (the training CLI's ``key=value``) change the run's stored configuration for this
+evaluation only; their results go to a file of their own (or ``--out``), so eval.json, the run's
+own evaluation, is never overwritten by a changed one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from vian_jax.config import TrainConfig
+from vian_jax.learn import runs, tasks
+from vian_jax.learn.rollout import rollout  # noqa: F401  (the names below were defined here before)
+from vian_jax.learn.runs import env_eval_overrides, load_policy, results_path, zero_policy  # noqa: F401
+from vian_jax.learn.tasks.gait import gait_trace, summarize, trial_metrics  # noqa: F401
+
+
+def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, reference=None, num_trials: int | None = None,
+             out: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> dict:
+    """Evaluates the run in `run_dir` with its task's protocol (`Task.evaluate`, in the evaluation's env
+    `runs.eval_env` with the run's policy), writes the results to `out` (default RUN_DIR/eval.json)
+    and returns them: task, clip and variant, then the protocol's summary, protocol and trials.
+
+    `env` and `reference` are the run's own when the caller has them (training does); `overrides`
+    are only recorded (under "overrides"): the caller applies them to `cfg`.
+    """
+    run_dir = Path(run_dir)
+    cfg = cfg or runs.load_config(run_dir)
+    task = tasks.get(cfg.task)
+    if reference is None:
+        reference = runs.load_reference(run_dir)
+    eval_env = runs.eval_env(cfg, reference, env=env)
+    policy = runs.load_policy(run_dir, eval_env, cfg)
+    results = {"task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
+               **task.evaluate(eval_env, policy, cfg, num_trials)}
+    if overrides:
+        results["overrides"] = list(overrides)
+    Path(out or results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
+    return results
+
+
+def _json_default(x):
+    import numpy as np
+
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON serializable: {type(x).__name__}")
+
+
+def format_table(results: dict) -> str:
+    """The printed table of an eval.json, its task's (gaits: the paper's four measures)."""
+    return tasks.get(results.get("task", "gait")).format_table(results)
+
+
+def main(argv: list[str] | None = None) -> None:
+    from vian_jax import cli
+    from vian_jax._compat import ensure_brax_compat
+
+    cli.quiet_third_party()
+    ensure_brax_compat()
+    parser = argparse.ArgumentParser(prog="python -m vian_jax.evaluate", description=__doc__.split("\n")[0])
+    parser.add_argument("run_dir", help="a run folder written by python -m vian_jax.train")
+    parser.add_argument("overrides", nargs="*", help="key=value changes to the run's configuration, e.g. env.sim_dt=0.005 eval.seed=99")
+    parser.add_argument("--trials", type=int, default=None, help="number of trials (default: the run's eval.num_trials)")
+    parser.add_argument("--out", default=None, help="results file (default RUN_DIR/eval.json, or RUN_DIR/eval_<overrides>.json with overrides)")
+    args = parser.parse_args(argv)
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "config.yaml").exists():
+        parser.error(f"{run_dir}: no config.yaml (not a vian_jax run folder)")
+    for o in args.overrides:
+        if "=" not in o:
+            parser.error(f"override {o!r}: expected key=value (e.g. env.sim_dt=0.005)")
+    with cli.cli_errors(ValueError, OSError):  # e.g. policy/ deleted or params.msgpack damaged: one line, exit 1
+        from vian_jax.learn import sim2sim
+
+        engine, config_overrides = sim2sim.split_engine(args.overrides)  # engine=mujoco: the C engine
+        cfg = runs.load_config(run_dir, config_overrides)
+        out = Path(args.out) if args.out else results_path(run_dir, args.overrides)
+        run = sim2sim.evaluate if engine == "mujoco" else evaluate
+        results = run(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=config_overrides)
+    print(format_table(results))
+    print(f"[vian_jax] results: {out}")
+
+
+if __name__ == "__main__":
+    main()

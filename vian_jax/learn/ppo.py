@@ -1,0 +1,574 @@
+"""Brax PPO, run epoch by epoch.
+
+The update is Brax's own (`brax.training.agents.ppo`: its networks, `compute_ppo_loss`, GAE,
+running observation statistics, pmap over local devices with averaged gradients, exactly as
+`ppo.train` composes them). `ppo.train` itself is a closed loop that checkpoints only the network
+parameters; this module drives the same jitted training epoch from Python so that a run
+
+* saves orbax checkpoints of the whole training state (optimizer state and step count included)
+  and resumes from them,
+* stops with a clear message, keeping the last good checkpoint, when parameters turn non-finite,
+* reports compile time, steps/s, ETA and every episode metric (reward terms) after each epoch,
+* runs on every local GPU and, after `jax.distributed.initialize`, on several hosts.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from brax import envs
+from brax.training import acting, gradients, types
+from brax.training.acme import running_statistics, specs
+from brax.training.agents.ppo import losses as ppo_losses
+from brax.training.agents.ppo import networks as ppo_networks
+
+from vian_jax._compat import device_put_replicated
+from vian_jax.config import PPOConfig
+from vian_jax.sim.envs.wrappers import reset_keys, wrap_for_training
+
+AXIS = "devices"
+
+
+class TrainingDivergedError(RuntimeError):
+    """Raised when the parameters become non-finite; the last good checkpoint is kept."""
+
+
+@flax.struct.dataclass
+class TrainingState:
+    optimizer_state: Any
+    params: ppo_losses.PPONetworkParams
+    normalizer_params: running_statistics.RunningStatisticsState
+
+
+@dataclass(frozen=True)
+class BatchLayout:
+    """How the batch is split over processes and devices (checked arithmetic, see `layout`)."""
+
+    num_envs: int
+    device_count: int
+    local_device_count: int
+    envs_per_device: int
+    unrolls_per_step: int
+    env_steps_per_training_step: int
+    training_steps_per_epoch: int
+    num_epochs: int
+
+    @property
+    def env_steps_per_epoch(self) -> int:
+        return self.env_steps_per_training_step * self.training_steps_per_epoch
+
+    @property
+    def total_env_steps(self) -> int:
+        return self.env_steps_per_epoch * self.num_epochs
+
+
+def layout(cfg: PPOConfig, local_device_count: int, process_count: int = 1) -> BatchLayout:
+    """Splits `cfg`'s batch over devices the way Brax's `ppo.train` does, with clear errors.
+
+    Every device steps `num_envs / device_count` environments; one training step collects
+    `batch_size * num_minibatches` rollouts of `unroll_length` steps over all devices.
+    """
+    device_count = local_device_count * process_count
+    if cfg.num_envs % device_count:
+        raise ValueError(f"ppo.num_envs={cfg.num_envs} must be a multiple of the device count {device_count}")
+    rollouts = cfg.batch_size * cfg.num_minibatches
+    if rollouts % cfg.num_envs:
+        raise ValueError(
+            f"ppo.batch_size*ppo.num_minibatches={rollouts} must be a multiple of ppo.num_envs={cfg.num_envs}"
+        )
+    if cfg.batch_size % device_count:
+        raise ValueError(f"ppo.batch_size={cfg.batch_size} must be a multiple of the device count {device_count}")
+    per_step = rollouts * cfg.unroll_length
+    total_steps = math.ceil(cfg.num_timesteps / per_step)
+    per_epoch = max(1, math.ceil(total_steps / cfg.num_epochs))
+    return BatchLayout(
+        num_envs=cfg.num_envs,
+        device_count=device_count,
+        local_device_count=local_device_count,
+        envs_per_device=cfg.num_envs // device_count,
+        unrolls_per_step=rollouts // cfg.num_envs,
+        env_steps_per_training_step=per_step,
+        training_steps_per_epoch=per_epoch,
+        num_epochs=cfg.num_epochs,
+    )
+
+
+def make_networks(obs_size, action_size: int, cfg: PPOConfig) -> ppo_networks.PPONetworks:
+    """Brax PPO networks; dict observations use `state` for the policy, `privileged_state` for the critic."""
+    normalize = running_statistics.normalize if cfg.normalize_observations else types.identity_observation_preprocessor
+    keys = {}
+    if isinstance(obs_size, dict):
+        keys = {"policy_obs_key": "state", "value_obs_key": "privileged_state" if "privileged_state" in obs_size else "state"}
+    return ppo_networks.make_ppo_networks(
+        obs_size,
+        action_size,
+        preprocess_observations_fn=normalize,
+        policy_hidden_layer_sizes=tuple(cfg.policy_hidden),
+        value_hidden_layer_sizes=tuple(cfg.value_hidden),
+        distribution_type=cfg.policy_distribution,
+        init_noise_std=cfg.init_noise_std,
+        **keys,
+    )
+
+
+def _unreplicate(tree):
+    return jax.tree.map(lambda x: x.addressable_shards[0].data.squeeze(0), tree)
+
+
+def _all_finite(tree) -> bool:
+    return all(bool(np.all(np.isfinite(np.asarray(x)))) for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.floating))
+
+
+@dataclass
+class EpochReport:
+    epoch: int
+    env_steps: int
+    total_env_steps: int
+    seconds: float
+    steps_per_second: float
+    eta_seconds: float
+    metrics: dict[str, float]
+
+
+class CheckpointError(RuntimeError):
+    """No checkpoint of a run folder restores."""
+
+
+class Checkpointer:
+    """Orbax checkpoints of the whole training state under `directory` (keeps the newest few).
+
+    Orbax writes each step into a temporary folder and renames it when complete, so a process
+    killed during a save leaves the previous checkpoints intact. `restore_latest` falls back to
+    the newest checkpoint that restores; the newer ones that do not are moved aside (never deleted).
+    """
+
+    def __init__(self, directory: str | Path, max_to_keep: int = 3):
+        import orbax.checkpoint as ocp
+
+        self._ocp = ocp
+        self.directory = Path(directory).resolve()
+        self.manager = ocp.CheckpointManager(
+            self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
+        )
+
+    @property
+    def skipped_directory(self) -> Path:
+        """Where checkpoints that do not restore are moved (beside `directory`)."""
+        return self.directory.with_name(f"{self.directory.name}_skipped")
+
+    def latest_step(self) -> int | None:
+        return self.manager.latest_step()
+
+    def save(self, env_steps: int, payload: dict) -> None:
+        """Saves `payload` as step `env_steps`; returns when the files are complete on disk (a run
+        killed after its "epoch N" line resumes from epoch N)."""
+        self.manager.save(env_steps, args=self._ocp.args.StandardSave(payload))
+        self.manager.wait_until_finished()
+
+    def wait_until_finished(self) -> None:
+        """Returns when every started save is complete on disk."""
+        self.manager.wait_until_finished()
+
+    def restore(self, template: dict, step: int | None = None) -> dict:
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise FileNotFoundError(f"no checkpoint in {self.directory}")
+        abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), template)
+        return self.manager.restore(step, args=self._ocp.args.StandardRestore(abstract))
+
+    def restore_latest(self, template: dict, log: Callable[[str], None] = print) -> tuple[int, dict] | None:
+        """(step, payload) of the newest checkpoint that restores; None when there is none.
+
+        Each newer checkpoint that fails is reported through `log` (one line: which, why, where it
+        went) and moved to `skipped_directory`, so that later saves (and orbax's `max_to_keep`
+        clean-up) neither stop at it nor delete it. When none restores, nothing is moved and
+        `CheckpointError` lists why each failed.
+        """
+        failed = []
+        for step in sorted(self.manager.all_steps(), reverse=True):
+            try:
+                payload = self.restore(template, step)
+            except Exception as err:  # noqa: BLE001 - a damaged checkpoint fails in many ways (JSON, tensorstore, OS)
+                failed.append((step, _why_unreadable(self.directory / str(step), err)))
+                _quiet_abandoned_orbax_reads()
+                continue
+            for bad, why in failed:
+                moved = self._set_aside(bad)
+                log(f"[vian_jax] checkpoint {self.directory / str(bad)} skipped: {why}; moved to {moved}")
+            if failed:
+                self.manager.reload()
+            return step, payload
+        if failed:
+            raise CheckpointError(f"no checkpoint in {self.directory} restores: "
+                                  + "; ".join(f"step {step}: {why}" for step, why in failed))
+        return None
+
+    def _set_aside(self, step: int) -> Path:
+        self.skipped_directory.mkdir(exist_ok=True)
+        target = self.skipped_directory / str(step)
+        n = 1
+        while target.exists():
+            target = self.skipped_directory / f"{step}.{n}"
+            n += 1
+        (self.directory / str(step)).rename(target)
+        return target
+
+
+def _quiet_abandoned_orbax_reads() -> None:
+    """After a failed restore, orbax's other reads of that checkpoint are left as coroutines that
+    raise when they are collected, and Python prints each one ("Exception ignored in: <coroutine
+    ...>") with a traceback, and tensorstore finishes some of those reads after orbax closed its
+    event loop, each printing "RuntimeError: Event loop is closed" with a traceback. The failure is
+    already reported in one line, so from now on this process's unraisable-exception, exception and
+    thread-exception hooks drop those two kinds and pass every other one on to the hooks they had
+    (installed once)."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_vian_orbax_filter", False):
+        return
+
+    def hook(unraisable) -> None:
+        code = getattr(unraisable.object, "cr_code", None)
+        if code is not None and "orbax" in code.co_filename:
+            return
+        if _loop_closed(unraisable.exc_value):
+            return  # tensorstore finishing one of those reads after orbax closed its event loop
+        previous(unraisable)
+
+    hook._vian_orbax_filter = True
+    sys.unraisablehook = hook
+
+    printed, threaded = sys.excepthook, threading.excepthook
+
+    def excepthook(exc_type, exc, tb) -> None:  # tensorstore's callbacks report through PyErr_Print
+        if not _loop_closed(exc):
+            printed(exc_type, exc, tb)
+
+    def thread_hook(args) -> None:
+        if not _loop_closed(args.exc_value):
+            threaded(args)
+
+    sys.excepthook, threading.excepthook = excepthook, thread_hook
+
+
+def _loop_closed(exc: BaseException | None) -> bool:
+    return isinstance(exc, RuntimeError) and str(exc) == "Event loop is closed"
+
+
+def _why_unreadable(step_dir: Path, err: Exception) -> str:
+    """One line on why the checkpoint in `step_dir` did not restore, naming the file where it can."""
+    import json
+    import re
+
+    texts, cause = [], err
+    while cause is not None and len(texts) < 8:  # orbax wraps tensorstore's error
+        texts.append(re.sub(r"\s*(\[tensorstore_spec=|See full TensorStore details).*", "", " ".join(str(cause).split())))
+        cause = cause.__cause__ or cause.__context__
+    if isinstance(err, json.JSONDecodeError):
+        for path in sorted(step_dir.rglob("*METADATA*")):
+            try:
+                json.loads(path.read_text())
+            except ValueError:
+                return f"{path}: not valid JSON ({err})"
+            except OSError:
+                continue
+    short = re.search(r"(Requested byte range \S+ \S+ is not valid for value of size (\d+))", " ".join(texts))
+    if short:  # a data file cut short: name the file of that size
+        cut = [p for p in step_dir.rglob("*") if p.is_file() and p.stat().st_size == int(short[2])]
+        if len(cut) == 1:
+            return f"{cut[0]}: cut short ({short[1]})"
+    return f"{type(err).__name__}: {texts[0][:300]}"
+
+
+@dataclass
+class TrainResult:
+    make_policy: Callable
+    params: tuple
+    networks: ppo_networks.PPONetworks
+    env_steps: int
+    history: list[EpochReport]
+    timings: dict[str, float] = field(default_factory=dict)
+    """Wall seconds of `train`'s steps: setup (env reset, randomized models, networks; compiles the
+    reset), restore, compile (the training epoch), epochs (sum), checkpoints (the saves), total."""
+
+
+def _split_keys(seed: int):
+    """(local key, env key, policy key, value key) of a run, as Brax's `ppo.train` splits them."""
+    key = jax.random.PRNGKey(seed)
+    global_key, local_key = jax.random.split(key)
+    local_key = jax.random.fold_in(local_key, jax.process_index())
+    local_key, key_env = jax.random.split(local_key)
+    key_policy, key_value = jax.random.split(global_key)
+    return local_key, key_env, key_policy, key_value
+
+
+def _wrap_env(env: envs.Env, cfg: PPOConfig, lay: BatchLayout, key_env, randomization_fn: Callable | None):
+    """Brax's training wrappers (episode length, auto-reset, one randomized model per env, made in the
+    traced reset: `envs.wrappers.RandomizedVmap`) and the first env state, `lay.envs_per_device` envs
+    on each local device."""
+    wrapped = wrap_for_training(env, cfg.episode_length, randomization_fn)
+    key_envs = jax.random.split(key_env, lay.envs_per_device * lay.local_device_count)
+    key_envs = jnp.reshape(key_envs, (lay.local_device_count, lay.envs_per_device, -1))
+    if randomization_fn is not None:  # env i's model on every device from the same key, as Brax's ppo.train
+        model_keys = jax.random.split(key_env, lay.envs_per_device)
+        key_envs = jax.vmap(lambda k: reset_keys(k, model_keys))(key_envs)
+    env_state = jax.pmap(wrapped.reset, axis_name=AXIS)(key_envs)
+    return wrapped, env_state
+
+
+def _obs_size(env_state):
+    obs_size = jax.tree.map(lambda x: x.shape[2:], env_state.obs)
+    if isinstance(obs_size, tuple) and len(obs_size) == 1:
+        obs_size = obs_size[0]
+    return obs_size
+
+
+def _optimizer(cfg: PPOConfig):
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+
+
+def _initial_state(network, obs_size, cfg: PPOConfig, key_policy, key_value) -> TrainingState:
+    """Fresh network parameters, Adam state and observation statistics."""
+    init_params = ppo_losses.PPONetworkParams(
+        policy=network.policy_network.init(key_policy), value=network.value_network.init(key_value)
+    )
+    obs_spec = jax.tree.map(lambda s: specs.Array(s, jnp.dtype("float32")), obs_size, is_leaf=lambda x: isinstance(x, tuple))
+    return TrainingState(
+        optimizer_state=_optimizer(cfg).init(init_params),
+        params=init_params,
+        normalizer_params=running_statistics.init_state(obs_spec),
+    )
+
+
+def _make_training_epoch(wrapped, network, cfg: PPOConfig, lay: BatchLayout):
+    """The pmapped training epoch `(state, env_state, keys) -> (state, env_state, loss metrics, episode sums)`:
+    `lay.training_steps_per_epoch` training steps, each `lay.unrolls_per_step` unrolls of
+    `cfg.unroll_length` steps, then `cfg.num_updates_per_batch` passes of `cfg.num_minibatches` Adam steps
+    on Brax's PPO loss."""
+    make_policy = ppo_networks.make_inference_fn(network)
+    optimizer = _optimizer(cfg)
+    loss_fn = functools.partial(
+        ppo_losses.compute_ppo_loss,
+        ppo_network=network,
+        entropy_cost=cfg.entropy_cost,
+        discounting=cfg.discounting,
+        reward_scaling=cfg.reward_scaling,
+        gae_lambda=cfg.gae_lambda,
+        clipping_epsilon=cfg.clipping_epsilon,
+        normalize_advantage=True,
+    )
+    loss_and_pgrad = gradients.loss_and_pgrad(loss_fn, pmap_axis_name=AXIS, has_aux=True)
+
+    def minibatch_step(carry, data, normalizer_params):
+        opt_state, params, k = carry
+        k, k_loss = jax.random.split(k)
+        (_, metrics), grads = loss_and_pgrad(params, normalizer_params, data, k_loss)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        return (opt_state, optax.apply_updates(params, updates), k), metrics
+
+    def sgd_step(carry, _, data, normalizer_params):
+        opt_state, params, k = carry
+        k, k_perm, k_grad = jax.random.split(k, 3)
+
+        def shuffle(x):
+            x = jax.random.permutation(k_perm, x)
+            return jnp.reshape(x, (cfg.num_minibatches, -1) + x.shape[1:])
+
+        (opt_state, params, _), metrics = jax.lax.scan(
+            functools.partial(minibatch_step, normalizer_params=normalizer_params),
+            (opt_state, params, k_grad),
+            jax.tree.map(shuffle, data),
+            length=cfg.num_minibatches,
+        )
+        return (opt_state, params, k), metrics
+
+    def training_step(carry, _):
+        ts, state, k = carry
+        k_sgd, k_unroll, k_next = jax.random.split(k, 3)
+        policy = make_policy((ts.normalizer_params, ts.params.policy, ts.params.value))
+
+        def unroll(c, _):
+            s, kk = c
+            kk, k_next_unroll = jax.random.split(kk)
+            s, data = acting.generate_unroll(
+                wrapped, s, policy, kk, cfg.unroll_length, extra_fields=("truncation", "episode_metrics", "episode_done")
+            )
+            return (s, k_next_unroll), data
+
+        (state, _), data = jax.lax.scan(unroll, (state, k_unroll), (), length=lay.unrolls_per_step)
+        data = jax.tree.map(lambda x: jnp.swapaxes(x, 1, 2), data)
+        data = jax.tree.map(lambda x: jnp.reshape(x, (-1,) + x.shape[2:]), data)
+
+        extras = data.extras["state_extras"]
+        done = extras["episode_done"]
+        episode = {k2: jnp.sum(v * done) for k2, v in extras["episode_metrics"].items()}
+        episode["count"] = jnp.sum(done)
+        # every transition of the batch, not only the episodes that ended in it (see "reward per step" in docs/training.md)
+        episode["_reward_sum"] = jnp.sum(data.reward)
+
+        normalizer_params = running_statistics.update(ts.normalizer_params, data.observation, pmap_axis_name=AXIS)
+        (opt_state, params, _), loss_metrics = jax.lax.scan(
+            functools.partial(sgd_step, data=data, normalizer_params=normalizer_params),
+            (ts.optimizer_state, ts.params, k_sgd),
+            (),
+            length=cfg.num_updates_per_batch,
+        )
+        ts = TrainingState(optimizer_state=opt_state, params=params, normalizer_params=normalizer_params)
+        loss_metrics = jax.tree.map(jnp.mean, loss_metrics)
+        return (ts, state, k_next), (loss_metrics, episode)
+
+    def training_epoch(ts, state, k):
+        (ts, state, _), (loss_metrics, episode) = jax.lax.scan(
+            training_step, (ts, state, k), (), length=lay.training_steps_per_epoch
+        )
+        loss_metrics = jax.tree.map(jnp.mean, loss_metrics)
+        episode = jax.lax.psum(jax.tree.map(jnp.sum, episode), AXIS)
+        return ts, state, loss_metrics, episode
+
+    return jax.pmap(training_epoch, axis_name=AXIS, donate_argnums=(0, 1))
+
+
+def _restore(checkpointer: Checkpointer | None, ts: TrainingState, local_key):
+    """(state, key, env steps, epoch) from the newest checkpoint that restores, or the fresh ones."""
+    if checkpointer is None:
+        raise ValueError("resume requested without a checkpoint_dir (or on a process other than 0)")
+    latest = checkpointer.restore_latest({"state": ts, "key": local_key, "env_steps": np.int64(0), "epoch": np.int64(0)})
+    if latest is None:
+        print(f"[vian_jax] no checkpoint in {checkpointer.directory} yet: training from the start", flush=True)
+        return ts, local_key, 0, 0
+    restored = latest[1]
+    return restored["state"], restored["key"], int(restored["env_steps"]), int(restored["epoch"])
+
+
+def _check_finite(host_ts: TrainingState, checkpointer: Checkpointer | None, epoch: int, env_steps: int,
+                  lay: BatchLayout) -> None:
+    """TrainingDivergedError when the epoch's parameters or statistics are not all finite."""
+    if _all_finite((host_ts.params, host_ts.normalizer_params)):
+        return
+    if checkpointer is not None:
+        checkpointer.wait_until_finished()
+    last = checkpointer.latest_step() if checkpointer else None
+    where = f"the last good checkpoint (step {last}) is in {checkpointer.directory}" if last is not None else "no checkpoint had been written yet"
+    raise TrainingDivergedError(
+        f"training produced non-finite parameters in epoch {epoch + 1} (env steps {env_steps}-"
+        f"{env_steps + lay.env_steps_per_epoch}); stopped without saving them; {where}. "
+        "Lower ppo.learning_rate or check the environment's rewards for NaN."
+    )
+
+
+def _epoch_metrics(loss_metrics: dict, episode: dict, lay: BatchLayout) -> dict[str, float]:
+    """An epoch's logged metrics: mean losses, episodes ended, reward per step, per-episode means."""
+    metrics = {f"loss/{k}": float(v) for k, v in loss_metrics.items()}
+    episode = dict(episode)
+    count = float(episode.pop("count"))
+    metrics["episode/count"] = count
+    metrics["rollout/reward_per_step"] = float(episode.pop("_reward_sum")) / lay.env_steps_per_epoch
+    if count > 0:
+        length = float(episode["length"])
+        for k, v in episode.items():
+            name = "episode/sum_reward" if k == "sum_reward" else f"episode/{k}"
+            metrics[name] = float(v) / count if k in ("sum_reward", "length") else float(v) / max(length, 1.0)
+    return metrics
+
+
+def train(
+    env: envs.Env,
+    cfg: PPOConfig,
+    *,
+    seed: int = 0,
+    randomization_fn: Callable | None = None,
+    checkpoint_dir: str | Path | None = None,
+    resume: bool = False,
+    on_epoch: Callable[[EpochReport], None] | None = None,
+    on_compile: Callable[[float], None] | None = None,
+) -> TrainResult:
+    """Trains `env` with Brax PPO. `randomization_fn(model, rng) -> (model, in_axes)` is Brax's form.
+
+    Steps: split the seed's keys; wrap the env and reset it on every local device; make the networks
+    and their fresh state (or restore the newest checkpoint); compile the training epoch ahead of
+    time; run the epochs, each checked for non-finite parameters, checkpointed and reported.
+    `TrainResult.timings` says where the time went.
+    """
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    local_devices = jax.local_devices()
+    lay = layout(cfg, len(local_devices), jax.process_count())
+    local_key, key_env, key_policy, key_value = _split_keys(seed)
+
+    wrapped, env_state = _wrap_env(env, cfg, lay, key_env, randomization_fn)
+    network = make_networks(_obs_size(env_state), env.action_size, cfg)
+    ts = _initial_state(network, _obs_size(env_state), cfg, key_policy, key_value)
+    jax.block_until_ready(env_state)
+    timings["setup_s"] = time.perf_counter() - t_start
+
+    checkpointer = Checkpointer(checkpoint_dir) if checkpoint_dir is not None and jax.process_index() == 0 else None
+    env_steps, start_epoch = 0, 0
+    if resume:
+        t0 = time.perf_counter()
+        ts, local_key, env_steps, start_epoch = _restore(checkpointer, ts, local_key)
+        timings["restore_s"] = time.perf_counter() - t0
+
+    ts = device_put_replicated(ts, local_devices)
+    training_epoch = _make_training_epoch(wrapped, network, cfg, lay)
+    if jax.process_count() == 1:
+        # Compile ahead of time so that the first epoch's steps/s is a true rate. (Across
+        # processes an AOT-compiled pmap expects global shapes, so there it compiles on first call.)
+        t0 = time.perf_counter()
+        epoch_keys = jax.random.split(local_key, lay.local_device_count)
+        training_epoch = training_epoch.lower(ts, env_state, epoch_keys).compile()
+        timings["compile_s"] = time.perf_counter() - t0
+        if on_compile is not None:
+            on_compile(timings["compile_s"])
+    history: list[EpochReport] = []
+    train_seconds = checkpoint_seconds = 0.0
+    try:
+        for epoch in range(start_epoch, lay.num_epochs):
+            local_key, epoch_key = jax.random.split(local_key)
+            t0 = time.perf_counter()
+            ts, env_state, loss_metrics, episode = training_epoch(
+                ts, env_state, jax.random.split(epoch_key, lay.local_device_count)
+            )
+            loss_metrics, episode = jax.device_get(_unreplicate((loss_metrics, episode)))
+            seconds = time.perf_counter() - t0
+            host_ts = _unreplicate(ts)
+            _check_finite(host_ts, checkpointer, epoch, env_steps, lay)
+            env_steps += lay.env_steps_per_epoch
+            train_seconds += seconds
+            sps = lay.env_steps_per_epoch / seconds
+            rate = (len(history) + 1) * lay.env_steps_per_epoch / train_seconds
+            eta = (lay.num_epochs - epoch - 1) * lay.env_steps_per_epoch / rate
+            report = EpochReport(epoch + 1, env_steps, lay.total_env_steps, seconds, sps, eta,
+                                 _epoch_metrics(loss_metrics, episode, lay))
+            history.append(report)
+            if checkpointer is not None:
+                t0 = time.perf_counter()
+                checkpointer.save(
+                    env_steps, {"state": host_ts, "key": local_key, "env_steps": np.int64(env_steps), "epoch": np.int64(epoch + 1)}
+                )
+                checkpoint_seconds += time.perf_counter() - t0
+            if on_epoch is not None:
+                on_epoch(report)
+    finally:
+        if checkpointer is not None:  # the last save (also after Ctrl-C in on_epoch) is complete on disk
+            t0 = time.perf_counter()
+            checkpointer.wait_until_finished()
+            checkpoint_seconds += time.perf_counter() - t0
+    timings["epochs_s"] = train_seconds
+    timings["checkpoints_s"] = checkpoint_seconds
+    timings["total_s"] = time.perf_counter() - t_start
+
+    host_ts = _unreplicate(ts)
+    params = (host_ts.normalizer_params, host_ts.params.policy, host_ts.params.value)
+    return TrainResult(ppo_networks.make_inference_fn(network), params, network, env_steps, history, timings)

@@ -1,0 +1,82 @@
+"""What a task is: one record, `Task`, naming everything the pipeline does differently per task."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+
+def _same_reference(ref: Any, details: Any, cfg: Any) -> Any:
+    return ref
+
+
+def _no_note(cfg: Any) -> str:
+    return ""
+
+
+@dataclass(frozen=True)
+class CEngine:
+    """A task's evaluation protocol in the MuJoCo C engine, through its deployed controller.
+
+    `vian_jax.learn.sim2sim` runs it: it builds the run's unrandomized evaluation env, samples the trials'
+    models, starts one `vian_jax.learn.sim2sim.Walk` per trial (the deployed controller driving the
+    full-collision model) in worker processes, and writes the results; the task says what a trial
+    records and how the trials are judged.
+    """
+
+    measure: Callable[[Any, Any], Callable]
+    """``(env, model) -> measure``: the env's own per-step definitions (jitted) that a trial applies to
+    the C engine's state; built once per worker process (``model``: the C engine's ``MjModel``)."""
+    trial: Callable[[Any, Any, Callable, int], dict]
+    """``(walk, env, measure, num_steps) -> arrays``: one trial from the walk's start, its per-step
+    records ``(num_steps,)`` (plain NumPy, picklable)."""
+    num_steps: Callable[[Any, Any], int]
+    """``(env, cfg) -> steps``: a trial's length in control periods, that of the MJX evaluation."""
+    results: Callable[[dict, Any, Any, dict], dict]
+    """``(trajectories, env, cfg, protocol) -> results``: from the trials' records stacked as
+    (steps, trials), the summary, ``protocol`` (the shared fields given, plus the task's own) and the
+    per-trial ``trials``."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One task, registered once in :data:`vian_jax.learn.tasks.REGISTRY` under :attr:`name`.
+
+    The pipeline reads a run's task from here and nowhere else: training builds the reference and
+    the env with it, evaluation runs its protocol and prints its table, the `--help` page lists
+    its env fields. Its Hydra defaults are ``vian_jax/conf/task/<name>.yaml``.
+    """
+
+    name: str
+    """The value of ``task=`` on the command line and in config.yaml."""
+    env_class: type
+    """The environment (a `vian_jax.sim.envs.base.A1Env`), built as ``env_class(config=..., reference=...)``."""
+    config_class: type
+    """The environment's configuration dataclass (one docstring per field, units in brackets)."""
+    build_reference: Callable[[Any, Any, Any], tuple[Any, Any]]
+    """``(cfg, track, keypoints) -> (reference, details)``: the reference a run's clip gives, and the
+    details its figures draw (`vian_jax.motion.plots.reference_figures`)."""
+    evaluate: Callable[[Any, Any, Any, Any], dict]
+    """``(env, policy, cfg, num_trials) -> results``: the evaluation protocol in `env` (already the
+    evaluation's env), the summary first, then ``protocol`` and the per-trial ``trials``."""
+    format_table: Callable[[dict], str]
+    """The printed table of an eval.json of this task."""
+    index_reference: Callable[[Any, Any, Any], Any] = _same_reference
+    """``(reference, details, cfg) -> reference`` the env plays, after the figures are drawn
+    (default: the same reference)."""
+    summary: str = ""
+    """One line for the `--help` page and the docs."""
+    deploy_spec: Callable[[Any, Any], dict] | None = None
+    """``(env, cfg) -> fields`` of RUN_DIR/policy_deploy.json that the task's deployed controller reads
+    beyond the shared ones (`vian_jax.learn.export.deploy_spec`: format, sizes, control period, joints, leg
+    geometry, PD gains); None: the task has no deployed controller."""
+    deploy_controller: str | None = None
+    """The class of `vian_jax.sim.deploy` that runs the task's deploy file (its name; written into the file,
+    so that the controller, which imports neither JAX nor this registry, knows its class)."""
+    c_engine: CEngine | None = None
+    """The task's evaluation in the MuJoCo C engine (``python -m vian_jax.evaluate RUN_DIR engine=mujoco``);
+    None: the task has none."""
+    smoke_note: Callable[[Any], str] = _no_note
+    """``cfg -> text``: what the task adds to the note at the end of a preset=smoke run, why its short
+    evaluation cannot succeed (empty: nothing to add)."""

@@ -1,0 +1,272 @@
+"""The gait task's evaluation protocol: the paper's task, randomized trials of "move forward 10 m".
+
+Per trial (definitions in docs/method.md):
+* success: the trunk reaches x >= `distance` from its start within the time limit, without a fall
+  (termination) and never more than `corridor` metres from the start line;
+* speed: forward distance / elapsed time, where elapsed time ends at success, at termination, or at
+  the time limit;
+* stamp consistency: over the trial's steps (until it ends) and the four feet, the fraction where
+  the robot's foot contact equals the animal's reference contact d_i;
+* movement consistency: over steps and feet where the reference foot speed is at least delta, the
+  mean cosine between the reference's and the robot's body-frame foot velocity.
+
+The same measures judge the C engine's trials (vian_jax.learn.sim2sim runs this module's ``c_engine_*``
+functions through the deployed controller, vian_jax.sim.deploy.Controller, whose file's gait fields are
+:func:`deploy_spec`). The env and its configuration are
+vian_jax.sim.envs.gait; the reference is the clip's gait cycle (X-11 or raw, by the variant), played by
+phase or, with ``reference.index=time``, as the clip's own cycles in time.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from vian_jax.learn.tasks.base import CEngine, Task
+from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
+
+
+def gait_trace(first, nxt) -> dict:
+    """What a gait trial records per step: trunk xy from the start, and the consistency metrics."""
+    n = nxt.done.shape[0]
+    m = nxt.metrics
+    return {
+        "xy": nxt.pipeline_state.qpos[:, :2] - first.pipeline_state.qpos[:, :2],
+        "stamp": m.get("stamp_consistency", jnp.full((n,), jnp.nan)),
+        "motion": m.get("movement_consistency", jnp.full((n,), jnp.nan)),
+        "motion_weight": m.get("movement_active", jnp.ones((n,))),
+        "out_of_corridor": m.get("out_of_corridor", jnp.zeros((n,))),
+    }
+
+
+def trial_metrics(traj: dict, dt: float, distance: float, corridor: float) -> dict:
+    """Per-trial success, speed and consistencies from `rollout`'s arrays with :func:`gait_trace` (see module docstring)."""
+    x, y = traj["xy"][..., 0], traj["xy"][..., 1]
+    alive = traj["alive"] > 0  # alive when the step was taken
+    steps, trials = x.shape
+    reached = (x >= distance) & alive
+    strayed = (np.abs(y) > corridor) & alive
+    ended = traj["done"].astype(bool) & alive
+    out = []
+    for j in range(trials):
+        first = lambda m: int(np.argmax(m[:, j])) if m[:, j].any() else None  # noqa: E731
+        t_reach, t_stray, t_end = first(reached), first(strayed), first(ended)
+        stop = min(t for t in (t_reach, t_stray, t_end, steps - 1) if t is not None)
+        success = t_reach is not None and t_reach == stop and (t_stray is None or t_stray > t_reach)
+        elapsed = (stop + 1) * dt
+        terminated = t_end is not None and t_end == stop and not success
+        left = (t_stray is not None and t_stray <= stop) or (terminated and traj["out_of_corridor"][stop, j] > 0)
+        live = alive[: stop + 1, j]
+        w = traj["motion_weight"][: stop + 1, j] * live
+        motion = traj["motion"][: stop + 1, j]
+        out.append(
+            {
+                "success": bool(success),
+                "distance": float(x[stop, j]),
+                "time": float(elapsed),
+                "speed": float(x[stop, j] / elapsed),
+                "fell": bool(terminated and not left),
+                "left_corridor": bool(left),
+                "stamp_consistency": float(np.nanmean(traj["stamp"][: stop + 1, j][live])),
+                "movement_consistency": float(np.nansum(motion * w) / max(np.sum(w), 1e-9)),
+            }
+        )
+    return out
+
+
+def outcomes_known(traj: dict, distance: float, corridor: float) -> bool:
+    """True when every trial of `rollout`'s arrays so far has reached `distance`, left the corridor or
+    ended: `trial_metrics` of these arrays is then what it would be for the whole time limit."""
+    alive = traj["alive"] > 0
+    x, y = traj["xy"][..., 0], traj["xy"][..., 1]
+    event = ((x >= distance) | (np.abs(y) > corridor) | traj["done"].astype(bool)) & alive
+    return bool(event.any(axis=0).all())
+
+
+def summarize(trials: list[dict]) -> dict:
+    """Success rate and the means of the per-trial measures."""
+    keys = ("success", "speed", "stamp_consistency", "movement_consistency", "distance")
+    return {
+        "success_rate": float(np.mean([t["success"] for t in trials])),
+        **{f"mean_{k}": float(np.mean([t[k] for t in trials])) for k in keys if k != "success"},
+        "num_trials": len(trials),
+    }
+
+
+def evaluate_gait(env, policy, ev, num_trials: int | None = None, randomization_fn=None) -> dict:
+    """The protocol of `ev` (an `EvalConfig`: distance, time_limit, corridor, seed, num_trials) run
+    with `policy` in `env` (already the evaluation's env: vian_jax.learn.runs.eval_env), one model per
+    trial from `randomization_fn` (default: the env's own, None where its randomization is off);
+    the summary, the protocol and the per-trial measures."""
+    from vian_jax.learn.rollout import rollout
+
+    n = num_trials or ev.num_trials
+    steps = int(round(ev.time_limit / env.dt))
+    rfn = env.randomization_fn if randomization_fn is None else randomization_fn
+    traj = rollout(env, policy, jax.random.PRNGKey(ev.seed), n, steps, rfn, trace=gait_trace,
+                   until=functools.partial(outcomes_known, distance=ev.distance, corridor=ev.corridor))
+    trials = trial_metrics(traj, float(env.dt), ev.distance, ev.corridor)
+    return {
+        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
+                     "randomize": ev.randomize, "deterministic": ev.deterministic, "seed": ev.seed},
+        **summarize(trials),
+        "trials": trials,
+    }
+
+
+def format_table(results: dict) -> str:
+    """The printed table of a gait eval.json: the paper's four measures."""
+    head = f"{'variant':<8} {'clip':<12} {'success':>8} {'speed m/s':>10} {'stamp':>7} {'movement':>9} {'trials':>7}"
+    row = (
+        f"{results['variant']:<8} {Path(str(results['clip'])).stem:<12} {results['success_rate']:>8.2f}"
+        f" {results['mean_speed']:>10.3f} {results['mean_stamp_consistency']:>7.3f}"
+        f" {results['mean_movement_consistency']:>9.3f} {results['num_trials']:>7d}"
+    )
+    return head + "\n" + row
+
+
+# --------------------------------------------------------------------------------------------
+# The deployed controller (vian_jax.sim.deploy.Controller) and the protocol in the C engine (vian_jax.learn.sim2sim).
+
+
+def deploy_spec(env, cfg) -> dict:
+    """The gait's fields of policy_deploy.json (vian_jax.learn.export.deploy_spec): the observation layout and
+    action mapping of vian_jax/sim/envs/gait.py, the reference foot trajectory and the nominal feet."""
+    from vian_jax.sim.robot import constants as c
+
+    ecfg, ref = env.config, env.reference
+    return {
+        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "sin_cos_heading_error",
+                               "gyro_trunk", "feet_fk_trunk", "sin_cos_2pi_phase", "last_action"],
+        "init_phase": float(ecfg.init_phase),
+        "action": {"scale_range": list(ecfg.action.scale_range), "offset_max": list(ecfg.action.offset_max),
+                   "rate_range": list(ecfg.action.rate_range)},
+        "steering": {"gain": float(ecfg.steering.gain), "max_heading": float(ecfg.steering.max_heading)},
+        "reference": {"foot": np.asarray(ref.foot).tolist(), "period_s": float(ref.period), "periodic": bool(ref.periodic),
+                      "cycles": int(getattr(ref, "cycles", 1))},
+        "foot_order": list(c.LEG_NAMES),
+        "nominal_feet": np.asarray(env.nominal_feet).tolist(),
+    }
+
+
+def c_engine_measure(env, model):
+    """A jitted function of one control step's C-engine state that applies the env's definitions:
+    (stamp consistency, movement consistency, its active feet, fell, left the corridor)."""
+    import types
+
+    from vian_jax.motion.reference import sample
+    from vian_jax.sim import rewards
+
+    ref, ecfg = env.reference, env.config
+
+    @jax.jit
+    def measure(qpos, qvel, feet, feet_prev, phase, contact, start):
+        trunk = env.trunk_state(types.SimpleNamespace(qpos=qpos, qvel=qvel))
+        r = sample(ref, phase)
+        foot_vel = ((feet - feet_prev) / ecfg.ctrl_dt)[:, jnp.array([0, 2])]
+        move_c, move_n = rewards.movement_consistency(r["foot_vel"], foot_vel, ecfg.reward.motion_delta)
+        return (rewards.stamp_consistency(r["contact"], contact), move_c, move_n,
+                env.fell(trunk, env.feet_world(trunk, feet)), env.out_of_corridor(trunk, start))
+
+    return measure
+
+
+def c_engine_trial(walk, env, measure, num_steps: int) -> dict[str, np.ndarray]:
+    """One trial in the C engine; per-step arrays (steps,) as :func:`gait_trace` records them, plus ``phase``.
+    The robot's foot contact is MuJoCo's contact list (a foot geom touching the floor or a step)."""
+    ecfg = env.config
+    data, ctrl, start = walk.data, walk.ctrl, walk.start
+    feet_prev = ctrl.feet_fk(walk.q0)
+    out = {k: np.zeros(num_steps) for k in ("stamp", "motion", "motion_weight", "out_of_corridor", "alive", "done", "phase")}
+    out["xy"] = np.zeros((num_steps, 2))
+    alive = 1.0
+    for t in range(num_steps):
+        out["alive"][t] = alive
+        if alive == 0.0:  # the trial ended: keep its last values (trial_metrics reads only up to the end)
+            for k in ("xy", "stamp", "motion", "motion_weight", "out_of_corridor", "phase"):
+                out[k][t] = out[k][t - 1]
+            out["done"][t] = 1.0
+            continue
+        cmd = walk.step()
+        bad = not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel)))
+        feet = ctrl.feet_fk(data.qpos[7:19])
+        contact = walk.foot_contact(ecfg.contact_threshold)
+        stamp, move_c, move_n, fell, left = (np.asarray(v) for v in measure(
+            data.qpos, data.qvel, feet, feet_prev, np.float32(cmd.phase), contact, start))
+        feet_prev = feet
+        out["xy"][t] = data.qpos[:2] - start[:2]
+        out["stamp"][t] = float(stamp)
+        out["motion"][t], out["motion_weight"][t] = float(move_c), float(move_n)
+        out["out_of_corridor"][t] = float(left)
+        out["phase"][t] = cmd.phase
+        done = bool(fell or left or bad)
+        out["done"][t] = float(done)
+        alive = 0.0 if done else alive
+    return out
+
+
+def c_engine_steps(env, cfg) -> int:
+    """A trial's control periods: the evaluation's time limit."""
+    return int(round(cfg.eval.time_limit / float(env.dt)))
+
+
+def c_engine_results(traj: dict, env, cfg, protocol: dict) -> dict:
+    """The 10 m protocol's measures of the C engine's trials (:func:`trial_metrics`, :func:`summarize`)."""
+    ev = cfg.eval
+    trials = trial_metrics(traj, float(env.dt), ev.distance, ev.corridor)
+    return {
+        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor, **protocol},
+        **summarize(trials),
+        "trials": trials,
+    }
+
+
+def smoke_note(cfg) -> str:
+    """Why a smoke run's gait evaluation cannot succeed: its trials are too short for the distance."""
+    e = cfg.eval
+    return (f": a trial of {e.time_limit:g} s cannot cover the task's {e.distance:g} m (that would take"
+            f" {e.distance / e.time_limit:g} m/s)")
+
+
+# --------------------------------------------------------------------------------------------
+# The task's registration (vian_jax.learn.tasks.REGISTRY).
+
+
+def build_reference(cfg, track, keypoints):
+    """The clip's gait cycle and its details: X-11's seasonal pattern (variants vian, x11) or the raw
+    series (rl, rl_folded), at the run's `period` if given; the clip's gait-period check applies."""
+    from vian_jax import config as config_lib
+    from vian_jax.motion import reference as ref_lib
+
+    ref, details = ref_lib.build_reference(track, use_x11=config_lib.uses_x11(cfg), period=cfg.period,
+                                           contact=cfg.reference.contact, return_details=True)
+    keypoints.check_gait_period(float(ref.period))
+    return ref, details
+
+
+def index_reference(ref, details, cfg):
+    """The reference the env plays: the folded cycle, or with ``reference.index=time`` (variant rl's
+    default) the clip's own cycles one after another (vian_jax.motion.reference.time_reference)."""
+    from vian_jax import config as config_lib
+    from vian_jax.motion import reference as ref_lib
+
+    return ref_lib.time_reference(ref, details) if config_lib.reference_index(cfg) == "time" else ref
+
+
+def protocol(env, policy, cfg, num_trials: int | None = None) -> dict:
+    """:func:`evaluate_gait` with the run's ``cfg.eval``."""
+    return evaluate_gait(env, policy, cfg.eval, num_trials)
+
+
+TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_reference=build_reference,
+            index_reference=index_reference, evaluate=protocol, format_table=format_table,
+            summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)",
+            deploy_spec=deploy_spec, deploy_controller="Controller",
+            c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
+                             results=c_engine_results),
+            smoke_note=smoke_note)

@@ -1,0 +1,414 @@
+"""`python -m vian_jax.train gait=horse`: clip -> reference -> Brax PPO -> evaluated, exported policy.
+
+Hydra override syntax: `gait=dog`, `clip=path/to/file.csv mapping=superanimal_quadruped`,
+`variant=rl|rl_folded|x11`, `reference.index=time`, `task=backflip`, `preset=smoke`, `ppo.num_timesteps=2e7`, sweeps with
+`-m gait=horse,dog seed=0,1,2`, and `resume=RUN_DIR` to continue a stopped run.
+
+A run folder holds: config.yaml (the resolved configuration), reference.npz and its figures,
+tb/ (TensorBoard), metrics.jsonl, checkpoints/ (orbax, optimizer state included), policy/ (final
+parameters), policy_export.npz + policy_export.json (NumPy-only policy for the robot), policy.onnx +
+policy_deploy.json (the deployed controller's file set, vian_jax.sim.deploy), eval.json,
+training.png and rollout.mp4.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from vian_jax import config as config_lib
+from vian_jax.learn import rundir
+from vian_jax.learn.runs import (  # noqa: F401  (also offered here, where they were defined before)
+    build_reference, load_clip, make_env, make_randomization_fn, resolved_env)
+from vian_jax._compat import ensure_brax_compat
+from vian_jax.config import TrainConfig
+from vian_jax.learn.timing import PhaseTimes
+
+
+def _fmt_time(seconds: float) -> str:
+    seconds = max(0.0, float(seconds))
+    if seconds < 60:
+        return f"{seconds:.0f}s"
+    m, s = divmod(int(round(seconds)), 60)
+    if m < 60:
+        return f"{m}m{s:02d}s"
+    h, m = divmod(m, 60)
+    return f"{h}h{m:02d}m"
+
+
+def _fmt_num(x: float) -> str:
+    for unit, scale in (("G", 1e9), ("M", 1e6), ("k", 1e3)):
+        if abs(x) >= scale:
+            return f"{x / scale:.2f}{unit}"
+    return f"{x:.0f}"
+
+
+class RunLogger:
+    """Terminal progress, TensorBoard scalars and metrics.jsonl for one run."""
+
+    def __init__(self, run_dir: Path, total_steps: int):
+        from tensorboardX import SummaryWriter
+
+        import logging
+
+        logging.getLogger("absl").setLevel(logging.WARNING)  # orbax's per-save INFO lines
+        self.run_dir = run_dir
+        self.total_steps = total_steps
+        self.writer = SummaryWriter(str(run_dir / "tb"))
+        self.jsonl = None  # opened at the first epoch (see _open_metrics)
+        self.t_start = time.perf_counter()
+
+    def _open_metrics(self, first_epoch: int):
+        """metrics.jsonl for appending, without the rows of epochs >= `first_epoch`: a resumed run trains
+        those again from its checkpoint, so no epoch is ever listed twice (unreadable lines, such as a
+        last line cut by a killed process, are dropped too). Says what it dropped."""
+        path = self.run_dir / "metrics.jsonl"
+        if path.exists():
+            lines = path.read_text().splitlines()
+            keep = [line for line in lines if (_row_epoch(line) or first_epoch) < first_epoch]
+            if len(keep) < len(lines):
+                rundir.write_text_atomic(path, "".join(line + "\n" for line in keep))
+                print(f"[vian_jax] {path}: dropped {len(lines) - len(keep)} rows of epoch {first_epoch} on (trained"
+                      " again from the checkpoint)", flush=True)
+        return open(path, "a")
+
+    def compiled(self, seconds: float) -> None:
+        print(f"[vian_jax] compiled the training epoch in {seconds:.1f} s", flush=True)
+        self.writer.add_scalar("time/compile_s", seconds, 0)
+
+    def epoch(self, report) -> None:
+        m = report.metrics
+        reward = m.get("episode/sum_reward", float("nan"))
+        pct = 100.0 * report.env_steps / max(report.total_env_steps, 1)
+        print(
+            f"[vian_jax] epoch {report.epoch:>3}  steps {_fmt_num(report.env_steps)}/{_fmt_num(report.total_env_steps)}"
+            f" ({pct:4.1f}%)  {_fmt_num(report.steps_per_second)} steps/s  episode reward {reward:8.2f}"
+            f"  len {m.get('episode/length', float('nan')):6.1f}  reward/step {m.get('rollout/reward_per_step', float('nan')):6.3f}"
+            f"  training ETA {'<1s' if 0 < report.eta_seconds < 1 else _fmt_time(report.eta_seconds)}",
+            flush=True,
+        )
+        for k, v in m.items():
+            if math.isfinite(v):
+                self.writer.add_scalar(k, v, report.env_steps)
+        self.writer.add_scalar("training/sps", report.steps_per_second, report.env_steps)
+        self.writer.flush()
+        if self.jsonl is None:
+            self.jsonl = self._open_metrics(report.epoch)
+        row = {"epoch": report.epoch, "env_steps": report.env_steps, "seconds": report.seconds,
+               "sps": report.steps_per_second, "wall": time.perf_counter() - self.t_start, **m}
+        self.jsonl.write(json.dumps(row) + "\n")
+        self.jsonl.flush()
+
+    def close(self) -> None:
+        self.writer.close()
+        if self.jsonl is not None:
+            self.jsonl.close()
+
+
+def _row_epoch(line: str) -> int | None:
+    """The epoch of one metrics.jsonl line, None when the line is not a readable row."""
+    try:
+        return int(json.loads(line)["epoch"])
+    except (ValueError, KeyError, TypeError):
+        return None
+
+
+class _StopAtEpochEnd:
+    """Ctrl-C while epochs run: the first lets the epoch finish and its checkpoint be written, then
+    stops (KeyboardInterrupt from `check`); a second stops at once. Before `arm` (compiling) and
+    after `disarm`, Ctrl-C stops at once as usual."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def arm(self) -> None:
+        if self._previous is None and threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def disarm(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt("stopped at a second Ctrl-C, during an epoch")
+        self.requested = True
+        print("[vian_jax] Ctrl-C: stopping after this epoch and its checkpoint (Ctrl-C again stops at once)", flush=True)
+
+    def check(self, report) -> None:
+        if self.requested:
+            raise KeyboardInterrupt(f"stopped after epoch {report.epoch} (checkpoint at env step {report.env_steps})")
+
+
+def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[TrainConfig, Path, list[str]]:
+    """The run's configuration and folder, checked; nothing is written. Returns (cfg, run_dir, changes).
+
+    A new run: `cfg` with its environment's full configuration (an unknown env field is a
+    ValueError). `resume=`: the folder's config.yaml, with the fields named by `overrides` (the
+    command line's `key=value`; their values come from `cfg`) taken from `cfg` where
+    `rundir.SAFE_RESUME_KEYS` allows it; any other is refused by name. `changes` lists
+    "key: stored -> new" for each changed field. `ppo.num_timesteps` extends (or shortens) the run in
+    epochs of the stored size; it cannot go below the newest checkpoint's step.
+    """
+    from omegaconf import OmegaConf
+
+    if not cfg.resume:
+        run_dir = Path(cfg.run_dir or config_lib.default_run_dir(cfg))
+        env = resolved_env(cfg)  # an unknown env field is refused before the folder exists
+        return config_lib.replace(cfg, run_dir=str(run_dir), env=env), run_dir, []
+    run_dir = Path(cfg.resume)
+    stored_path = run_dir / "config.yaml"
+    safe, refused = rundir.split_resume_overrides(overrides)
+    if refused:
+        raise rundir.RunFolderError(
+            f"resume={run_dir}: {', '.join(rundir.override_key(o) for o in refused)} cannot change on resume (the"
+            f" checkpoints were trained with the values in {stored_path}); resume may change"
+            f" {', '.join(rundir.SAFE_RESUME_KEYS)}; start a new run to change the others"
+        )
+    try:
+        stored = config_lib.from_yaml(stored_path)
+    except ValueError as err:
+        raise ValueError(f"{stored_path}: {err}") from None
+    given, node = OmegaConf.structured(cfg), OmegaConf.structured(stored)
+    keys = [rundir.override_key(o) for o in safe]
+    for key in keys:
+        OmegaConf.update(node, key, OmegaConf.select(given, key), merge=False)
+    if "ppo.num_timesteps" in keys:
+        from vian_jax.learn.ppo import layout
+
+        per_epoch = layout(stored.ppo, 1).env_steps_per_epoch
+        epochs = max(1, math.ceil(cfg.ppo.num_timesteps / per_epoch))
+        trained = max(rundir.checkpoint_steps(run_dir), default=0)
+        if epochs * per_epoch < trained:
+            raise ValueError(f"ppo.num_timesteps={cfg.ppo.num_timesteps}: the newest checkpoint in {run_dir / 'checkpoints'}"
+                             f" already holds {trained} steps; expected at least that many")
+        node.ppo.num_timesteps, node.ppo.num_epochs = epochs * per_epoch, epochs
+    try:
+        new = config_lib.to_object(node)
+    except ValueError as err:
+        raise ValueError(f"resume={run_dir}: {err}") from None
+    old_flat, new_flat = _flat(OmegaConf.structured(stored)), _flat(OmegaConf.structured(new))
+    changes = [f"{k}: {old_flat[k]} -> {v}" for k, v in new_flat.items() if old_flat.get(k) != v]
+    return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir)), run_dir, changes
+
+
+
+def _flat(node, prefix: str = "") -> dict:
+    """A config node as {dotted key: value} (lists as lists)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    out = {}
+    for k, v in node.items():
+        if isinstance(v, DictConfig):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = OmegaConf.to_container(v) if OmegaConf.is_config(v) else v
+    return out
+
+
+def run(cfg: TrainConfig, overrides: Sequence[str] = (), times: PhaseTimes | None = None) -> Path:
+    """Runs the whole job for `cfg` and returns the run folder.
+
+    The folder is locked for the run (`vian_jax.learn.rundir`); a failed start removes what it wrote or
+    marks the folder FAILED. With `cfg.resume`, `overrides` (`key=value` strings or keys) name the
+    fields of `cfg` to carry into the resumed run; only those of `rundir.SAFE_RESUME_KEYS` are accepted.
+    `times` collects the wall time of each phase (`vian_jax.learn.timing`; the command line passes the
+    phases before this call); the run prints them at its end and writes RUN_DIR/timings.json.
+    """
+    from vian_jax.learn import distributed
+
+    times = times if times is not None else PhaseTimes()
+    with times.phase("config"):
+        ensure_brax_compat()
+        config_lib.validate(cfg, check_paths=True)
+        use_compilation_cache(cfg.compilation_cache)
+        distributed.initialize(cfg.distributed)
+        cfg, run_dir, changes = _prepare_run_dir(cfg, overrides)
+    main_process = distributed.is_main_process()
+    with rundir.RunFolder(run_dir, new=not cfg.resume, writer=main_process):
+        if main_process and (changes or not cfg.resume):
+            rundir.write_text_atomic(run_dir / "config.yaml", config_lib.to_yaml(cfg))
+        if changes:
+            print(f"[vian_jax] resume with {'; '.join(changes)} ({run_dir / 'config.yaml'} updated)", flush=True)
+        return _run_in_folder(cfg, run_dir, times)
+
+
+def use_compilation_cache(directory: str | None) -> Path | None:
+    """Turns on JAX's persistent compilation cache in `directory` (`~` expanded; None or "" leaves JAX's
+    setting alone). A second run of the same command then loads its compiled programs (the training
+    epoch, the evaluation, X-11) from there instead of compiling them. Returns the folder in use."""
+    if not directory:
+        return None
+    path = Path(directory).expanduser()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"compilation_cache={directory!r}: cannot make the folder ({err.strerror}); expected a"
+                         " writable folder, or compilation_cache=null to compile without a cache") from None
+    previous = jax.config.jax_compilation_cache_dir
+    if previous != str(path):
+        jax.config.update("jax_compilation_cache_dir", str(path))
+        if previous:  # a cache already opened elsewhere (a notebook) moves here
+            from jax.experimental.compilation_cache import compilation_cache
+
+            compilation_cache.reset_cache()
+        # programs that compile in half a second are cached too (X-11's, the evaluation's small ones)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    return path
+
+
+def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
+    """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
+    from vian_jax.learn import distributed, evaluate as eval_lib, export, ppo
+    from vian_jax.motion.reference import load_reference, save_reference
+
+    t0 = time.perf_counter()
+    print(f"[vian_jax] run folder {run_dir}  (jax {jax.__version__}, {jax.device_count()} x {jax.devices()[0].device_kind})", flush=True)
+
+    ref_path = run_dir / "reference.npz"
+    with times.phase("reference"):
+        if ref_path.exists():
+            reference = load_reference(ref_path)
+        else:
+            reference = build_reference(cfg, figures_dir=run_dir / "figures")
+            partial = save_reference(reference, run_dir / ".reference.tmp.npz")
+            partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
+    with times.phase("env"):
+        env = make_env(cfg, reference)
+
+    if cfg.variant == "x11":
+        print("[vian_jax] variant=x11: the X-11 reference is played open loop; no training", flush=True)
+    else:
+        logger = RunLogger(run_dir, cfg.ppo.num_timesteps)
+        stop = _StopAtEpochEnd()
+
+        def on_compile(seconds: float) -> None:
+            logger.compiled(seconds)
+            stop.arm()
+
+        def on_epoch(report) -> None:
+            stop.arm()  # (several processes compile on the first call: no on_compile)
+            logger.epoch(report)
+            stop.check(report)
+
+        try:
+            result = ppo.train(
+                env,
+                cfg.ppo,
+                seed=cfg.seed,
+                randomization_fn=make_randomization_fn(env),
+                checkpoint_dir=run_dir / "checkpoints",
+                resume=bool(cfg.resume),
+                on_epoch=on_epoch,
+                on_compile=on_compile,
+            )
+        finally:
+            stop.disarm()
+            logger.close()
+        for name in ("setup", "restore", "compile", "epochs", "checkpoints"):
+            if f"{name}_s" in result.timings:
+                times.add(name, result.timings[f"{name}_s"])
+        with times.phase("save"):
+            export.save_params(run_dir / "policy", result.params, env)
+        with times.phase("plots"):
+            from vian_jax.learn import training_plots
+
+            training_plots.training_curves(run_dir / "metrics.jsonl", run_dir / "training.png")
+        print(f"[vian_jax] trained {_fmt_num(result.env_steps)} steps in {_fmt_time(time.perf_counter() - t0)} (wall, compile included)", flush=True)
+
+    if not distributed.is_main_process():
+        return run_dir
+    with times.phase("evaluation"):
+        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference)
+    print(eval_lib.format_table(results), flush=True)
+    print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
+    evaluated = times.total()
+    if cfg.variant != "x11":  # the robot's file sets, after the evaluation: its figures come first
+        with times.phase("export"):
+            export.export_numpy_policy(run_dir, result.params, env, cfg)
+            try:
+                export.export_deploy(run_dir, result.params, env, cfg)
+            except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
+                print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
+                      flush=True)
+    if cfg.video:
+        from vian_jax.learn import video
+
+        with times.phase("video"):
+            video.rollout_video(run_dir, cfg=cfg, env=env, reference=reference)
+    times.write(run_dir / "timings.json", to_evaluated_policy_s=round(evaluated, 3),
+                device=f"{jax.device_count()} x {jax.devices()[0].device_kind}", jax=jax.__version__)
+    print(f"[vian_jax] where the time went: {times.line()} ({evaluated:.1f} s to the evaluated policy;"
+          f" {run_dir / 'timings.json'})", flush=True)
+    print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}", flush=True)
+    return run_dir
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Hydra entry point (`python -m vian_jax.train key=value ...`)."""
+    import os
+
+    from vian_jax.learn import timing
+
+    times = PhaseTimes()
+    age = timing.process_age()  # Python's start and the imports so far
+    if age is not None:
+        times.add("start", age)
+    t_main = time.perf_counter()
+
+    import hydra
+
+    from vian_jax import cli
+
+    # Rollout videos render headless; MuJoCo picks its OpenGL backend when first imported.
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    cli.quiet_third_party()
+    config_lib.register()
+    if argv is not None:
+        sys.argv = [sys.argv[0], *argv]
+    if "--help" in sys.argv[1:] or "-h" in sys.argv[1:]:  # our fields and their docstrings, not Hydra's page
+        print(cli.train_help([a for a in sys.argv[1:] if a not in ("--help", "-h")]))
+        return
+    sys.argv = [sys.argv[0], *config_lib.env_overrides(sys.argv[1:])]
+
+    @hydra.main(version_base=None, config_path="pkg://vian_jax.conf", config_name="config")
+    def _main(node) -> None:
+        from hydra.core.hydra_config import HydraConfig
+        from omegaconf import OmegaConf
+
+        from vian_jax.learn.ppo import CheckpointError, TrainingDivergedError
+
+        hydra_cfg = HydraConfig.get()
+        out_dir = Path(hydra_cfg.runtime.output_dir)
+        made = out_dir.is_dir() and not any(out_dir.iterdir())  # Hydra makes the folder before this runs
+        try:
+            with cli.cli_errors(ValueError, OSError, TrainingDivergedError, CheckpointError, rundir.RunFolderError):
+                # resume=: the run's own config.yaml is checked when loaded, not today's defaults with the overrides
+                cfg = OmegaConf.to_object(node) if node.get("resume") else config_lib.to_object(node)
+                if not cfg.resume and cfg.run_dir is None:
+                    cfg = config_lib.replace(cfg, run_dir=str(out_dir))
+                times.add("config", time.perf_counter() - t_main)  # Hydra's composition (run adds its checks)
+                run(cfg, overrides=list(hydra_cfg.overrides.task), times=times)
+                if hydra_cfg.runtime.choices.get("preset") == "smoke":
+                    print(cli.smoke_note(cfg), flush=True)
+        finally:
+            if made:
+                rundir.remove_if_empty(out_dir)
+
+    with cli.cli_errors():
+        _main()
+
+
+if __name__ == "__main__":
+    main()

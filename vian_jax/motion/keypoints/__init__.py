@@ -1,0 +1,81 @@
+"""Keypoints from pose-estimator files (paper pipeline steps 1-2).
+
+Read DeepLabCut output (`load_keypoints`), map its body parts onto six roles (`ROLES`: head, rump
+and the feet FR, FL, RR, RL), clean the tracks (likelihood cut-off, NaN as missing, left/right swap
+repair, gap interpolation, y flipped to point up), and express the feet in the animal's body frame
+(`body_frame`, the paper's beta and x_body / y_body equations). `write_overlay` draws the result on
+the video; `write_dlc_csv` writes DeepLabCut-style CSVs (the example clips and the mocap projection
+use it). See docs/keypoints.md.
+"""
+
+from vian_jax.motion.keypoints.body import (
+    BodyTrack,
+    body_angle,
+    body_frame,
+    body_origin,
+    facing_direction,
+    to_body_frame,
+    unwrap_angle,
+)
+from vian_jax.motion.keypoints.clean import (
+    Gap,
+    Swap,
+    apply_likelihood_cutoff,
+    fix_pair_swaps,
+    flip_y,
+    interpolate_gaps,
+    mask_non_finite,
+)
+from vian_jax.motion.keypoints.core import FOOT_PAIRS, FPS_RANGE, GAIT_PERIOD_RANGE_S, Keypoints, load_keypoints
+from vian_jax.motion.keypoints.dlc import DEFAULT_SCORER, DlcTable, read_dlc, read_sidecar, sidecar_path, write_dlc_csv
+from vian_jax.motion.keypoints.errors import KeypointsError, KeypointsWarning
+from vian_jax.motion.keypoints.mapping import (
+    BUILTIN_MAPPINGS,
+    FEET,
+    ROLES,
+    guess_mapping,
+    mapping_overrides,
+    parse_mapping,
+    resolve_mapping,
+)
+from vian_jax.motion.keypoints.video import draw_keypoints, video_info, write_overlay
+
+__all__ = [
+    "BUILTIN_MAPPINGS",
+    "BodyTrack",
+    "DEFAULT_SCORER",
+    "DlcTable",
+    "FEET",
+    "FOOT_PAIRS",
+    "FPS_RANGE",
+    "GAIT_PERIOD_RANGE_S",
+    "Gap",
+    "Keypoints",
+    "KeypointsError",
+    "KeypointsWarning",
+    "ROLES",
+    "Swap",
+    "apply_likelihood_cutoff",
+    "body_angle",
+    "body_frame",
+    "body_origin",
+    "draw_keypoints",
+    "facing_direction",
+    "fix_pair_swaps",
+    "flip_y",
+    "guess_mapping",
+    "interpolate_gaps",
+    "load_keypoints",
+    "mapping_overrides",
+    "mask_non_finite",
+    "parse_mapping",
+    "read_dlc",
+    "read_sidecar",
+    "resolve_mapping",
+    "sidecar_path",
+    "to_body_frame",
+    "unwrap_angle",
+    "video_info",
+    "write_dlc_csv",
+    "write_overlay",
+]

@@ -1,0 +1,358 @@
+"""`Keypoints` and `load_keypoints`: a pose-estimator file -> six cleaned role tracks (paper step 1)."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vian_jax.motion.keypoints.clean import (
+    Gap,
+    Swap,
+    apply_likelihood_cutoff,
+    fix_pair_swaps,
+    flip_y,
+    interpolate_gaps,
+    mask_non_finite,
+)
+from vian_jax.motion.keypoints.dlc import choose_individual, DlcTable, read_dlc, read_sidecar
+from vian_jax.motion.keypoints.errors import KeypointsError, KeypointsWarning
+from vian_jax.motion.keypoints.mapping import resolve_mapping, ROLES
+
+#: Left/right pairs (indices into ROLES) whose labels pose estimators swap: fore and hind feet.
+FOOT_PAIRS: tuple[tuple[int, int], ...] = ((2, 3), (4, 5))
+#: Frame rates accepted [Hz]: outside, the fps is surely a typo (or milliseconds per frame).
+FPS_RANGE: tuple[float, float] = (1.0, 1000.0)
+#: Plausible gait (stride) periods of animals [s]: a mouse's fast trot ~0.1 s, an elephant's walk ~2 s.
+GAIT_PERIOD_RANGE_S: tuple[float, float] = (0.05, 5.0)
+
+
+def longest_true_run(mask: np.ndarray) -> tuple[int, int]:
+    """(start, stop) of the longest run of True in a 1-D mask (the first one on ties; (0, 0) if none)."""
+    best, start = (0, 0), None
+    for i, v in enumerate(np.append(np.asarray(mask, bool), False)):
+        if v and start is None:
+            start = i
+        elif not v and start is not None:
+            if i - start > best[1] - best[0]:
+                best = (start, i)
+            start = None
+    return best
+
+@dataclass(frozen=True)
+class Keypoints:
+    """Six role tracks (ROLES order) of one animal, cleaned, in pixels with y pointing UP.
+
+    y up: y = y_flip_ref - y_image, where y_flip_ref is the image height when known (argument or
+    sidecar), else the largest y of any confident point in the file (then y = 0 is the lowest
+    confident point, usually a foot on the ground).
+    """
+
+    xy: np.ndarray
+    """(T, 6, 2) float64 pixels, x right, y up; NaN where missing after cleaning."""
+    likelihood: np.ndarray
+    """(T, 6) the pose estimator's likelihood as read (1/0 for labelled data: labelled or not)."""
+    fps: float
+    source: str
+    """The file read."""
+    mapping: dict[str, str]
+    """role -> body-part name used."""
+    image_size: tuple[int, int] | None
+    """(width, height) in pixels when known."""
+    individual: str | None
+    """The animal chosen in a multi-animal file; None for single-animal files."""
+    y_flip_ref: float
+    """The value y was flipped about (see class docstring); `write_overlay` uses it to flip back."""
+    interpolated: np.ndarray
+    """(T, 6) bool: points filled by gap interpolation."""
+    gaps: tuple[Gap, ...] = ()
+    """Runs of missing frames left unfilled (longer than max_gap, or at the clip's ends)."""
+    swaps: tuple[Swap, ...] = ()
+    """Left/right label swaps that were undone."""
+    mapping_name: str = "custom"
+    """The built-in mapping used (or "custom")."""
+    likelihood_cutoff: float = 0.6
+    max_gap: int = 0
+    index: tuple[str, ...] = field(default=(), repr=False)
+    """The file's row labels (frame numbers or image paths), one per row read."""
+    first_frame: int = 0
+    """Frame number (in the video) of sample 0: the file's first frame index or image number."""
+    in_file: np.ndarray | None = field(default=None, repr=False)
+    """(T,) bool: frames with a row in the file; the others (unlabelled images, frames the file
+    skips or rows left out by ``skip_bad_rows``) are gaps. None: every frame."""
+    labelled: bool = False
+    """True for labelled data (CollectedData_*: x, y only)."""
+    skipped_lines: tuple[int, ...] = ()
+    """Lines of the file left out for a wrong cell count (``skip_bad_rows``)."""
+    fps_source: str = "the fps argument"
+    """Where the fps came from (the argument or the sidecar file), for messages."""
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.xy.shape[0])
+
+    @property
+    def t(self) -> np.ndarray:
+        """(T,) time of each frame since frame `first_frame` [s]."""
+        return np.arange(self.n_frames) / self.fps
+
+    def check_gait_period(self, period_s: float) -> None:
+        """Raises KeypointsError if a gait period of `period_s` seconds is implausible for an animal
+        (outside GAIT_PERIOD_RANGE_S), naming the fps and where it came from."""
+        lo, hi = GAIT_PERIOD_RANGE_S
+        if not lo <= float(period_s) <= hi:
+            raise KeypointsError(
+                f"{self.source}: a gait period of {float(period_s):g} s ({float(period_s) * self.fps:.4g} frames) "
+                f"at {self.fps:g} fps ({self.fps_source}) is implausible: animals' stride periods are {lo:g} "
+                f"to {hi:g} s; check the fps (or the period given)"
+            )
+
+    @property
+    def missing_fraction(self) -> dict[str, float]:
+        """role -> fraction of frames missing after cleaning."""
+        miss = ~np.isfinite(self.xy).all(axis=-1)
+        return {r: float(miss[:, i].mean()) for i, r in enumerate(ROLES)}
+
+    def role(self, name: str) -> np.ndarray:
+        """(T, 2) track of one role."""
+        return self.xy[:, ROLES.index(name)]
+
+    def complete_span(self) -> slice:
+        """The longest run of frames in which all six roles are present (a slice of frames)."""
+        return slice(*longest_true_run(np.isfinite(self.xy).all(axis=(1, 2))))
+
+    def summary(self) -> str:
+        """A few lines on what was read and what cleaning did."""
+        mf = self.missing_fraction
+        n_in = self.n_frames if self.in_file is None else int(self.in_file.sum())
+        span = f"frames {self.first_frame}..{self.first_frame + self.n_frames - 1}"
+        if self.labelled:
+            span += f": {n_in} of {self.n_frames} frames labelled"
+        elif n_in < self.n_frames:
+            span += f": {n_in} of {self.n_frames} frames in the file"
+        lines = [
+            f"{self.source}: {self.n_frames} frames ({span}) at {self.fps:g} fps"
+            + (f", individual {self.individual}" if self.individual else "")
+            + f", mapping {self.mapping_name}",
+            "  missing after cleaning: " + ", ".join(f"{r} {mf[r]:.1%}" for r in ROLES),
+            f"  interpolated points: {int(self.interpolated.sum())} (gaps <= {self.max_gap} frames); "
+            f"likelihood cutoff {self.likelihood_cutoff:g}",
+        ]
+        if self.skipped_lines:
+            lines.append("  skipped rows (cell count): line " + ", ".join(map(str, self.skipped_lines)))
+        if self.gaps:
+            lines.append("  unfilled gaps: " + ", ".join(f"{g.role}[{g.start}:{g.stop}]" for g in self.gaps))
+        if self.swaps:
+            lines.append(
+                "  left/right swaps undone: "
+                + ", ".join(f"{g.roles[0]}/{g.roles[1]}[{g.start}:{g.stop}]" for g in self.swaps)
+            )
+        return "\n".join(lines)
+
+
+def load_keypoints(
+    path: str | Path,
+    mapping: str | Mapping[str, str | Sequence[str]] | None = None,
+    *,
+    individual: str | None = None,
+    fps: float | None = None,
+    likelihood_cutoff: float = 0.6,
+    max_gap: int = 6,
+    image_height: float | None = None,
+    fix_swaps: bool = True,
+    min_frames: int = 10,
+    max_missing: float = 0.5,
+    skip_bad_rows: bool = False,
+    source_software: str | None = None,
+) -> Keypoints:
+    """Read a DeepLabCut file (CSV or H5; single-animal, multi-animal or labelled data) and clean it.
+
+    Rows sit at their frame numbers (the index of a video-analysis file, the number ending a
+    labelled image's name); frames between them that the file lacks are gaps (NaN, likelihood 0),
+    filled like any gap up to `max_gap`, so that time stays right.
+
+    Args:
+        path: the .csv or .h5 file (or, with `source_software`, any file `movement` reads).
+        mapping: body parts -> roles: a built-in mapping's name ("vian", "superanimal_quadruped",
+            "horse10"), a dict role -> body part (or list of alternates), or None to detect the
+            built-in mapping that fits (see `vian_jax.motion.keypoints.mapping`).
+        individual: the animal to read from a multi-animal file (required when it has several).
+        fps: frame rate; default: the "fps" of the JSON sidecar (``<stem>.json`` or
+            ``<name>.json``).
+        likelihood_cutoff: points below it are missing (DeepLabCut's own default pcutoff is 0.6).
+        max_gap: the longest run of missing frames filled by linear interpolation.
+        image_height: the image height used to flip y; default: the sidecar's "image_size" or
+            "image_height", else the largest confident y in the file.
+        fix_swaps: undo brief left/right label swaps of the fore and of the hind feet
+            (`fix_pair_swaps`, at most 2 frames, threshold a tenth of the body length).
+        min_frames: fewer frames than this is an error.
+        max_missing: a role missing in more than this fraction of frames after cleaning is an error.
+        skip_bad_rows: leave out CSV rows whose cell count differs from the header (their frames
+            become gaps, and a warning lists their lines); default: such a row is an error.
+        source_software: read through the `movement` package (``pip install "vian_jax[formats]"``),
+            e.g. "SLEAP", "LightningPose", "DeepLabCut"; default: .slp / .nwb files go there,
+            DeepLabCut .csv / .h5 are read here (`read_dlc`).
+
+    Raises:
+        KeypointsError: the message names the file and the problem (unknown format, a row of the
+            wrong length, frame numbers out of order, duplicated columns, missing body part,
+            unknown individual, no or implausible fps, too few frames, a role missing in most frames).
+    """
+    path = Path(path)
+    src = str(path)
+    if not 0.0 <= likelihood_cutoff <= 1.0:
+        raise KeypointsError(f"{src}: likelihood_cutoff={likelihood_cutoff}: expected a likelihood in [0, 1]")
+    if int(max_gap) != max_gap or max_gap < 0:
+        raise KeypointsError(f"{src}: max_gap={max_gap}: expected a whole number of frames >= 0")
+    if image_height is not None and not float(image_height) > 0:
+        raise KeypointsError(f"{src}: image_height={image_height}: expected a height > 0 [px]")
+    table = read_table(path, skip_bad_rows=skip_bad_rows, source_software=source_software)
+    ind = choose_individual(table, individual)
+    name, chosen = resolve_mapping(mapping, table.bodyparts(ind), src)
+
+    side_path, side = read_sidecar(path)
+    if fps is None:
+        if "fps" not in side:
+            where = f"its sidecar {side_path} has no 'fps'" if side_path else "no JSON sidecar found"
+            raise KeypointsError(
+                f"{src}: frame rate unknown ({where}); pass fps=... (DeepLabCut CSV/H5 files do not store it)"
+            )
+        fps, fps_source = side["fps"], f"from {side_path}"
+    else:
+        fps_source = "the fps argument"
+    try:
+        fps = float(fps)
+    except (TypeError, ValueError):
+        raise KeypointsError(f"{src}: fps must be a number, got {fps!r} ({fps_source})") from None
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise KeypointsError(
+            f"{src}: fps {fps:g} ({fps_source}) is outside {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} Hz; "
+            "expected the video's frame rate in frames per second"
+        )
+    image_size = None
+    if "image_size" in side:
+        try:
+            w, h = side["image_size"]
+            image_size = (int(w), int(h))
+        except (TypeError, ValueError):
+            raise KeypointsError(
+                f"{side_path}: 'image_size' must be [width, height], got {side['image_size']!r}"
+            ) from None
+
+    series = [table.series(ind, chosen[r]) for r in ROLES]
+    xy_raw, lik, in_file = _on_frame_grid(
+        table, np.stack([s[0] for s in series], axis=1), np.stack([s[1] for s in series], axis=1),
+        min_frames=min_frames, max_gap=max_gap, max_missing=max_missing,
+    )
+
+    xy = mask_non_finite(apply_likelihood_cutoff(xy_raw, lik, likelihood_cutoff))
+    if image_height is None:
+        image_height = side.get("image_height", image_size[1] if image_size else None)
+    if image_height is None:
+        if not np.isfinite(xy[..., 1]).any():
+            raise KeypointsError(
+                f"{src}: no point has likelihood >= {likelihood_cutoff}; nothing to read"
+            )
+        y_ref = float(np.nanmax(xy[..., 1]))
+    else:
+        y_ref = float(image_height)
+
+    swaps: tuple[Swap, ...] = ()
+    if fix_swaps:
+        head_rump = np.linalg.norm(xy[:, 0] - xy[:, 1], axis=-1)
+        length = float(np.nanmedian(head_rump)) if np.isfinite(head_rump).any() else 0.0
+        if length > 0:
+            xy, swaps = fix_pair_swaps(xy, FOOT_PAIRS, min_px=0.1 * length, roles=ROLES)
+    xy, filled, gaps = interpolate_gaps(xy, max_gap, roles=ROLES)
+    xy = flip_y(xy, y_ref)
+
+    kp = Keypoints(
+        xy=xy,
+        likelihood=lik,
+        fps=fps,
+        source=src,
+        mapping=chosen,
+        image_size=image_size,
+        individual=ind,
+        y_flip_ref=y_ref,
+        interpolated=filled,
+        gaps=gaps,
+        swaps=swaps,
+        mapping_name=name,
+        likelihood_cutoff=float(likelihood_cutoff),
+        max_gap=int(max_gap),
+        index=table.index,
+        first_frame=int(table.frames[0]),
+        in_file=in_file,
+        labelled=table.labelled,
+        skipped_lines=table.skipped_lines,
+        fps_source=fps_source,
+    )
+    bad = {r: f for r, f in kp.missing_fraction.items() if f > max_missing}
+    if bad:
+        detail = ", ".join(f"{r} ({chosen[r]}) missing in {f:.0%} of frames" for r, f in bad.items())
+        raise KeypointsError(
+            f"{src}: {detail} after cleaning (likelihood cutoff {likelihood_cutoff}, gaps up to "
+            f"{max_gap} frames filled); expected at most {max_missing:.0%}. Check the mapping, or "
+            "lower likelihood_cutoff"
+        )
+    if table.skipped_lines:
+        warnings.warn(
+            f"{src}: skipped {len(table.skipped_lines)} row(s) whose cell count differs from the header "
+            f"(skip_bad_rows), at line {', '.join(map(str, table.skipped_lines))}; their frames are gaps",
+            KeypointsWarning,
+            stacklevel=2,
+        )
+    if gaps:
+        warnings.warn(
+            f"{src}: {len(gaps)} gap(s) left unfilled (longer than {max_gap} frames or at the clip's "
+            "ends): " + ", ".join(f"{g.role}[{g.start}:{g.stop}]" for g in gaps),
+            KeypointsWarning,
+            stacklevel=2,
+        )
+    return kp
+
+
+def read_table(path: Path, *, skip_bad_rows: bool = False, source_software: str | None = None) -> DlcTable:
+    """The file's table: DeepLabCut files by `read_dlc`, other tools' files through `movement`."""
+    from vian_jax.motion.keypoints import movement_io
+
+    software = source_software or movement_io.SOFTWARE_BY_SUFFIX.get(path.suffix.lower())
+    if software is None:
+        return read_dlc(path, skip_bad_rows=skip_bad_rows)
+    return movement_io.read_with_movement(path, software)
+
+
+def _on_frame_grid(
+    table: DlcTable, xy: np.ndarray, lik: np.ndarray, *, min_frames: int, max_gap: int, max_missing: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows (N, 6, 2) / (N, 6) placed at their frame numbers on the span first..last frame.
+
+    Returns (xy (T, 6, 2) NaN where the file has no row, likelihood (T, 6) 0 there, (T,) bool
+    in_file). A span that could not be mostly present even after filling gaps of `max_gap` frames
+    is an error before any large array is made.
+    """
+    src, frames = table.source, table.frames
+    if frames.size == 0:
+        raise KeypointsError(f"{src}: no data rows below the header")
+    first, last = int(frames[0]), int(frames[-1])
+    span, n = last - first + 1, int(frames.size)
+    if span < min_frames:
+        raise KeypointsError(f"{src}: too few frames: {span} (expected at least {min_frames})")
+    reachable = n * (max_gap + 1)
+    if max_missing < 1 and reachable < (1 - max_missing) * span:
+        what = "labelled" if table.labelled else "in the file"
+        raise KeypointsError(
+            f"{src}: only {n} of the {span} frames {first}..{last} are {what}; with gaps up to {max_gap} "
+            f"frames filled at most {reachable} can be present, expected at least {1 - max_missing:.0%}: a "
+            "gait needs (nearly) consecutive frames (label every frame of a short stretch, or analyse the video)"
+        )
+    pos = frames - first
+    xy_out = np.full((span, *xy.shape[1:]), np.nan)
+    lik_out = np.zeros((span, *lik.shape[1:]))
+    in_file = np.zeros(span, dtype=bool)
+    xy_out[pos], lik_out[pos], in_file[pos] = xy, lik, True
+    return xy_out, lik_out, in_file

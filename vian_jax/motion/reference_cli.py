@@ -1,0 +1,147 @@
+"""`python -m vian_jax.reference INPUT --out ref.npz [--figures DIR]`: a keypoint file or built-in clip -> reference.
+
+The motion adaptor's command line (also `vian-reference`): reads the clip, builds the gait or
+aperiodic reference (vian_jax.motion.reference), writes the .npz and, with --figures, the figures of
+vian_jax.motion.plots. Every path and option problem is one line on stderr before any work (exit 2); a
+clip that cannot be turned into a reference is one line too (exit 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from vian_jax.motion.reference import (
+    CONTACTS,
+    DEFAULT_GRID,
+    GROUNDS,
+    ReferenceBuildError,
+    build_aperiodic_reference,
+    build_reference,
+    describe,
+    save_reference,
+    time_reference,
+)
+
+
+def _check_writable(path: Path, option: str, *, folder: bool) -> None:
+    """Raises OSError (one line naming `option`) unless `path` can be written: a file (`folder`
+    False) or a folder (True), its parent folders made as needed. Checked before any work."""
+    import tempfile
+
+    if path.exists() and path.is_dir() != folder:
+        raise OSError(f"{option} {path}: {'not a directory' if folder else 'is a directory'}")
+    base = path if folder and path.is_dir() else path.parent
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise OSError(f"{option} {path}: {base} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=base):
+            pass
+    except OSError as e:
+        raise OSError(f"{option} {path}: cannot write there ({e.strerror or e})") from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m vian_jax.reference",
+        description="Motion adaptor: a keypoint file (or built-in clip) -> reference .npz and figures.",
+    )
+    p.add_argument("input", metavar="INPUT", help="DeepLabCut CSV/H5 file (or, with --source-software, another "
+                   "tool's), or a built-in clip: horse_walk, dog_trot, backflip")
+    p.add_argument("--out", required=True, help="output reference file (.npz)")
+    p.add_argument("--mapping", default=None, help="body parts for the roles: a built-in name (vian, "
+                   "superanimal_quadruped, horse10), pairs head=nose,rump=croup,FR=...,FL=...,RR=...,RL=..., or a "
+                   ".yaml/.json file of role: bodypart (default: detect)")
+    p.add_argument("--individual", default=None, help="animal to read from a multi-animal file")
+    p.add_argument("--fps", type=float, default=None, help="frame rate (default: the file's JSON sidecar)")
+    p.add_argument("--likelihood-cutoff", type=float, default=0.6, help="points below it are missing (default 0.6)")
+    p.add_argument("--max-gap", type=int, default=6, help="longest run of missing frames interpolated (default 6)")
+    p.add_argument("--image-height", type=float, default=None, help="image height to flip y about [px] "
+                   "(default: the sidecar's, else the largest confident y)")
+    p.add_argument("--skip-bad-rows", action="store_true", help="leave out CSV rows whose cell count differs "
+                   "from the header (their frames become gaps) instead of stopping")
+    p.add_argument("--source-software", default=None, help="read through the movement package: SLEAP, "
+                   "LightningPose, Anipose, NWB, DeepLabCut (default: .slp/.nwb there, DeepLabCut files here)")
+    p.add_argument("--no-x11", action="store_true", help="the paper's RL ablation: raw trajectories, only scaled")
+    p.add_argument("--aperiodic", action="store_true", help="build an aperiodic (key-frame) reference; implied for 'backflip'")
+    p.add_argument("--figures", default=None, metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument("--grid", type=int, default=None, help=f"samples per cycle (gaits, default {DEFAULT_GRID}) or per clip")
+    p.add_argument("--period", type=float, default=None, help="gait period in seconds (default: measured)")
+    p.add_argument("--contact", choices=CONTACTS, default="speed", help="gait contact rule: speed (a foot slower "
+                   "than 0.3 of the body over the ground, frame by frame; default) or height (the paper's gamma rule)")
+    p.add_argument("--ground", choices=GROUNDS, default="stance", help="gait foot heights against the ground "
+                   "line of the stance feet (default; a panning camera cancels) or the image row")
+    p.add_argument("--index", choices=("cycle", "time"), default="cycle", help="gait reference as one folded "
+                   "cycle (default) or the clip's own cycles one after another in time")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m vian_jax.reference`` / ``vian-reference``: see ``--help``. Returns the exit status."""
+    from vian_jax.motion.keypoints import KeypointsError, load_keypoints, parse_mapping
+    from vian_jax.motion.keypoints.dlc import check_file
+    from vian_jax.motion.period import PeriodError
+
+    args = _parser().parse_args(argv)
+    try:
+        from vian_jax import examples
+
+        names = tuple(examples.NAMES)
+    except ImportError:
+        examples, names = None, ()
+    aperiodic = args.aperiodic
+    if args.input in names:
+        path = examples.example_path(args.input)
+        aperiodic = aperiodic or args.input == "backflip"
+    else:
+        path = Path(args.input).expanduser()
+        if not path.exists():
+            print(f"error: {args.input}: no such file, and not a built-in clip ({', '.join(names)})", file=sys.stderr)
+            return 2
+    try:  # every path and option problem before any work
+        check_file(path)
+        mapping = parse_mapping(args.mapping, "--mapping")
+        _check_writable(Path(args.out), "--out", folder=False)
+        if args.figures:
+            _check_writable(Path(args.figures), "--figures", folder=True)
+    except (KeypointsError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        kp = load_keypoints(
+            path, mapping, individual=args.individual, fps=args.fps, likelihood_cutoff=args.likelihood_cutoff,
+            max_gap=args.max_gap, image_height=args.image_height, skip_bad_rows=args.skip_bad_rows,
+            source_software=args.source_software,
+        )
+        print(kp.summary())
+        if aperiodic:
+            ref, details = build_aperiodic_reference(kp, grid=args.grid, return_details=True)
+        else:
+            ref, details = build_reference(
+                kp, use_x11=not args.no_x11, period=args.period, grid=args.grid or DEFAULT_GRID, contact=args.contact,
+                ground=args.ground, return_details=True,
+            )
+            kp.check_gait_period(float(ref.period))
+        one_cycle = ref
+        if not aperiodic and args.index == "time":
+            ref = time_reference(ref, details)
+    except (KeypointsError, PeriodError, ReferenceBuildError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    out = save_reference(ref, args.out)
+    print(describe(ref))
+    print(f"  wrote {out}")
+    if args.figures:
+        from vian_jax.motion import plots
+
+        for fig in plots.reference_figures(one_cycle, details, args.figures):  # the folded cycle either way
+            print(f"  wrote {fig}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

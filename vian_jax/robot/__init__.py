@@ -1,8 +1,0 @@
-"""The simulated Unitree A1: MJCF loading (:mod:`.model`), constants (:mod:`.constants`) and
-analytic leg kinematics (:mod:`.kinematics`)."""
-
-from vian_jax.robot import constants
-from vian_jax.robot.kinematics import feet_fk, feet_ik, leg_fk, leg_ik
-from vian_jax.robot.model import load_mjx, load_model
-
-__all__ = ["constants", "feet_fk", "feet_ik", "leg_fk", "leg_ik", "load_mjx", "load_model"]
