@@ -13,8 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vian_jax.learn import tasks
 from vian_jax.motion.reference import Reference
-from vian_jax.sim import envs
 from vian_jax.sim.envs import backflip as bf
 
 STEPS = 50
@@ -72,7 +72,7 @@ def _actions(seed: int) -> jax.Array:
 
 @pytest.fixture(scope="module")
 def plain():
-    env = envs.make("backflip", reference=hand_reference(), randomization={"enabled": False},
+    env = tasks.make("backflip", reference=hand_reference(), randomization={"enabled": False},
                     plan={"time_scale": 1.0})
     run = _compiled_rollout(env, episode_length=EPISODE)
     return env, run, run(jax.random.PRNGKey(0), _actions(0))
@@ -80,7 +80,7 @@ def plain():
 
 @pytest.fixture(scope="module")
 def randomized():
-    env = envs.make("backflip")
+    env = tasks.make("backflip")
     run = _compiled_rollout(env, episode_length=1000)
     out1 = run(jax.random.PRNGKey(3), _actions(1))
     out2 = run(jax.random.PRNGKey(3), _actions(1))
@@ -218,11 +218,11 @@ def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="plan.source"):
         bf.BackflipConfig(plan=bf.BackflipPlanConfig(source="dance"))
     with pytest.raises(ValueError, match="no method _reward_<key>"):
-        envs.make("backflip", reference=hand_reference(), reward={"scales": {"angle": 2.0, "nope": 1.0}})
+        tasks.make("backflip", reference=hand_reference(), reward={"scales": {"angle": 2.0, "nope": 1.0}})
     with pytest.raises(ValueError, match="aperiodic"):
         from vian_jax.motion.reference import sine_reference
 
-        envs.make("backflip", reference=sine_reference())
+        tasks.make("backflip", reference=sine_reference())
 
 
 # ---- the environment --------------------------------------------------------------------------
@@ -277,7 +277,7 @@ def test_elapsed_reference_clock_by_hand():
     assert float(bf.elapsed_video_time(jnp.asarray(0.2), 0.5, times)) == pytest.approx(0.9)
     assert float(bf.elapsed_video_time(jnp.asarray(2.0), 0.5, times)) == pytest.approx(3.0)
     with pytest.raises(ValueError, match="reference_clock"):
-        envs.make("backflip", reward={"reference_clock": "video"})
+        tasks.make("backflip", reward={"reference_clock": "video"})
 
 
 def test_randomized_env_finite_and_deterministic(randomized):

@@ -14,8 +14,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from vian_jax.learn import tasks
 from vian_jax.motion.reference import sample
-from vian_jax.sim import envs
 from vian_jax.sim.envs import gait as gait_lib
 from vian_jax.sim.robot import kinematics
 
@@ -37,10 +37,10 @@ class Compiled:
     step: object
 
 
-@pytest.fixture(scope="module", params=envs.NAMES)
+@pytest.fixture(scope="module", params=tasks.NAMES)
 def compiled(request) -> Compiled:
     name = request.param
-    env = envs.make(name, randomization={"enabled": False})
+    env = tasks.make(name, randomization={"enabled": False})
     return Compiled(name, env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step)))
 
 
@@ -194,26 +194,26 @@ def test_nan_guard(compiled, plain_rollout):
 
 def test_config_errors():
     with pytest.raises(KeyError, match="unknown field 'not_a_field'"):
-        envs.make("gait", not_a_field=1)
+        tasks.make("gait", not_a_field=1)
     with pytest.raises(KeyError, match="randomization: unknown field 'mas'"):
-        envs.make("gait", randomization={"mas": False})
+        tasks.make("gait", randomization={"mas": False})
     with pytest.raises(ValueError, match="no method _reward_<key> for \\['speed'\\]"):
-        envs.make("gait", reward={"scales": {"speed": 1.0}})
+        tasks.make("gait", reward={"scales": {"speed": 1.0}})
     with pytest.raises(ValueError, match="scale_range"):
-        envs.make("gait", action={"scale_range": (1.2, 1.5)})
+        tasks.make("gait", action={"scale_range": (1.2, 1.5)})
     with pytest.raises(TypeError, match="history"):
-        envs.make("gait", history=2.5)
+        tasks.make("gait", history=2.5)
     with pytest.raises(ValueError, match="terrain_steps"):
-        envs.make("gait", randomization={"terrain_steps": True})
+        tasks.make("gait", randomization={"terrain_steps": True})
     with pytest.raises(KeyError, match="unknown task"):
-        envs.make("walk")
+        tasks.make("walk")
 
 
 def test_config_is_an_omegaconf_structured_config():
     from omegaconf import OmegaConf
 
-    for name in envs.NAMES:
-        cfg_cls = envs.REGISTRY[name][1]
+    for name in tasks.NAMES:
+        cfg_cls = tasks.get(name).config_class
         conf = OmegaConf.structured(cfg_cls)
         conf = OmegaConf.merge(conf, OmegaConf.from_dotlist(["randomization.mass=false", "history=4"]))
         obj = OmegaConf.to_object(conf)
@@ -245,14 +245,14 @@ def test_corridor_heading_hand_values():
     err = gait_lib.heading_error(jnp.array([0.1, 3.0, -3.0, 0.0]), jnp.array([-0.1, -0.3, 0.3, 0.0]))
     np.testing.assert_allclose(np.asarray(err), [0.2, 3.3 - 2 * np.pi, -3.3 + 2 * np.pi, 0.0], atol=1e-6)
     with pytest.raises(ValueError, match="steering"):
-        envs.make("gait", steering={"gain": -1.0})
+        tasks.make("gait", steering={"gain": -1.0})
 
 
 def test_steering_turns_the_observed_heading_and_the_yaw_reward():
     """A trunk 0.4 m left of the line, facing +x: it observes the heading error to psi_cmd = -0.2 rad
     and r_body's yaw term is taken on that error; with gain 0 both see yaw 0."""
-    ref_env = envs.make("gait", randomization={"enabled": False}, steering={"gain": 0.0})
-    env = envs.make("gait", randomization={"enabled": False}, steering={"gain": 0.5, "max_heading": 0.3})
+    ref_env = tasks.make("gait", randomization={"enabled": False}, steering={"gain": 0.0})
+    env = tasks.make("gait", randomization={"enabled": False}, steering={"gain": 0.5, "max_heading": 0.3})
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
     data = state.pipeline_state
     state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[1].set(0.4)))

@@ -9,9 +9,9 @@ import textwrap
 import pytest
 
 from vian_jax import cli, config as config_lib
+from vian_jax.learn import tasks
 from vian_jax.learn.ppo import EpochReport
 from vian_jax.learn.train import RunLogger
-from vian_jax.sim import envs
 
 NOISE = ("No OpenGL_accelerate module loaded", "Failed to import warp", "Using JAX default device")
 
@@ -42,7 +42,7 @@ def test_help_of_the_backflip_task_lists_its_env():
 
 
 @pytest.mark.parametrize("cls", [config_lib.TrainConfig, config_lib.PPOConfig, config_lib.EvalConfig,
-                                 *(type(envs.default_config(name)) for name in envs.NAMES)])
+                                 *(type(tasks.default_config(name)) for name in tasks.NAMES)])
 def test_every_field_carries_a_docstring(cls):
     """The help page is only as good as the docstrings: a new field without one fails here."""
     instance = cls()

@@ -28,8 +28,11 @@ import json
 import jax
 import jax.numpy as jnp
 import vian_jax
+import vian_jax.train  # the command's short name is the stage module itself
 from vian_jax import config, examples
 from vian_jax.learn import train
+
+assert vian_jax.train is train
 
 cfg = config.compose(["gait=horse", "preset=smoke"])
 reference = train.build_reference(cfg)
@@ -106,3 +109,6 @@ def test_installed_wheel_makes_and_steps_an_env(wheel, tmp_path):
 
     page = _run([venv / "bin" / "vian-train", "--help"], cwd=outside).stdout
     assert "ppo.num_timesteps=" in page and "preset: default, smoke" in page
+    # Hydra finds the installed package's conf/ (config_path pkg://vian_jax.conf), not a checkout's
+    job = _run([python, "-m", "vian_jax.train", "gait=dog", "preset=smoke", "--cfg", "job"], cwd=outside).stdout
+    assert "clip: dog_trot" in job and "num_timesteps: 2048" in job

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from vian_jax.sim import envs, randomize
+from vian_jax.learn import tasks
+from vian_jax.sim import randomize
 from vian_jax.sim.envs.base import latency_lags
 from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
 from vian_jax.sim.randomize import domain_randomize, RandomizationConfig
@@ -317,11 +318,11 @@ def _dr_rollout(reset, step, action_size: int, seed: int):
     return states
 
 
-@pytest.fixture(scope="module", params=envs.NAMES)
+@pytest.fixture(scope="module", params=tasks.NAMES)
 def randomized(request):
     from brax.envs.wrappers import training as brax_training
 
-    env = envs.make(request.param)
+    env = tasks.make(request.param)
     assert env.randomization_fn is not None
     rand_fn = functools.partial(env.randomization_fn, rng=jax.random.split(jax.random.PRNGKey(7), BATCH))
     wrapped = brax_training.wrap(env, episode_length=20, randomization_fn=rand_fn)
@@ -427,7 +428,7 @@ def test_a_push_changes_the_robots_velocity_by_impulse_over_mass():
     6 / 12.453 = 0.482 m/s along the push, during the push's five control steps only. The same walk
     without the push (its first push 100 s away) is the baseline: the legs' motion alone moves the
     centre of mass's velocity by about 1e-3 m/s (the integrator's drift)."""
-    env = envs.make("gait", randomization=dict(PUSH_ONLY, push_impulse_range=(6.0, 6.0)))
+    env = tasks.make("gait", randomization=dict(PUSH_ONLY, push_impulse_range=(6.0, 6.0)))
     env.sys = env.sys.replace(opt=env.sys.opt.replace(gravity=jnp.zeros(3)))
     mj = env.mj_model
     mass = float(mj.body_mass[1:].sum())

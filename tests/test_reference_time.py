@@ -289,11 +289,11 @@ def test_paper_table_groups_stored_runs_by_row(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("index", ["cycle", "time"])
 def test_env_runs_with_each_indexing(raw_walk, index):
-    from vian_jax.sim import envs
+    from vian_jax.learn import tasks
 
     ref, _, tr = raw_walk
     reference = tr if index == "time" else ref
-    env = envs.make("gait", reference=reference, randomization={"enabled": False})
+    env = tasks.make("gait", reference=reference, randomization={"enabled": False})
     reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
     state = reset(jax.random.split(jax.random.PRNGKey(0), 2))
     actions = jax.random.uniform(jax.random.PRNGKey(1), (4, 2, env.action_size), minval=-1, maxval=1)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from jax.tree_util import Partial
 
+from vian_jax.learn import tasks
 from vian_jax.learn.rollout import rollout
 from vian_jax.learn.tasks.gait import gait_trace, outcomes_known, trial_metrics
 from vian_jax.motion.reference import sine_reference
-from vian_jax.sim import envs
 
 ACTIONS = 21  # the gait env's: foot scales and offsets, phase rate
 
@@ -21,7 +21,7 @@ def _policy(scale, obs, key):
 
 @pytest.mark.slow
 def test_stopping_at_known_outcomes_keeps_every_measure():
-    env = envs.make("gait", reference=sine_reference())
+    env = tasks.make("gait", reference=sine_reference())
     assert env.action_size == ACTIONS
     policy = Partial(_policy, jnp.float32(0.2))  # the scale is data of the compiled program
     rng, steps, distance, corridor = jax.random.PRNGKey(3), 120, 0.05, 0.02
@@ -38,7 +38,7 @@ def test_stopping_at_known_outcomes_keeps_every_measure():
 
 @pytest.mark.slow
 def test_chunks_give_the_single_scan_result_and_a_plain_function_policy_works():
-    env = envs.make("gait", reference=sine_reference(), randomization={"enabled": False})
+    env = tasks.make("gait", reference=sine_reference(), randomization={"enabled": False})
     rng = jax.random.PRNGKey(0)
     one = rollout(env, lambda o, k: _policy(0.1, o, k), rng, 2, 30, None, trace=gait_trace, chunk=30)
     many = rollout(env, lambda o, k: _policy(0.1, o, k), rng, 2, 30, None, trace=gait_trace, chunk=7)

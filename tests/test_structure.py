@@ -177,6 +177,72 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------
+# Stages: the folders follow the pipeline, and each reads only the stages before it.
+
+#: The stage folders in pipeline order: a module of one may import the earlier ones, never a later one.
+STAGES = ("motion", "sim", "learn")
+#: Top-level modules any stage may use (the configuration object, the CLI helpers, the built-in clips).
+SHARED = ("_compat", "_lazy", "cli", "config", "conf", "examples")
+
+
+def stage_of(module: str, graph: dict[str, set[str]], package: str = PACKAGE) -> int | None:
+    """The index in STAGES of a module's stage: its folder's; for another top-level module (a command's
+    short name such as vian_jax.train) the latest stage it imports; None for the package and SHARED."""
+    parts = module.split(".")
+    if len(parts) == 1 or parts[1] in SHARED:
+        return None
+    if parts[1] in STAGES:
+        return STAGES.index(parts[1])
+    found = [stage_of(t, graph, package) for t in graph[module]]  # the graph has no cycle (test above)
+    return max((i for i in found if i is not None), default=None)
+
+
+def layer_breaks(graph: dict[str, set[str]], package: str = PACKAGE) -> list[str]:
+    """Every import from a stage to a later one, as "module -> module"."""
+    out = []
+    for mod in sorted(graph):
+        parts = mod.split(".")
+        if len(parts) < 2 or parts[1] not in STAGES:
+            continue
+        own = STAGES.index(parts[1])
+        for t in sorted(graph[mod]):
+            theirs = stage_of(t, graph, package)
+            if theirs is not None and theirs > own:
+                out.append(f"{mod.removeprefix(package + '.')} ({STAGES[own]}) -> {t.removeprefix(package + '.')} ({STAGES[theirs]})")
+    return out
+
+
+def test_motion_never_imports_sim_or_learn_and_sim_never_learn():
+    broken = layer_breaks(import_graph())
+    assert not broken, "imports against the pipeline's order (motion -> sim -> learn; function-local ones count):\n" + "\n".join(broken)
+
+
+def test_the_layer_check_sees_a_late_import_also_through_a_short_name():
+    graph = {"vian_jax": set(), "vian_jax.config": {"vian_jax.sim.robot"}, "vian_jax.train": {"vian_jax.learn.train"},
+             "vian_jax.motion.reference": {"vian_jax.config", "vian_jax.train"}, "vian_jax.sim.robot": set(),
+             "vian_jax.sim.envs": {"vian_jax.motion.reference", "vian_jax.learn.tasks"},
+             "vian_jax.learn.train": {"vian_jax.sim.envs"}, "vian_jax.learn.tasks": set()}
+    assert layer_breaks(graph) == ["motion.reference (motion) -> train (learn)", "sim.envs (sim) -> learn.tasks (learn)"]
+    graph["vian_jax.motion.reference"] = {"vian_jax.config"}
+    graph["vian_jax.sim.envs"] = {"vian_jax.motion.reference"}
+    assert layer_breaks(graph) == []
+
+
+def test_each_stage_folder_names_what_it_offers():
+    """Every module of a stage folder is in its `__init__`'s MODULES, and every name there resolves."""
+    import importlib
+
+    files = module_files()
+    for stage in STAGES:
+        pkg = importlib.import_module(f"{PACKAGE}.{stage}")
+        own = {m.split(".")[2] for m in files if m.startswith(f"{PACKAGE}.{stage}.")}
+        assert set(pkg.MODULES) == own, f"vian_jax/{stage}/__init__.py MODULES {sorted(pkg.MODULES)}, files {sorted(own)}"
+        assert pkg.__doc__ and all(f"`{m}`" in pkg.__doc__ for m in own), f"vian_jax/{stage}/__init__.py's docstring"
+        for name in pkg.__all__:
+            assert getattr(pkg, name) is not None, f"vian_jax.{stage}.{name}"
+
+
+# --------------------------------------------------------------------------------------------
 # Tasks: registered once (vian_jax.learn.tasks.REGISTRY), read from there by the pipeline.
 
 #: Modules that build, train, evaluate, film, export, deploy or configure any task: none may branch
@@ -229,43 +295,44 @@ def test_every_task_is_registered_once_with_its_parts():
 
     from vian_jax import config
     from vian_jax.learn import tasks
-    from vian_jax.sim import envs
     from vian_jax.sim.envs.base import A1Env
 
     assert tasks.NAMES and set(tasks.NAMES) == set(config.task_names()), (
         f"registered {tasks.NAMES}, Hydra defaults for {config.task_names()} (vian_jax/conf/task/<task>.yaml)")
     for name, task in tasks.REGISTRY.items():
         assert task.name == name
-        assert issubclass(task.env_class, A1Env) and isinstance(envs.default_config(name), task.config_class)
+        assert issubclass(task.env_class, A1Env) and isinstance(tasks.default_config(name), task.config_class)
         assert all(callable(f) for f in (task.build_reference, task.index_reference, task.evaluate, task.format_table))
         assert yaml.safe_load((config.TASK_CONF_DIR / f"{name}.yaml").read_text())["task"] == name
-    assert envs.REGISTRY == {t.name: (t.env_class, t.config_class) for t in tasks.REGISTRY.values()}
-    assert envs.NAMES == tasks.NAMES
+    assert tasks.NAMES == tuple(tasks.REGISTRY)
 
 
 def test_a_registry_line_is_all_the_factories_need(monkeypatch):
-    """A task added to the registry alone is what envs.make, the env config and the printed table use."""
+    """A task added to the registry alone is what tasks.make, the env config and the printed table use."""
     import dataclasses
 
     from vian_jax.learn import evaluate, tasks
     from vian_jax.learn.tasks import gait
-    from vian_jax.sim import envs
 
     pronk = dataclasses.replace(gait.TASK, name="pronk", format_table=lambda results: f"pronk table {results['x']}")
     monkeypatch.setitem(tasks.REGISTRY, "pronk", pronk)
-    assert "pronk" in envs.NAMES and envs.REGISTRY["pronk"] == (gait.TASK.env_class, gait.TASK.config_class)
-    assert isinstance(envs.default_config("pronk"), gait.TASK.config_class)
+    assert tasks.get("pronk") is pronk
+    assert isinstance(tasks.default_config("pronk"), gait.TASK.config_class)
     assert evaluate.format_table({"task": "pronk", "x": 3}) == "pronk table 3"
     with pytest.raises(KeyError, match="unknown task 'hop'; registered: gait, backflip, pronk"):
-        envs.default_config("hop")
+        tasks.default_config("hop")
 
 
-def test_the_run_folder_module_loads_neither_jax_nor_mujoco():
-    """vian_jax.learn.runs sits under every command; importing it must stay cheap (the --help pages)."""
+@pytest.mark.parametrize("modules", [("vian_jax.learn.runs",),
+                                     ("vian_jax.motion", "vian_jax.sim", "vian_jax.learn", "vian_jax.config", "vian_jax.deploy")],
+                         ids=["runs", "stage-folders"])
+def test_the_run_folder_module_loads_neither_jax_nor_mujoco(modules):
+    """vian_jax.learn.runs sits under every command; importing it, and the stage folders (whose
+    `__init__` names their modules without importing them), must stay cheap (the --help pages)."""
     import subprocess
     import sys
 
-    code = "import sys, vian_jax.learn.runs; print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))"
+    code = f"import sys, {', '.join(modules)}; print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "[]", proc.stdout

@@ -145,8 +145,7 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
 
     import yaml
 
-    from vian_jax.learn import train
-    from vian_jax.sim import envs
+    from vian_jax.learn import tasks, train
     from vian_jax.sim.envs import base
 
     overrides = {"sim_dt": 0.004, "reward": {"scales": {"motion": 2.0}}}
@@ -161,8 +160,8 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a full record raises no warning
         loaded = config_lib.from_yaml(run_dir / "config.yaml")
-    expected = base.apply_overrides(envs.default_config("gait"), overrides, "test")
-    assert base.apply_overrides(envs.default_config("gait"), loaded.env, "test") == expected
+    expected = base.apply_overrides(tasks.default_config("gait"), overrides, "test")
+    assert base.apply_overrides(tasks.default_config("gait"), loaded.env, "test") == expected
     assert train.make_env(loaded, None, randomize=False).n_substeps == 5
 
 
@@ -183,14 +182,13 @@ def test_run_folder_without_the_full_env_config_warns(tmp_path, overrides, env):
 
 def test_env_overrides_need_no_plus_and_update_reward_weights():
     """`env.a.b=v` works on the command line (no Hydra `+`), and a reward weight keeps the others."""
-    from vian_jax.learn import train
-    from vian_jax.sim import envs
+    from vian_jax.learn import tasks, train
 
     cfg = config_lib.compose(["task=backflip", "env.reward.reference_clock=plan", "env.reward.scales.rotation=0.5"])
     assert cfg.env == {"reward": {"reference_clock": "plan", "scales": {"rotation": 0.5}}}
     env = train.make_env(cfg, None, randomize=False)
     scales = env.config.reward.scales
-    defaults = envs.default_config("backflip").reward.scales
+    defaults = tasks.default_config("backflip").reward.scales
     assert scales == {**defaults, "rotation": 0.5} and env.config.reward.reference_clock == "plan"
     assert config_lib.env_overrides(["gait=dog", "env.steering.gain=1", "+env.x=1", "ppo.num_envs=8"]) == [
         "gait=dog", "++env.steering.gain=1", "+env.x=1", "ppo.num_envs=8"]

@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from vian_jax.learn import tasks
 from vian_jax.motion.reference import sine_reference
-from vian_jax.sim import envs
 from vian_jax.sim.envs.wrappers import INFO_KEY, RandomizedVmap, reset_keys, wrap_for_training
 
 N = 4
@@ -18,7 +18,7 @@ N = 4
 
 @pytest.fixture(scope="module")
 def env():
-    return envs.make("gait", reference=sine_reference())
+    return tasks.make("gait", reference=sine_reference())
 
 
 def _keys(seed: int):
@@ -81,11 +81,10 @@ def test_a_new_seed_reuses_the_compiled_training_epoch(tmp_path):
         from vian_jax._compat import ensure_brax_compat
         ensure_brax_compat()
         from vian_jax import config as config_lib
-        from vian_jax.learn import ppo
+        from vian_jax.learn import ppo, tasks
         from vian_jax.motion.reference import sine_reference
-        from vian_jax.sim import envs
         cfg = config_lib.compose(["preset=smoke"])
-        env = envs.make("gait", reference=sine_reference())
+        env = tasks.make("gait", reference=sine_reference())
         out = ppo.train(env, cfg.ppo, seed=int(sys.argv[1]), randomization_fn=env.randomization_fn)
         print(json.dumps(out.timings))
     """)

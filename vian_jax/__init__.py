@@ -1,8 +1,15 @@
 """vian_jax: a Unitree A1 imitates an animal's gait or backflip from video keypoints (VIAN) in MJX.
 
-Pipeline (one module each): keypoints -> x11 -> reference (motion adaptor, keyframes) -> envs
-(MJX A1, rewards, randomize) -> train (Brax PPO) -> evaluate. A run folder's parts (config, clip,
-reference, env, policy) are loaded by `runs`; the tasks (gait, backflip) are registered in `tasks`.
+The folders follow the pipeline, each stage reading only those before it:
+
+* `vian_jax.motion`: keypoints -> period -> X-11 -> reference (the motion adaptor, key frames, figures);
+* `vian_jax.sim`: the A1 model, the MJX environments, rewards, domain randomization, the deployed controller;
+* `vian_jax.learn`: the task registry (`tasks`), the run folder (`runs`), training (Brax PPO),
+  evaluation (MJX and the MuJoCo C engine), export, video.
+
+Beside them: `config` (the one configuration object) and `conf/` (its Hydra defaults), `cli`,
+`examples` (the built-in clips) and the A1's MJCF files. The commands keep their short names:
+``python -m vian_jax.train|evaluate|reference|video|export|play|backflip_eval``.
 """
 
 from pathlib import Path

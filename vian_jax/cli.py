@@ -142,16 +142,15 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     run's configuration and of its task's environment, each with its value as composed from
     ``overrides`` and its docstring."""
     from vian_jax import config as config_lib
-    from vian_jax.learn import runs
-    from vian_jax.sim import envs
+    from vian_jax.learn import runs, tasks
 
     cfg = config_lib.compose(list(overrides))
     values = dataclasses.asdict(cfg)
     env_values = runs.resolved_env(cfg)
     rows = [row for row in field_rows(config_lib.TrainConfig, values) if row[0] != "env"]
-    env_cls = type(envs.default_config(cfg.task))
+    env_cls = type(tasks.default_config(cfg.task))
     shown = " ".join(overrides) or "none"
-    others = [t for t in envs.NAMES if t != cfg.task]
+    others = [t for t in tasks.NAMES if t != cfg.task]
     lines = [
         "usage: python -m vian_jax.train [KEY=VALUE ...]       (-m KEY=A,B ... for a sweep)",
         "",

@@ -91,10 +91,10 @@ def resolved_env(cfg: TrainConfig) -> dict:
     """
     from omegaconf import OmegaConf
 
-    from vian_jax.sim import envs
+    from vian_jax.learn import tasks
     from vian_jax.sim.envs import base
 
-    env_cfg = envs.default_config(cfg.task)
+    env_cfg = tasks.default_config(cfg.task)
     if cfg.env:
         try:
             env_cfg = base.apply_overrides(env_cfg, dict(cfg.env), f"env ({cfg.task} task)")
@@ -105,13 +105,13 @@ def resolved_env(cfg: TrainConfig) -> dict:
 
 def make_env(cfg: TrainConfig, reference, randomize: bool | None = None, **extra):
     """The task's environment with the run's overrides; `randomize` (default cfg.randomize) switches every DR row."""
-    from vian_jax.sim import envs
+    from vian_jax.learn import tasks
 
     randomize = cfg.randomize if randomize is None else randomize
     overrides = _merge(dict(cfg.env), extra)
     if not randomize:
         overrides = _merge(overrides, {"randomization": {"enabled": False}})
-    return envs.make(cfg.task, reference=reference, **overrides)
+    return tasks.make(cfg.task, reference=reference, **overrides)
 
 
 def make_randomization_fn(env):
@@ -132,9 +132,9 @@ def eval_env(cfg: TrainConfig, reference, randomize: bool | None = None, env=Non
     """The env the run is evaluated in: its training env with the evaluation's corridor (where the
     task has one), randomized per `randomize` (default cfg.eval.randomize). `env`, the training env
     when the caller has it, is only read for which settings apply."""
-    from vian_jax.sim import envs
+    from vian_jax.learn import tasks
 
-    env_cfg = envs.default_config(cfg.task) if env is None else getattr(env, "config", None)
+    env_cfg = tasks.default_config(cfg.task) if env is None else getattr(env, "config", None)
     randomize = cfg.eval.randomize if randomize is None else randomize
     return make_env(cfg, reference, randomize=randomize, **_eval_overrides(env_cfg, cfg.eval))
 

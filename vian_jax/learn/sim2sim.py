@@ -249,10 +249,10 @@ class Walk:
 
 def env_config(cfg: TrainConfig):
     """The run's environment configuration (its stored ``env`` applied to the task's defaults)."""
-    from vian_jax.sim import envs
+    from vian_jax.learn import tasks
     from vian_jax.sim.envs import base
 
-    return base.apply_overrides(envs.default_config(cfg.task), dict(cfg.env), "env")
+    return base.apply_overrides(tasks.default_config(cfg.task), dict(cfg.env), "env")
 
 
 def c_engine_protocol(cfg: TrainConfig, where: str | Path = "sim2sim"):

@@ -5,14 +5,18 @@ A task is one module here, `vian_jax/learn/tasks/<name>.py`, whose ``TASK`` name
 config class (in `vian_jax/sim/envs/<name>.py`), how a run's clip becomes its reference, its
 evaluation protocol and measures, and its printed table; plus its Hydra defaults in
 `vian_jax/conf/task/<name>.yaml`. Adding one is that module, that file and one line below.
-Training (vian_jax.learn.runs, vian_jax.learn.train), evaluation (vian_jax.learn.evaluate), the env factory
-(vian_jax.sim.envs.make) and the `--help` page read a run's task from here only.
+Training (vian_jax.learn.runs, vian_jax.learn.train), evaluation (vian_jax.learn.evaluate), the env
+factory (:func:`make`, :func:`default_config`), export, the C-engine evaluation and the `--help` page
+read a run's task from here only.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 from vian_jax.learn.tasks import backflip, gait
-from vian_jax.learn.tasks.base import Task
+from vian_jax.learn.tasks.base import CEngine, Task
+from vian_jax.sim.envs import base as env_base
 
 #: task name -> Task.
 REGISTRY: dict[str, Task] = {
@@ -30,4 +34,32 @@ def get(name: str) -> Task:
     return REGISTRY[name]
 
 
-__all__ = ["NAMES", "REGISTRY", "Task", "get"]
+def default_config(name: str) -> Any:
+    """The default environment configuration of task ``name`` (its ``Task.config_class``)."""
+    return get(name).config_class()
+
+
+def make(name: str, reference: Any = None, config: Any = None, **overrides: Any) -> Any:
+    """Builds task ``name``'s environment with ``reference`` (a vian_jax.motion.reference.Reference).
+
+    Args:
+        name: one of ``NAMES`` (the registered tasks).
+        reference: the motion to imitate; ``None`` uses the task's built-in demo reference.
+        config: a full configuration object (the task's config class); default: its defaults.
+        **overrides: fields of the configuration to change; nested configs take dicts
+            (``reward={"scales": {...}}``). Unknown keys are an error.
+
+    Returns:
+        The environment (a ``brax.envs.Env``).
+    """
+    task = get(name)
+    cfg_cls = task.config_class
+    cfg = cfg_cls() if config is None else config
+    if not isinstance(cfg, cfg_cls):
+        raise TypeError(f"vian_jax/learn/tasks make({name!r}): config must be a {cfg_cls.__name__}, got {type(cfg).__name__}")
+    if overrides:
+        cfg = env_base.apply_overrides(cfg, overrides, f"vian_jax/learn/tasks make({name!r}) {cfg_cls.__name__}")
+    return task.env_class(config=cfg, reference=reference)
+
+
+__all__ = ["NAMES", "REGISTRY", "CEngine", "Task", "default_config", "get", "make"]

@@ -1,0 +1,14 @@
+"""``python -m vian_jax.backflip_eval``: the backflip's evaluation and open-loop check.
+
+Its code is `vian_jax.learn.backflip_eval`; this module keeps the old name working, for the command line
+and for imports (``from vian_jax.backflip_eval import evaluate_run``): imported, it is that module itself.
+"""
+
+import sys
+
+from vian_jax.learn import backflip_eval as _module
+
+if __name__ == "__main__":
+    _module.main()
+else:
+    sys.modules[__name__] = _module

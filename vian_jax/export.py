@@ -1,0 +1,14 @@
+"""``python -m vian_jax.export``: the export command (policy.onnx, policy_deploy.json).
+
+Its code is `vian_jax.learn.export`; this module keeps the old name working, for the command line
+and for imports (``from vian_jax.export import export_run``): imported, it is that module itself.
+"""
+
+import sys
+
+from vian_jax.learn import export as _module
+
+if __name__ == "__main__":
+    _module.main()
+else:
+    sys.modules[__name__] = _module

@@ -1,0 +1,21 @@
+"""Learning and evaluation: tasks, training, the run folder, evaluation, export, video.
+
+* `tasks`: the task registry (`tasks.REGISTRY`, `tasks.make`), one `Task` per task.
+* `runs`: a run folder's parts (config, clip, reference, env, policy), below every command.
+* `train` (``python -m vian_jax.train``), with `ppo` (Brax PPO), `distributed`, `rundir` (the
+  folder's lock and atomic writes), `timing` and `training_plots`.
+* `evaluate` (``python -m vian_jax.evaluate``), with `rollout` (the batched trials), `backflip_eval`
+  and `sim2sim` (the deployed controller in the MuJoCo C engine).
+* `policy` and `export` (the parameters, the NumPy and ONNX policies, the controller's file set),
+  `video` and `play`.
+
+This stage reads the simulation and the motion; neither of them reads it.
+"""
+
+from vian_jax._lazy import lazy_attributes
+
+MODULES = ("tasks", "runs", "train", "ppo", "distributed", "rundir", "timing", "training_plots", "evaluate",
+           "rollout", "backflip_eval", "sim2sim", "policy", "export", "video", "play")
+NAMES = {"Task": "tasks", "run": "train"}
+__getattr__, __dir__ = lazy_attributes(__name__, MODULES, NAMES)
+__all__ = [*MODULES, *NAMES]
