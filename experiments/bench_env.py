@@ -7,7 +7,7 @@ Rows (each at every batch size B, timed as a jitted ``lax.scan`` of ``--steps`` 
 vmapped step, random actions drawn inside the scan, compile timed separately, the median of
 ``--repeats`` runs after ``block_until_ready``):
 
-* ``gait``: ``vian_jax.sim.tasks.make("gait")`` without randomization, ``jit(scan(vmap(env.step)))``.
+* ``gait``: ``vian_jax.learn.tasks.make("gait")`` without randomization, ``jit(scan(vmap(env.step)))``.
 * ``gait_dr``: the same env inside ``vian_jax.sim.envs.wrappers.RandomizedVmap`` with the task's
   randomization_fn (model rows batched per env and carried in the env state, latency and external
   force on): what training runs. (Figures in docs/PERF.md before 2026-12-17 used Brax's
@@ -74,7 +74,7 @@ def _env_rollout(step: Callable, action_size: int, steps: int) -> Callable:
 
 
 def parse_env_overrides(items: list[str]) -> dict[str, Any]:
-    """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.sim.tasks.make("gait", **...)``."""
+    """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.learn.tasks.make("gait", **...)``."""
     from omegaconf import OmegaConf
 
     for item in items:

@@ -71,8 +71,8 @@ def main() -> None:
     if mjx.exists() and not args.set:
         rows.append(_row("MJX (eval.json)", json.loads(mjx.read_text())))
     for label, c, dt, pert in variants:
-        r = sim2sim.evaluate_backflip(run_dir, cfg=c, num_trials=args.trials, out=run_dir / "sim2sim_backflip_row.json",
-                                      physics_dt=dt, pert=pert, workers=args.workers)
+        r = sim2sim.evaluate(run_dir, cfg=c, num_trials=args.trials, out=run_dir / "sim2sim_backflip_row.json",
+                             physics_dt=dt, pert=pert, workers=args.workers)
         rows.append(_row(label, r))
         print(f"[sim2sim_backflip] {label:<22} success {r['success_rate']:.2f} crash {r['crash_rate']:.2f}", flush=True)
     (run_dir / "sim2sim_backflip_row.json").unlink(missing_ok=True)

@@ -242,6 +242,23 @@ def test_each_stage_folder_names_what_it_offers():
             assert getattr(pkg, name) is not None, f"vian_jax.{stage}.{name}"
 
 
+#: The commands' and old imports' short names at the top (`python -m vian_jax.train`), and their stage modules.
+SHORT_NAMES = {"train": "learn.train", "evaluate": "learn.evaluate", "video": "learn.video", "export": "learn.export",
+               "play": "learn.play", "sim2sim": "learn.sim2sim", "backflip_eval": "learn.backflip_eval",
+               "reference": "motion.reference", "deploy": "sim.deploy"}
+
+
+def test_a_short_name_is_its_stage_module():
+    """`from vian_jax.train import run` and `monkeypatch.setattr(vian_jax.train, ...)` reach the stage
+    module itself, not a copy; no other top-level module is left besides SHARED."""
+    import importlib
+
+    for short, target in SHORT_NAMES.items():
+        assert importlib.import_module(f"{PACKAGE}.{short}") is importlib.import_module(f"{PACKAGE}.{target}"), short
+    top = {m.split(".")[1] for m in module_files() if m.count(".") >= 1}
+    assert top == {*STAGES, *SHARED, *SHORT_NAMES}, sorted(top - {*STAGES, *SHARED, *SHORT_NAMES})
+
+
 # --------------------------------------------------------------------------------------------
 # Tasks: registered once (vian_jax.learn.tasks.REGISTRY), read from there by the pipeline.
 
