@@ -23,11 +23,14 @@ def _cli(module: str, *args: str, env_extra: dict | None = None) -> subprocess.C
 
 
 def test_c_engine_evaluation_end_to_end(run_dir):
+    from vian_jax import cli
     from vian_jax.learn.evaluate import results_path
 
     overrides = ["engine=mujoco", "eval.time_limit=1.0"]
     proc = _cli("vian_jax.evaluate", str(run_dir), *overrides, "--trials", "2")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    # the command and its two worker processes start quiet (MJX's Warp probe, cli.quiet_third_party)
+    assert not [line for line in (proc.stdout + proc.stderr).splitlines() if line.startswith(cli.WARP_LINES)]
     path = results_path(run_dir, overrides)
     assert f"results: {path}" in proc.stdout
     results = json.loads(path.read_text())

@@ -6,9 +6,14 @@ and for imports (``from vian_jax.video import rollout_video``): imported, it is 
 
 import sys
 
-from vian_jax.learn import video as _module
+if __name__ == "__main__":  # the command: the libraries' start-up lines are silenced before its imports run
+    from vian_jax import cli
 
-if __name__ == "__main__":
-    _module.main()
+    cli.quiet_third_party()
+    from vian_jax.learn.video import main
+
+    main()
 else:
+    from vian_jax.learn import video as _module
+
     sys.modules[__name__] = _module

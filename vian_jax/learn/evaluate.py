@@ -21,10 +21,23 @@ import json
 from pathlib import Path
 
 from vian_jax.config import TrainConfig
-from vian_jax.learn import runs, tasks
-from vian_jax.learn.rollout import rollout  # noqa: F401  (the names below were defined here before)
-from vian_jax.learn.runs import env_eval_overrides, load_policy, results_path, zero_policy  # noqa: F401
-from vian_jax.learn.tasks.gait import gait_trace, summarize, trial_metrics  # noqa: F401
+from vian_jax.learn import runs
+from vian_jax.learn.runs import env_eval_overrides, load_policy, results_path, zero_policy  # noqa: F401  (defined here before)
+
+# Importing this module loads neither JAX nor MJX (the task registry is read when a function needs it):
+# `main` silences the libraries' start-up lines first, and a worker process of the C-engine evaluation,
+# which imports the command's module again, starts quiet.
+_MOVED = {"rollout": "vian_jax.learn.rollout", "gait_trace": "vian_jax.learn.tasks.gait",
+          "summarize": "vian_jax.learn.tasks.gait", "trial_metrics": "vian_jax.learn.tasks.gait"}
+
+
+def __getattr__(name: str):
+    """The names defined here before they moved (`_MOVED`), from their modules."""
+    if name in _MOVED:
+        import importlib
+
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, reference=None, num_trials: int | None = None,
@@ -36,6 +49,8 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
     `env` and `reference` are the run's own when the caller has them (training does); `overrides`
     are only recorded (under "overrides"): the caller applies them to `cfg`.
     """
+    from vian_jax.learn import tasks
+
     run_dir = Path(run_dir)
     cfg = cfg or runs.load_config(run_dir)
     task = tasks.get(cfg.task)
@@ -61,6 +76,8 @@ def _json_default(x):
 
 def format_table(results: dict) -> str:
     """The printed table of an eval.json, its task's (gaits: the paper's four measures)."""
+    from vian_jax.learn import tasks
+
     return tasks.get(results.get("task", "gait")).format_table(results)
 
 

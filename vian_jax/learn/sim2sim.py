@@ -302,7 +302,10 @@ def rollouts(run_dir: str | Path, cfg: TrainConfig, num_trials: int, num_steps: 
     setups = sample_trials(c_engine_model(env_config(cfg).scene, physics_dt), rcfg, num_trials, ev.seed, physics_dt)
     jobs = [(str(run_dir), cfg, s, num_steps, physics_dt, pert) for s in setups]
     if workers > 1 and num_trials > 1:
-        with multiprocessing.get_context("spawn").Pool(min(workers, num_trials)) as pool:
+        from vian_jax import cli
+
+        # each worker silences the libraries' start-up lines (MJX's Warp probe) before its first trial imports them
+        with multiprocessing.get_context("spawn").Pool(min(workers, num_trials), initializer=cli.quiet_third_party) as pool:
             trials = pool.map(_trial_job, jobs)
     else:
         trials = [_trial_job(j) for j in jobs]
