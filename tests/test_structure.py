@@ -1,4 +1,7 @@
-"""The package's module import graph has no cycle (read from the source with `ast`, nothing imported).
+"""The package's shape: its module import graph has no cycle and follows the stages (motion -> sim ->
+learn), the stage folders name their modules, and no pipeline module branches on a task's name.
+
+The import graph is read from the source with `ast` (nothing imported).
 
 Every `import` and `from ... import` counts, at any depth: a function-local import is still an
 arrow from the module that holds it to the one it names (such imports only hide a cycle until the
