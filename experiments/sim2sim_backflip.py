@@ -4,7 +4,7 @@ difference to MJX's training model taken away at a time.
     python experiments/sim2sim_backflip.py RUN_DIR [--trials 20] [--workers 2] [--set eval.randomize=false ...]
 
 Rows (each the backflip protocol of ``python -m vian_jax.evaluate RUN_DIR engine=mujoco``,
-vian_jax/sim2sim.py, with the run's Table I and the same trial seeds):
+vian_jax/learn/sim2sim.py, with the run's Table I and the same trial seeds):
 
 * ``C engine``: as evaluated (full collisions, 2 ms physics step);
 * ``5 ms step``: the MJX env's physics step;
@@ -48,8 +48,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from vian_jax import config as config_lib
-    from vian_jax import sim2sim
     from vian_jax._compat import ensure_brax_compat
+    from vian_jax.learn import sim2sim
 
     ensure_brax_compat()
     run_dir = Path(args.run_dir)
@@ -71,8 +71,8 @@ def main() -> None:
     if mjx.exists() and not args.set:
         rows.append(_row("MJX (eval.json)", json.loads(mjx.read_text())))
     for label, c, dt, pert in variants:
-        r = sim2sim.evaluate_backflip(run_dir, cfg=c, num_trials=args.trials, out=run_dir / "sim2sim_backflip_row.json",
-                                      physics_dt=dt, pert=pert, workers=args.workers)
+        r = sim2sim.evaluate(run_dir, cfg=c, num_trials=args.trials, out=run_dir / "sim2sim_backflip_row.json",
+                             physics_dt=dt, pert=pert, workers=args.workers)
         rows.append(_row(label, r))
         print(f"[sim2sim_backflip] {label:<22} success {r['success_rate']:.2f} crash {r['crash_rate']:.2f}", flush=True)
     (run_dir / "sim2sim_backflip_row.json").unlink(missing_ok=True)

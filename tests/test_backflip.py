@@ -1,4 +1,4 @@
-"""Backflip task (vian_jax/envs/backflip.py) and its evaluation (vian_jax/backflip_eval.py), on CPU.
+"""Backflip task (vian_jax/sim/envs/backflip.py) and its evaluation (vian_jax/learn/backflip_eval.py), on CPU.
 
 Two MJX compiles (one env without randomization on a hand-made reference with round timings, one
 with the paper's randomization on the built-in clip), shared through module-scoped fixtures.
@@ -13,9 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from vian_jax import envs
-from vian_jax.envs import backflip as bf
-from vian_jax.reference import Reference
+from vian_jax.learn import tasks
+from vian_jax.motion.reference import Reference
+from vian_jax.sim.envs import backflip as bf
 
 STEPS = 50
 BATCH = 4
@@ -72,7 +72,7 @@ def _actions(seed: int) -> jax.Array:
 
 @pytest.fixture(scope="module")
 def plain():
-    env = envs.make("backflip", reference=hand_reference(), randomization={"enabled": False},
+    env = tasks.make("backflip", reference=hand_reference(), randomization={"enabled": False},
                     plan={"time_scale": 1.0})
     run = _compiled_rollout(env, episode_length=EPISODE)
     return env, run, run(jax.random.PRNGKey(0), _actions(0))
@@ -80,7 +80,7 @@ def plain():
 
 @pytest.fixture(scope="module")
 def randomized():
-    env = envs.make("backflip")
+    env = tasks.make("backflip")
     run = _compiled_rollout(env, episode_length=1000)
     out1 = run(jax.random.PRNGKey(3), _actions(1))
     out2 = run(jax.random.PRNGKey(3), _actions(1))
@@ -195,8 +195,8 @@ def test_no_success_on_crash_short_turn_or_short_hold():
 def test_body_clearance_standing_and_upside_down():
     import mujoco
 
-    from vian_jax.robot import constants as c
-    from vian_jax.robot.model import load_model
+    from vian_jax.sim.robot import constants as c
+    from vian_jax.sim.robot.model import load_model
 
     m = load_model("flat")
     d = mujoco.MjData(m)
@@ -218,11 +218,11 @@ def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="plan.source"):
         bf.BackflipConfig(plan=bf.BackflipPlanConfig(source="dance"))
     with pytest.raises(ValueError, match="no method _reward_<key>"):
-        envs.make("backflip", reference=hand_reference(), reward={"scales": {"angle": 2.0, "nope": 1.0}})
+        tasks.make("backflip", reference=hand_reference(), reward={"scales": {"angle": 2.0, "nope": 1.0}})
     with pytest.raises(ValueError, match="aperiodic"):
-        from vian_jax.reference import sine_reference
+        from vian_jax.motion.reference import sine_reference
 
-        envs.make("backflip", reference=sine_reference())
+        tasks.make("backflip", reference=sine_reference())
 
 
 # ---- the environment --------------------------------------------------------------------------
@@ -277,7 +277,7 @@ def test_elapsed_reference_clock_by_hand():
     assert float(bf.elapsed_video_time(jnp.asarray(0.2), 0.5, times)) == pytest.approx(0.9)
     assert float(bf.elapsed_video_time(jnp.asarray(2.0), 0.5, times)) == pytest.approx(3.0)
     with pytest.raises(ValueError, match="reference_clock"):
-        envs.make("backflip", reward={"reference_clock": "video"})
+        tasks.make("backflip", reward={"reference_clock": "video"})
 
 
 def test_randomized_env_finite_and_deterministic(randomized):
@@ -289,7 +289,7 @@ def test_randomized_env_finite_and_deterministic(randomized):
     for a, b in zip(jax.tree.leaves(traj1), jax.tree.leaves(traj2)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # one randomized model per env: the critic's parameter block differs between envs
-    from vian_jax import randomize
+    from vian_jax.sim import randomize
 
     params = np.asarray(obs["privileged_state"])[0, :, -len(randomize.PRIVILEGED_NAMES):]
     assert np.all(np.abs(params) <= 1.0 + 1e-5)
@@ -310,7 +310,7 @@ def test_auto_reset_restarts_the_clock(plain):
 
 
 def test_trial_metrics_by_hand():
-    from vian_jax import backflip_eval as be
+    from vian_jax.learn import backflip_eval as be
 
     steps, trials = 10, 2
     traj = {k: np.zeros((steps, trials), np.float32) for k in be.TRACE_KEYS}
@@ -339,7 +339,7 @@ def test_trial_metrics_by_hand():
 
 
 def test_open_loop_plan_flips_in_the_c_engine():
-    from vian_jax import backflip_eval as be
+    from vian_jax.learn import backflip_eval as be
 
     r = be.open_loop_check()
     assert r["roles"] == ("stand", "crouch", "push", "tuck", "reach", "land", "finish")

@@ -14,10 +14,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from vian_jax import envs
-from vian_jax.envs import gait as gait_lib
-from vian_jax.reference import sample
-from vian_jax.robot import kinematics
+from vian_jax.learn import tasks
+from vian_jax.motion.reference import sample
+from vian_jax.sim.envs import gait as gait_lib
+from vian_jax.sim.robot import kinematics
 
 pytestmark = pytest.mark.slow
 
@@ -37,10 +37,10 @@ class Compiled:
     step: object
 
 
-@pytest.fixture(scope="module", params=envs.NAMES)
+@pytest.fixture(scope="module", params=tasks.NAMES)
 def compiled(request) -> Compiled:
     name = request.param
-    env = envs.make(name, randomization={"enabled": False})
+    env = tasks.make(name, randomization={"enabled": False})
     return Compiled(name, env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step)))
 
 
@@ -194,49 +194,49 @@ def test_nan_guard(compiled, plain_rollout):
 
 def test_config_errors():
     with pytest.raises(KeyError, match="unknown field 'not_a_field'"):
-        envs.make("gait", not_a_field=1)
+        tasks.make("gait", not_a_field=1)
     with pytest.raises(KeyError, match="randomization: unknown field 'mas'"):
-        envs.make("gait", randomization={"mas": False})
+        tasks.make("gait", randomization={"mas": False})
     with pytest.raises(ValueError, match="no method _reward_<key> for \\['speed'\\]"):
-        envs.make("gait", reward={"scales": {"speed": 1.0}})
+        tasks.make("gait", reward={"scales": {"speed": 1.0}})
     with pytest.raises(ValueError, match="scale_range"):
-        envs.make("gait", action={"scale_range": (1.2, 1.5)})
+        tasks.make("gait", action={"scale_range": (1.2, 1.5)})
     with pytest.raises(TypeError, match="history"):
-        envs.make("gait", history=2.5)
+        tasks.make("gait", history=2.5)
     with pytest.raises(ValueError, match="terrain_steps: needs scene='steps'.*got scene='flat'"):
-        envs.make("gait", scene="flat", randomization={"terrain_steps": True})  # true on flat ground: refused
+        tasks.make("gait", scene="flat", randomization={"terrain_steps": True})  # true on flat ground: refused
     with pytest.raises(KeyError, match="unknown task"):
-        envs.make("walk")
+        tasks.make("walk")
 
 
 def test_gaits_default_to_table_i_terrain_steps_and_flat_is_one_override():
     """The gait's default is the paper's Table I with its terrain steps: the steps scene, its steps randomized
     (terrain_steps null: on exactly when the scene has steps). scene='flat' alone is flat ground with the row
     off; terrain_steps=false keeps the steps fixed. The backflip stays on flat ground without the row."""
-    from vian_jax.robot import constants as c
+    from vian_jax.sim.robot import constants as c
 
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
-    steps = envs.make("gait")
+    steps = tasks.make("gait")
     assert steps.config.randomization.terrain_steps is True and steps.step_geom_ids.size == c.NUM_STEPS
     models, axes = steps.randomization_fn(steps.sys, keys)
     assert axes.geom_size == 0 and np.ptp(np.asarray(models.geom_size[:, steps.step_geom_ids, 2])) > 0
-    flat = envs.make("gait", scene="flat")
+    flat = tasks.make("gait", scene="flat")
     assert flat.config.randomization.terrain_steps is False and flat.step_geom_ids.size == 0
     models, axes = flat.randomization_fn(flat.sys, keys)
     assert axes.geom_size is None and axes.body_mass == 0  # the other rows as before
-    fixed = envs.make("gait", randomization={"terrain_steps": False})
+    fixed = tasks.make("gait", randomization={"terrain_steps": False})
     assert fixed.step_geom_ids.size == c.NUM_STEPS and fixed.randomization_fn(fixed.sys, keys)[1].geom_size is None
-    flip = envs.make("backflip")
+    flip = tasks.make("backflip")
     assert flip.config.scene == "flat" and flip.config.randomization.terrain_steps is False
-    cfg = envs.default_config("gait")
+    cfg = tasks.default_config("gait")
     assert cfg.scene == "steps" and cfg.randomization.terrain_steps is None
 
 
 def test_config_is_an_omegaconf_structured_config():
     from omegaconf import OmegaConf
 
-    for name in envs.NAMES:
-        cfg_cls = envs.REGISTRY[name][1]
+    for name in tasks.NAMES:
+        cfg_cls = tasks.get(name).config_class
         conf = OmegaConf.structured(cfg_cls)
         conf = OmegaConf.merge(conf, OmegaConf.from_dotlist(["randomization.mass=false", "history=4"]))
         obj = OmegaConf.to_object(conf)
@@ -268,14 +268,14 @@ def test_corridor_heading_hand_values():
     err = gait_lib.heading_error(jnp.array([0.1, 3.0, -3.0, 0.0]), jnp.array([-0.1, -0.3, 0.3, 0.0]))
     np.testing.assert_allclose(np.asarray(err), [0.2, 3.3 - 2 * np.pi, -3.3 + 2 * np.pi, 0.0], atol=1e-6)
     with pytest.raises(ValueError, match="steering"):
-        envs.make("gait", steering={"gain": -1.0})
+        tasks.make("gait", steering={"gain": -1.0})
 
 
 def test_steering_turns_the_observed_heading_and_the_yaw_reward():
     """A trunk 0.4 m left of the line, facing +x: it observes the heading error to psi_cmd = -0.2 rad
     and r_body's yaw term is taken on that error; with gain 0 both see yaw 0."""
-    ref_env = envs.make("gait", randomization={"enabled": False}, steering={"gain": 0.0})
-    env = envs.make("gait", randomization={"enabled": False}, steering={"gain": 0.5, "max_heading": 0.3})
+    ref_env = tasks.make("gait", randomization={"enabled": False}, steering={"gain": 0.0})
+    env = tasks.make("gait", randomization={"enabled": False}, steering={"gain": 0.5, "max_heading": 0.3})
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
     data = state.pipeline_state
     state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[1].set(0.4)))
@@ -302,9 +302,9 @@ def test_steps_scene_keeps_every_touching_contact_in_its_eight_slots():
     from mujoco import mjx
     from mujoco.mjx._src import collision_driver
 
-    from vian_jax.randomize import RandomizationConfig, domain_randomize
-    from vian_jax.robot import constants as c
-    from vian_jax.robot.model import STEPS_MAX_CONTACTS, load_model, step_geom_ids
+    from vian_jax.sim.randomize import domain_randomize, RandomizationConfig
+    from vian_jax.sim.robot import constants as c
+    from vian_jax.sim.robot.model import load_model, step_geom_ids, STEPS_MAX_CONTACTS
 
     limited = load_model("steps")
     assert STEPS_MAX_CONTACTS == 8 and int(limited.numeric("max_contact_points").data[0]) == 8

@@ -19,8 +19,8 @@ import pytest
 from experiments_util import experiment_path, load_experiment
 
 from vian_jax import config as config_lib
-from vian_jax import reference as R
-from vian_jax.keypoints import BodyTrack
+from vian_jax.motion import reference as R
+from vian_jax.motion.keypoints import BodyTrack
 
 #: The generated walk: 8 cycles of P frames at FPS, foot-cycle ODD (every foot) lifted ODD_LIFT times higher.
 P, FPS, CYCLES, ODD, ODD_LIFT, DUTY = 30, 30.0, 8, 4, 1.8, 0.7
@@ -222,7 +222,7 @@ def test_reference_index_follows_the_variant_unless_given():
     assert config_lib.reference_index(config_lib.TrainConfig(variant="rl")) == "time"
     for bad, msg in ((["reference.index=frame"], "expected one of"),
                      (["variant=rl_folded", "reference.index=time"], "is variant=rl"),
-                     (["task=backflip", "reference.index=time"], "only gaits")):
+                     (["task=backflip", "reference.index=time"], "plays its reference by cycle only")):
         with pytest.raises(ValueError, match=msg):
             config_lib.compose(bad)
 
@@ -289,11 +289,11 @@ def test_paper_table_groups_stored_runs_by_row(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("index", ["cycle", "time"])
 def test_env_runs_with_each_indexing(raw_walk, index):
-    from vian_jax import envs
+    from vian_jax.learn import tasks
 
     ref, _, tr = raw_walk
     reference = tr if index == "time" else ref
-    env = envs.make("gait", reference=reference, randomization={"enabled": False})
+    env = tasks.make("gait", reference=reference, randomization={"enabled": False})
     reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
     state = reset(jax.random.split(jax.random.PRNGKey(0), 2))
     actions = jax.random.uniform(jax.random.PRNGKey(1), (4, 2, env.action_size), minval=-1, maxval=1)

@@ -1,4 +1,7 @@
-"""The package's module import graph has no cycle (read from the source with `ast`, nothing imported).
+"""The package's shape: its module import graph has no cycle and follows the stages (motion -> sim ->
+learn), the stage folders name their modules, and no pipeline module branches on a task's name.
+
+The import graph is read from the source with `ast` (nothing imported).
 
 Every `import` and `from ... import` counts, at any depth: a function-local import is still an
 arrow from the module that holds it to the one it names (such imports only hide a cycle until the
@@ -177,10 +180,95 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------
-# Tasks: registered once (vian_jax.tasks.REGISTRY), read from there by the pipeline.
+# Stages: the folders follow the pipeline, and each reads only the stages before it.
 
-#: Modules that build, train, evaluate and film any task: none may branch on the task's name.
-TASK_FREE = ("train", "evaluate", "video", "runs")
+#: The stage folders in pipeline order: a module of one may import the earlier ones, never a later one.
+STAGES = ("motion", "sim", "learn")
+#: Top-level modules any stage may use (the configuration object, the CLI helpers, the built-in clips).
+SHARED = ("_compat", "_lazy", "cli", "config", "conf", "examples")
+
+
+def stage_of(module: str, graph: dict[str, set[str]], package: str = PACKAGE) -> int | None:
+    """The index in STAGES of a module's stage: its folder's; for another top-level module (a command's
+    short name such as vian_jax.train) the latest stage it imports; None for the package and SHARED."""
+    parts = module.split(".")
+    if len(parts) == 1 or parts[1] in SHARED:
+        return None
+    if parts[1] in STAGES:
+        return STAGES.index(parts[1])
+    found = [stage_of(t, graph, package) for t in graph[module]]  # the graph has no cycle (test above)
+    return max((i for i in found if i is not None), default=None)
+
+
+def layer_breaks(graph: dict[str, set[str]], package: str = PACKAGE) -> list[str]:
+    """Every import from a stage to a later one, as "module -> module"."""
+    out = []
+    for mod in sorted(graph):
+        parts = mod.split(".")
+        if len(parts) < 2 or parts[1] not in STAGES:
+            continue
+        own = STAGES.index(parts[1])
+        for t in sorted(graph[mod]):
+            theirs = stage_of(t, graph, package)
+            if theirs is not None and theirs > own:
+                out.append(f"{mod.removeprefix(package + '.')} ({STAGES[own]}) -> {t.removeprefix(package + '.')} ({STAGES[theirs]})")
+    return out
+
+
+def test_motion_never_imports_sim_or_learn_and_sim_never_learn():
+    broken = layer_breaks(import_graph())
+    assert not broken, "imports against the pipeline's order (motion -> sim -> learn; function-local ones count):\n" + "\n".join(broken)
+
+
+def test_the_layer_check_sees_a_late_import_also_through_a_short_name():
+    graph = {"vian_jax": set(), "vian_jax.config": {"vian_jax.sim.robot"}, "vian_jax.train": {"vian_jax.learn.train"},
+             "vian_jax.motion.reference": {"vian_jax.config", "vian_jax.train"}, "vian_jax.sim.robot": set(),
+             "vian_jax.sim.envs": {"vian_jax.motion.reference", "vian_jax.learn.tasks"},
+             "vian_jax.learn.train": {"vian_jax.sim.envs"}, "vian_jax.learn.tasks": set()}
+    assert layer_breaks(graph) == ["motion.reference (motion) -> train (learn)", "sim.envs (sim) -> learn.tasks (learn)"]
+    graph["vian_jax.motion.reference"] = {"vian_jax.config"}
+    graph["vian_jax.sim.envs"] = {"vian_jax.motion.reference"}
+    assert layer_breaks(graph) == []
+
+
+def test_each_stage_folder_names_what_it_offers():
+    """Every module of a stage folder is in its `__init__`'s MODULES, and every name there resolves."""
+    import importlib
+
+    files = module_files()
+    for stage in STAGES:
+        pkg = importlib.import_module(f"{PACKAGE}.{stage}")
+        own = {m.split(".")[2] for m in files if m.startswith(f"{PACKAGE}.{stage}.")}
+        assert set(pkg.MODULES) == own, f"vian_jax/{stage}/__init__.py MODULES {sorted(pkg.MODULES)}, files {sorted(own)}"
+        assert pkg.__doc__ and all(f"`{m}`" in pkg.__doc__ for m in own), f"vian_jax/{stage}/__init__.py's docstring"
+        for name in pkg.__all__:
+            assert getattr(pkg, name) is not None, f"vian_jax.{stage}.{name}"
+
+
+#: The commands' and old imports' short names at the top (`python -m vian_jax.train`), and their stage modules.
+SHORT_NAMES = {"train": "learn.train", "evaluate": "learn.evaluate", "video": "learn.video", "export": "learn.export",
+               "play": "learn.play", "sim2sim": "learn.sim2sim", "backflip_eval": "learn.backflip_eval",
+               "reference": "motion.reference", "deploy": "sim.deploy"}
+
+
+def test_a_short_name_is_its_stage_module():
+    """`from vian_jax.train import run` and `monkeypatch.setattr(vian_jax.train, ...)` reach the stage
+    module itself, not a copy; no other top-level module is left besides SHARED."""
+    import importlib
+
+    for short, target in SHORT_NAMES.items():
+        assert importlib.import_module(f"{PACKAGE}.{short}") is importlib.import_module(f"{PACKAGE}.{target}"), short
+    top = {m.split(".")[1] for m in module_files() if m.count(".") >= 1}
+    assert top == {*STAGES, *SHARED, *SHORT_NAMES}, sorted(top - {*STAGES, *SHARED, *SHORT_NAMES})
+
+
+# --------------------------------------------------------------------------------------------
+# Tasks: registered once (vian_jax.learn.tasks.REGISTRY), read from there by the pipeline.
+
+#: Modules that build, train, evaluate, film, export, deploy or configure any task: none may branch
+#: on the task's name (what differs per task is a field of its `Task`, or of its conf/task/<task>.yaml).
+TASK_FREE = ("learn.train", "learn.evaluate", "learn.video", "learn.runs", "learn.export", "learn.sim2sim", "sim.deploy",
+             "config", "cli")
 
 
 def _task_name_branches(path: Path) -> list[str]:
@@ -209,9 +297,10 @@ def _task_name_branches(path: Path) -> list[str]:
     return found
 
 
-def test_train_evaluate_video_and_runs_do_not_branch_on_the_task():
-    found = [hit for mod in TASK_FREE for hit in _task_name_branches(ROOT / f"{mod}.py")]
-    assert not found, "task-specific branches (they belong in the task's vian_jax/tasks/<task>.py):\n" + "\n".join(found)
+def test_the_pipeline_modules_do_not_branch_on_the_task():
+    files = module_files()
+    found = [hit for mod in TASK_FREE for hit in _task_name_branches(files[f"{PACKAGE}.{mod}"])]
+    assert not found, "task-specific branches (they belong in the task's vian_jax/learn/tasks/<task>.py):\n" + "\n".join(found)
 
 
 def test_the_branch_finder_sees_the_old_shapes(tmp_path):
@@ -224,42 +313,46 @@ def test_the_branch_finder_sees_the_old_shapes(tmp_path):
 def test_every_task_is_registered_once_with_its_parts():
     import yaml
 
-    from vian_jax import config, envs, tasks
-    from vian_jax.envs.base import A1Env
+    from vian_jax import config
+    from vian_jax.learn import tasks
+    from vian_jax.sim.envs.base import A1Env
 
     assert tasks.NAMES and set(tasks.NAMES) == set(config.task_names()), (
         f"registered {tasks.NAMES}, Hydra defaults for {config.task_names()} (vian_jax/conf/task/<task>.yaml)")
     for name, task in tasks.REGISTRY.items():
         assert task.name == name
-        assert issubclass(task.env_class, A1Env) and isinstance(envs.default_config(name), task.config_class)
+        assert issubclass(task.env_class, A1Env) and isinstance(tasks.default_config(name), task.config_class)
         assert all(callable(f) for f in (task.build_reference, task.index_reference, task.evaluate, task.format_table))
         assert yaml.safe_load((config.TASK_CONF_DIR / f"{name}.yaml").read_text())["task"] == name
-    assert envs.REGISTRY == {t.name: (t.env_class, t.config_class) for t in tasks.REGISTRY.values()}
-    assert envs.NAMES == tasks.NAMES
+    assert tasks.NAMES == tuple(tasks.REGISTRY)
 
 
 def test_a_registry_line_is_all_the_factories_need(monkeypatch):
-    """A task added to the registry alone is what envs.make, the env config and the printed table use."""
+    """A task added to the registry alone is what tasks.make, the env config and the printed table use."""
     import dataclasses
 
-    from vian_jax import envs, evaluate, tasks
-    from vian_jax.tasks import gait
+    from vian_jax.learn import evaluate, tasks
+    from vian_jax.learn.tasks import gait
 
     pronk = dataclasses.replace(gait.TASK, name="pronk", format_table=lambda results: f"pronk table {results['x']}")
     monkeypatch.setitem(tasks.REGISTRY, "pronk", pronk)
-    assert "pronk" in envs.NAMES and envs.REGISTRY["pronk"] == (gait.TASK.env_class, gait.TASK.config_class)
-    assert isinstance(envs.default_config("pronk"), gait.TASK.config_class)
+    assert tasks.get("pronk") is pronk
+    assert isinstance(tasks.default_config("pronk"), gait.TASK.config_class)
     assert evaluate.format_table({"task": "pronk", "x": 3}) == "pronk table 3"
     with pytest.raises(KeyError, match="unknown task 'hop'; registered: gait, backflip, pronk"):
-        envs.default_config("hop")
+        tasks.default_config("hop")
 
 
-def test_the_run_folder_module_loads_neither_jax_nor_mujoco():
-    """vian_jax.runs sits under every command; importing it must stay cheap (the --help pages)."""
+@pytest.mark.parametrize("modules", [("vian_jax.learn.runs",),
+                                     ("vian_jax.motion", "vian_jax.sim", "vian_jax.learn", "vian_jax.config", "vian_jax.deploy")],
+                         ids=["runs", "stage-folders"])
+def test_the_run_folder_module_loads_neither_jax_nor_mujoco(modules):
+    """vian_jax.learn.runs sits under every command; importing it, and the stage folders (whose
+    `__init__` names their modules without importing them), must stay cheap (the --help pages)."""
     import subprocess
     import sys
 
-    code = "import sys, vian_jax.runs; print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))"
+    code = f"import sys, {', '.join(modules)}; print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "[]", proc.stdout

@@ -142,15 +142,15 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     run's configuration and of its task's environment, each with its value as composed from
     ``overrides`` and its docstring."""
     from vian_jax import config as config_lib
-    from vian_jax import envs, runs
+    from vian_jax.learn import runs, tasks
 
     cfg = config_lib.compose(list(overrides))
     values = dataclasses.asdict(cfg)
     env_values = runs.resolved_env(cfg)
     rows = [row for row in field_rows(config_lib.TrainConfig, values) if row[0] != "env"]
-    env_cls = type(envs.default_config(cfg.task))
+    env_cls = type(tasks.default_config(cfg.task))
     shown = " ".join(overrides) or "none"
-    others = [t for t in envs.NAMES if t != cfg.task]
+    others = [t for t in tasks.NAMES if t != cfg.task]
     lines = [
         "usage: python -m vian_jax.train [KEY=VALUE ...]       (-m KEY=A,B ... for a sweep)",
         "",
@@ -174,16 +174,14 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
 
 def smoke_note(cfg: Any) -> str:
     """What a run of preset=smoke has shown, and what it cannot (printed at its end)."""
+    from vian_jax.learn import tasks
+
     e = cfg.eval
     note = (
         f"[vian_jax] preset=smoke: every stage ran end to end (reference, compile, {cfg.ppo.num_timesteps} PPO steps,"
         f" export, evaluation over {e.num_trials} trials, video). It cannot train a policy, so success 0.00 is expected"
     )
-    if cfg.task == "gait":
-        note += (
-            f": a trial of {e.time_limit:g} s cannot cover the task's {e.distance:g} m (that would take"
-            f" {e.distance / e.time_limit:g} m/s)"
-        )
+    note += tasks.get(cfg.task).smoke_note(cfg)  # the task's reason its short trials cannot succeed
     return note + ". Without the preset a run trains tens of millions of steps (a GPU job) and evaluates 20 randomized trials."
 
 
