@@ -249,6 +249,7 @@ def test_backflip_export_writes_the_controller_file_set(flip_run_dir):
 
     spec = json.loads((flip_run_dir / "policy_deploy.json").read_text())
     assert spec["task"] == "backflip" and spec["action_size"] == 13
+    assert spec["controller"] == "BackflipController"  # the class Controller.load picks, named by the file
     assert spec["plan"]["roles"] == ["stand", "crouch", "push", "tuck", "reach", "land", "finish"]
     assert len(spec["plan"]["intervals"]) == len(spec["plan"]["poses"]) - 1
     ctrl = Controller.load(flip_run_dir)
