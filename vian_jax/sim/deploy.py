@@ -254,8 +254,9 @@ class Controller:
         q, _ = legs.feet_ik(feet, self.geometry, np)
         return np.clip(q, self.q_lo, self.q_hi), feet
 
-    def step(self, r: Reading) -> Command:
-        """One control period: reading -> observation -> policy -> phase clock -> foot and joint targets."""
+    def _act(self, r: Reading) -> tuple[float, np.ndarray, np.ndarray]:
+        """The time since the last reading (checked), the observation and the policy's action in [-1, 1]
+        (non-finite entries as 0): the start of every controller's step."""
         elapsed = self.dt if self.last_time is None else float(r.time) - self.last_time
         if not 0.0 < elapsed <= _MAX_STEP_GAP * self.dt:
             raise ValueError(f"Reading.time: {r.time} is {elapsed:.4f} s after the last reading; expected (0,"
@@ -263,6 +264,11 @@ class Controller:
         obs = self.observation(r)
         action = self.policy(obs)
         action = np.clip(np.where(np.isfinite(action), action, 0.0), -1.0, 1.0).astype(np.float64)
+        return elapsed, obs, action
+
+    def step(self, r: Reading) -> Command:
+        """One control period: reading -> observation -> policy -> phase clock -> foot and joint targets."""
+        elapsed, obs, action = self._act(r)
         rate = float(unit_interval_map(action[20], self.rate_range, 0.0))
         self.phase = float(np.mod(self.phase + elapsed / self.period * (1.0 + rate), 1.0))
         q, feet = self.targets(action, self.phase)
@@ -414,13 +420,7 @@ class BackflipController(Controller):
 
     def step(self, r: Reading) -> FlipCommand:
         """One control period: reading -> observation -> policy -> key-frame targets and clock -> joint targets."""
-        elapsed = self.dt if self.last_time is None else float(r.time) - self.last_time
-        if not 0.0 < elapsed <= _MAX_STEP_GAP * self.dt:
-            raise ValueError(f"Reading.time: {r.time} is {elapsed:.4f} s after the last reading; expected (0,"
-                             f" {_MAX_STEP_GAP * self.dt}] s (call reset() after a pause)")
-        obs = self.observation(r)
-        action = self.policy(obs)
-        action = np.clip(np.where(np.isfinite(action), action, 0.0), -1.0, 1.0).astype(np.float64)
+        elapsed, obs, action = self._act(r)
         offsets, factor = self.map_action(action)
         interval = self.intervals[min(max(self.seg - 1, 0), self.num_keys - 2)] * factor
         q_next = np.clip(self.next_nominal(self.seg) + offsets, self.q_lo, self.q_hi)
