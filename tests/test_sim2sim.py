@@ -167,3 +167,113 @@ def test_collision_off_switches_off_only_the_named_robot_geoms():
     for g, n in names.items():
         if n.endswith("_foot") or n in ("floor", "trunk_box") or "thigh" in n:
             assert model.geom_contype[g] + model.geom_conaffinity[g] > 0, n
+
+
+def test_play_ghost_of_a_backflip_by_hand():
+    """The flip's reference beside the robot (vian_jax.learn.tasks.backflip.trunk_ghost): a trunk box 0.6 m to
+    the robot's left pitched nose up by beta_ref about the world y axis, pointers (rod, ball) 0.3 m along its
+    nose and 0.2 m along its back and 0.3 m along the robot's nose; the player puts these geoms into a scene."""
+    import mujoco
+
+    from vian_jax.learn import play, sim2sim
+    from vian_jax.learn.tasks import backflip
+    from vian_jax.sim.envs.backflip import pitch_angle
+
+    trunk, half = np.array([1.0, 2.0, 0.3]), (0.13, 0.05, 0.06)
+    quarter = backflip.trunk_ghost(trunk, np.eye(3), np.pi / 2, half)
+    box, nose_rod, nose_tip, back_rod, back_tip, robot_rod, robot_tip = quarter
+    # a quarter turn back: the nose points up, the back backwards (-x)
+    assert box.kind == "box" and np.allclose(box.pos, [1.0, 2.6, 0.3]) and np.allclose(box.size, half)
+    np.testing.assert_allclose(box.mat, [[0, 0, -1], [0, 1, 0], [1, 0, 0]], atol=1e-12)
+    assert nose_rod.kind == back_rod.kind == robot_rod.kind == "capsule" and nose_tip.kind == "sphere"
+    np.testing.assert_allclose(nose_tip.pos, [1.0, 2.6, 0.6], atol=1e-12)
+    np.testing.assert_allclose(nose_rod.pos, [1.0, 2.6, 0.45], atol=1e-12)
+    np.testing.assert_allclose(np.asarray(nose_rod.mat)[:, 2], [0, 0, 1], atol=1e-12)
+    assert nose_rod.size[1] == pytest.approx(0.15)  # a capsule's half-length
+    np.testing.assert_allclose(back_tip.pos, [0.8, 2.6, 0.3], atol=1e-12)
+    np.testing.assert_allclose(robot_tip.pos, [1.3, 2.0, 0.3], atol=1e-12)  # the robot, upright, noses along +x
+    np.testing.assert_allclose(robot_rod.pos, [1.15, 2.0, 0.3], atol=1e-12)
+    # half a turn: upside down, the nose backwards, the back down
+    box, nose_rod, nose_tip, back_rod, back_tip, *_ = backflip.trunk_ghost(trunk, np.eye(3), np.pi, half)
+    np.testing.assert_allclose(box.mat, [[-1, 0, 0], [0, 1, 0], [0, 0, -1]], atol=1e-12)
+    np.testing.assert_allclose(nose_tip.pos, [0.7, 2.6, 0.3], atol=1e-12)
+    np.testing.assert_allclose(back_tip.pos, [1.0, 2.6, 0.1], atol=1e-12)
+    for m in (box, nose_rod, back_rod):  # every frame is a rotation
+        mat = np.asarray(m.mat)
+        assert np.allclose(mat.T @ mat, np.eye(3)) and np.linalg.det(mat) == pytest.approx(1.0)
+    # the env's beta of the ghost is the angle it is drawn at
+    assert float(pitch_angle(backflip.pitch_rotation(0.7))) == pytest.approx(0.7, abs=1e-6)
+
+    scene = mujoco.MjvScene(sim2sim.c_engine_model("flat"), maxgeom=10)
+    play.add_markers(scene, quarter)
+    assert scene.ngeom == 7
+    g = scene.geoms[0]
+    assert g.type == mujoco.mjtGeom.mjGEOM_BOX and scene.geoms[1].type == mujoco.mjtGeom.mjGEOM_CAPSULE
+    np.testing.assert_allclose(g.pos, [1.0, 2.6, 0.3], atol=1e-6)
+    np.testing.assert_allclose(g.size, half, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(g.mat).reshape(3, 3), [[0, 0, -1], [0, 1, 0], [1, 0, 0]], atol=1e-6)
+    np.testing.assert_allclose(scene.geoms[2].pos, [1.0, 2.6, 0.6], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(scene.geoms[1].rgba), backflip.NOSE_RGBA, atol=1e-6)
+
+
+def test_play_of_a_backflip_ghosts_the_reference_on_the_env_clock(flip_run_dir):
+    """On the smoke flip: the player plays the evaluation's trial by default, and after control period k
+    the ghost is pitched by the clip's beta at video time t_0 + k dt / time_scale (the env's "time" clock),
+    interpolated here by hand on the reference's grid."""
+    from vian_jax import config as config_lib
+    from vian_jax.learn import play, sim2sim
+
+    walk, markers, steps = play.player(flip_run_dir)
+    assert type(walk.ctrl).__name__ == "BackflipController"
+    mjx = json.loads((flip_run_dir / "eval.json").read_text())
+    assert steps == round(mjx["protocol"]["duration_s"] / walk.ctrl.dt)  # the plan, hold_time and 1 s
+    ecfg = sim2sim.env_config(config_lib.from_yaml(flip_run_dir / "config.yaml"))
+    assert ecfg.reward.reference_clock == "time"
+    ref = np.load(flip_run_dir / "reference.npz")
+    plan = json.loads((flip_run_dir / "policy_deploy.json").read_text())["plan"]
+    video_times, scale = plan["video_times"], plan["time_scale"]
+    grid = np.linspace(0.0, float(ref["period"]), ref["beta"].shape[0])
+    seen = []
+    for k in range(1, 41):
+        cmd = walk.step()
+        box = markers(walk, cmd, k)[0]
+        tau = min(video_times[0] + k * walk.ctrl.dt / scale, video_times[-1])
+        b = float(np.interp(tau, grid, ref["beta"]))
+        np.testing.assert_allclose(box.mat, [[np.cos(b), 0, -np.sin(b)], [0, 1, 0], [np.sin(b), 0, np.cos(b)]], atol=1e-4)
+        np.testing.assert_allclose(box.pos, walk.data.qpos[:3] + [0.0, 0.6, 0.0], atol=1e-12)
+        seen.append(b)
+    assert max(seen) > np.pi  # the reference's flip lies in these 0.8 s
+
+
+def test_play_headless_writes_a_backflip_video_or_says_why(flip_run_dir, tmp_path):
+    out = tmp_path / "play.mp4"
+    proc = _cli("vian_jax.play", str(flip_run_dir), "--seconds", "1", "--video", "--out", str(out),
+                env_extra={"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "DISPLAY": ""})
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    if out.exists():
+        import cv2
+
+        cap = cv2.VideoCapture(str(out))
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 50 and f"{out} (50 frames)" in proc.stdout
+        ok, frame = cap.read()
+        assert ok and frame.shape == (480, 640, 3) and frame.std() > 5  # a rendered image, not a blank one
+        b, g, r = (frame[..., i].astype(int) for i in range(3))
+        assert np.sum((r > 150) & (r - g > 50) & (b < 90)) > 20  # the ghost's orange nose arrow is in the picture
+    else:
+        lines = [line for line in proc.stdout.splitlines() if "no OpenGL context" in line]
+        assert len(lines) == 1, proc.stdout
+
+
+def test_play_errors_name_the_run_folder_and_the_task_field(flip_run_dir, tmp_path, monkeypatch, capsys):
+    import dataclasses
+
+    from vian_jax.learn import play, tasks
+
+    with pytest.raises(SystemExit):
+        play.main([str(tmp_path)])
+    assert f"{tmp_path}: no config.yaml" in capsys.readouterr().err
+    monkeypatch.setitem(tasks.REGISTRY, "backflip", dataclasses.replace(tasks.get("backflip"), play=None))
+    with pytest.raises(SystemExit):
+        play.main([str(flip_run_dir), "--video"])
+    err = capsys.readouterr().err
+    assert f"{flip_run_dir / 'config.yaml'}: task 'backflip' has nothing to play" in err and "Task.play" in err

@@ -267,8 +267,8 @@ def test_a_short_name_is_its_stage_module():
 
 #: Modules that build, train, evaluate, film, export, deploy or configure any task: none may branch
 #: on the task's name (what differs per task is a field of its `Task`, or of its conf/task/<task>.yaml).
-TASK_FREE = ("learn.train", "learn.evaluate", "learn.video", "learn.runs", "learn.export", "learn.sim2sim", "sim.deploy",
-             "config", "cli")
+TASK_FREE = ("learn.train", "learn.evaluate", "learn.video", "learn.runs", "learn.export", "learn.sim2sim", "learn.play",
+             "sim.deploy", "config", "cli")
 
 
 def _task_name_branches(path: Path) -> list[str]:

@@ -1,14 +1,26 @@
-"""`python -m vian_jax.play RUN_DIR`: the deployed policy walking in the MuJoCo C engine, the animal's
-reference feet beside it.
+"""`python -m vian_jax.play RUN_DIR`: the deployed policy in the MuJoCo C engine, its reference beside it.
 
-The walk is :class:`vian_jax.learn.sim2sim.Walk` (full-collision model, the deployed controller, MuJoCo
-sensors; unrandomized). Beside the robot (0.6 m to its left, following its trunk) four spheres
-play the reference foot trajectory at the controller's phase (nominal stance + f_i(phase), the
-zero action's foot targets); small spheres on the robot mark the feet it is commanded to.
+The robot is :class:`vian_jax.learn.sim2sim.Walk`: the run's deployed controller (policy.onnx through
+`vian_jax.sim.deploy`; a gait's :class:`~vian_jax.sim.deploy.Controller`, a backflip's
+:class:`~vian_jax.sim.deploy.BackflipController`) driving the full-collision model through MuJoCo
+sensors, unrandomized, as in the C-engine evaluation. What is drawn beside it, and for how long it
+plays, is the run's task's (``Task.play``, a `vian_jax.learn.tasks.base.Play`), 0.6 m to the robot's
+left (``PLAY_SIDE_OFFSET``), following its trunk:
+
+* a gait (10 s): four spheres play the animal's reference feet at the controller's phase (nominal
+  stance + f_i(phase), the zero action's foot targets, at the start height); small spheres on the
+  robot mark the feet it is commanded to;
+* a backflip (the C-engine trial: the nominal plan, ``success.hold_time`` and 1 s): a translucent
+  ghost of the trunk (the model's trunk box) pitched by the reference angle beta_ref on the env's
+  clock (``reward.reference_clock``: the elapsed time over ``plan.time_scale``, or the key-frame
+  clock), with an orange pointer (a rod and a ball at its tip) along its nose and a purple one along
+  its back; a half-opaque orange pointer along the robot's own nose compares the two.
 
 Where a display exists, ``mujoco.viewer`` shows it live (``--video`` forces a file instead).
-Headless, it renders RUN_DIR/play.mp4 with MuJoCo's offscreen renderer (set MUJOCO_GL=egl or
-osmesa); where no OpenGL context can be made it says so in one line and exits 0.
+Headless, it renders RUN_DIR/play.mp4 (one frame per control period, the camera on the middle of
+the robot and its reference, from the front right) with MuJoCo's offscreen renderer (set
+MUJOCO_GL=egl or osmesa); where no OpenGL context can be made it says so in one line and exits 0.
+``--seconds`` replaces the task's length.
 """
 
 from __future__ import annotations
@@ -20,36 +32,18 @@ from pathlib import Path
 
 import numpy as np
 
-SIDE_OFFSET = np.array([0.0, 0.6, 0.0])  #: where the reference feet are drawn, from the trunk [m]
-_COLORS = np.array([[0.9, 0.2, 0.2, 1], [0.2, 0.4, 0.9, 1], [0.1, 0.7, 0.2, 1], [0.9, 0.7, 0.1, 1]], np.float32)
 
-
-def marker_positions(walk, cmd) -> tuple[np.ndarray, np.ndarray]:
-    """World positions (4, 3) of the reference feet beside the robot and (4, 3) of the commanded feet."""
-    from vian_jax.sim.deploy import sample_foot
-
-    ctrl, d = walk.ctrl, walk.data
-    ref = sample_foot(ctrl.foot_ref, cmd.phase)
-    ref_feet = ctrl.nominal_feet + np.stack([ref[:, 0], np.zeros(4), ref[:, 1]], axis=-1)
-    trunk = d.qpos[:3].copy()
-    ground = np.array([trunk[0], trunk[1], walk.start[2]])
-    rot = d.xmat[walk.trunk_id].reshape(3, 3)
-    return ground + SIDE_OFFSET + ref_feet, trunk + cmd.feet @ rot.T
-
-
-def add_markers(scene, ref_world: np.ndarray, cmd_world: np.ndarray) -> None:
-    """Appends the reference feet (r 2 cm) and the commanded feet (r 1 cm) to an ``MjvScene``."""
+def add_markers(scene, markers) -> None:
+    """Appends ``markers`` (`vian_jax.learn.tasks.base.Marker`s) to an ``MjvScene`` as user geoms, as many as it holds."""
     import mujoco
 
-    for points, radius, alpha in ((ref_world, 0.02, 1.0), (cmd_world, 0.01, 0.6)):
-        for i, p in enumerate(points):
-            if scene.ngeom >= scene.maxgeom:
-                return
-            rgba = _COLORS[i].copy()
-            rgba[3] = alpha
-            mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0, 0]),
-                                np.asarray(p, np.float64), np.eye(3).reshape(-1), rgba)
-            scene.ngeom += 1
+    for m in markers:
+        if scene.ngeom >= scene.maxgeom:
+            return
+        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], getattr(mujoco.mjtGeom, f"mjGEOM_{m.kind.upper()}"),
+                            np.asarray(m.size, np.float64), np.asarray(m.pos, np.float64),
+                            np.asarray(m.mat, np.float64).reshape(-1), np.asarray(m.rgba, np.float32))
+        scene.ngeom += 1
 
 
 def scene_option():
@@ -61,41 +55,72 @@ def scene_option():
     return opt
 
 
-def _walk(run_dir: Path):
-    from vian_jax.learn import export, runs, sim2sim
+def player_task(run_dir: str | Path):
+    """The run's configuration and task (`vian_jax.learn.tasks.base.Task`); ValueError naming the run
+    folder and the field when the task has no player or no deployed controller."""
+    from vian_jax.learn import runs, tasks
 
-    cfg = runs.load_config(run_dir)
+    cfg = runs.load_config(Path(run_dir))
+    task = tasks.get(cfg.task)
+    if task.play is None or task.deploy_spec is None:
+        raise ValueError(f"{Path(run_dir) / 'config.yaml'}: task {cfg.task!r} has nothing to play (its Task.play or"
+                         f" deploy_spec in vian_jax/learn/tasks/ is None)")
+    return cfg, task
+
+
+def player(run_dir: str | Path, seconds: float | None = None):
+    """``(walk, markers, steps)``: the run's deployed controller in the C engine (a
+    `vian_jax.learn.sim2sim.Walk`, unrandomized), its task's ``markers(walk, cmd, step)``
+    (`vian_jax.learn.tasks.base.Play`) and the control periods to play (``seconds``, default the task's)."""
+    from vian_jax.learn import export, sim2sim
+
+    run_dir = Path(run_dir)
+    cfg, task = player_task(run_dir)
     if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():
         print(f"[vian_jax] {run_dir}: writing the controller's file set (policy.onnx, {export.DEPLOY_FILE})", flush=True)
         export.export_run(run_dir)
+    env_cfg = sim2sim.env_config(cfg)
     setup = sim2sim.TrialSetup(fields={}, latency_substeps=0, force=np.zeros(3))
-    return sim2sim.Walk(run_dir, sim2sim.env_config(cfg).scene, setup)
+    walk = sim2sim.Walk(run_dir, env_cfg.scene, setup)
+    markers = task.play.markers(run_dir, env_cfg, walk)
+    seconds = task.play.seconds(env_cfg, walk) if seconds is None else seconds
+    return walk, markers, max(1, int(round(seconds / walk.ctrl.dt)))
 
 
-def play_video(run_dir: str | Path, seconds: float, out: str | Path | None = None, size: tuple[int, int] = (640, 480)) -> Path | None:
-    """Renders the walk to an mp4 (default RUN_DIR/play.mp4); None (and one line) where no OpenGL context exists."""
+def _camera(walk, cam) -> None:
+    """Points the video's camera at the middle of the robot and its reference, from the front right."""
+    from vian_jax.learn.tasks.base import PLAY_SIDE_OFFSET
+
+    cam.lookat[:] = walk.data.xpos[walk.trunk_id] + 0.5 * np.asarray(PLAY_SIDE_OFFSET)
+
+
+def play_video(run_dir: str | Path, seconds: float | None = None, out: str | Path | None = None,
+               size: tuple[int, int] = (640, 480)) -> Path | None:
+    """Renders the play to an mp4 (default RUN_DIR/play.mp4), one frame per control period, for
+    ``seconds`` (default the task's: a gait 10 s, a flip its C-engine trial); None (and one line)
+    where no OpenGL context exists."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import cv2
     import mujoco
 
     run_dir = Path(run_dir)
-    walk = _walk(run_dir)
+    walk, markers, steps = player(run_dir, seconds)
     try:
         renderer = mujoco.Renderer(walk.model, size[1], size[0])
     except Exception as err:  # noqa: BLE001 - no GL here: say so, do not fail
         print(f"[vian_jax] play: no video, no OpenGL context ({type(err).__name__}: {err}); set MUJOCO_GL=egl or osmesa")
         return None
     cam = mujoco.MjvCamera()
-    cam.type, cam.trackbodyid = mujoco.mjtCamera.mjCAMERA_TRACKING, walk.trunk_id
-    cam.distance, cam.elevation, cam.azimuth = 1.8, -20.0, 120.0
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.distance, cam.elevation, cam.azimuth = 1.8, -12.0, 135.0
     opt = scene_option()
     path = Path(out) if out else run_dir / "play.mp4"
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 1.0 / walk.ctrl.dt, size)
-    steps = max(1, int(round(seconds / walk.ctrl.dt)))
-    for _ in range(steps):
+    for step in range(1, steps + 1):
         cmd = walk.step()
+        _camera(walk, cam)
         renderer.update_scene(walk.data, camera=cam, scene_option=opt)
-        add_markers(renderer.scene, *marker_positions(walk, cmd))
+        add_markers(renderer.scene, markers(walk, cmd, step))
         writer.write(cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR))
     writer.release()
     renderer.close()
@@ -103,20 +128,21 @@ def play_video(run_dir: str | Path, seconds: float, out: str | Path | None = Non
     return path
 
 
-def play_viewer(run_dir: str | Path, seconds: float) -> None:
-    """The walk live in ``mujoco.viewer`` (real time), for ``seconds`` or until the window closes."""
+def play_viewer(run_dir: str | Path, seconds: float | None = None) -> None:
+    """The play live in ``mujoco.viewer`` (real time), for ``seconds`` (default the task's) or until the window closes."""
     import mujoco.viewer
 
-    walk = _walk(Path(run_dir))
+    walk, markers, steps = player(run_dir, seconds)
     with mujoco.viewer.launch_passive(walk.model, walk.data) as viewer:
         viewer.opt.geomgroup[3] = 1
-        t_end = time.monotonic() + seconds
-        while viewer.is_running() and time.monotonic() < t_end:
+        for step in range(1, steps + 1):
+            if not viewer.is_running():
+                break
             tick = time.monotonic()
             cmd = walk.step()
             with viewer.lock():
                 viewer.user_scn.ngeom = 0
-                add_markers(viewer.user_scn, *marker_positions(walk, cmd))
+                add_markers(viewer.user_scn, markers(walk, cmd, step))
             viewer.sync()
             time.sleep(max(0.0, walk.ctrl.dt - (time.monotonic() - tick)))
 
@@ -125,13 +151,18 @@ def main(argv: list[str] | None = None) -> None:
     """CLI entry point."""
     parser = argparse.ArgumentParser(prog="python -m vian_jax.play", description=__doc__.split("\n")[0])
     parser.add_argument("run_dir", help="a run folder written by python -m vian_jax.train")
-    parser.add_argument("--seconds", type=float, default=10.0, help="how long to walk [s] (default 10)")
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="how long to play [s] (default: a gait 10 s, a backflip the plan, its hold time and 1 s)")
     parser.add_argument("--video", action="store_true", help="write the video even where a display exists")
     parser.add_argument("--out", default=None, help="video file (default RUN_DIR/play.mp4)")
     args = parser.parse_args(argv)
     run_dir = Path(args.run_dir)
     if not (run_dir / "config.yaml").exists():
         parser.error(f"{run_dir}: no config.yaml (not a vian_jax run folder)")
+    try:
+        player_task(run_dir)
+    except (KeyError, ValueError) as err:
+        parser.error(str(err.args[0]))
     if os.environ.get("DISPLAY") and not args.video:
         play_viewer(run_dir, args.seconds)
     else:

@@ -17,7 +17,8 @@ The env and its configuration are vian_jax.sim.envs.backflip; the reference is t
 key-frame reference (vian_jax.motion.reference.build_aperiodic_reference). ``python -m vian_jax.evaluate
 RUN_DIR`` evaluates a trained run (writes RUN_DIR/eval.json); ``python -m vian_jax.backflip_eval
 --open-loop`` plays the zero-action plan on the full-collision model in the MuJoCo C engine and
-prints the rotation it achieves.
+prints the rotation it achieves; ``python -m vian_jax.play RUN_DIR`` shows the deployed controller's
+flip in the C engine beside a ghost of the reference's trunk (:func:`trunk_ghost`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vian_jax.learn.tasks.base import CEngine, Task
+from vian_jax.learn.tasks.base import PLAY_SIDE_OFFSET, CEngine, Marker, Play, Task
 from vian_jax.sim.envs.backflip import BackflipConfig, BackflipEnv
 
 _FILE = "vian_jax/learn/tasks/backflip.py"
@@ -283,11 +284,24 @@ def deploy_spec(env, cfg) -> dict[str, Any]:
     }
 
 
+def reference_pitch(reference, video_times, ecfg, step, seg, s):
+    """beta_ref [rad], the clip's body angle after control period ``step`` (1, 2, ...) on the env's
+    reference clock (vian_jax/sim/envs/backflip.py ``step``): ``reward.reference_clock`` "time", the
+    elapsed time over ``plan.time_scale``; "plan", the key-frame clock (``seg``, ``s``)."""
+    from vian_jax.motion.reference import sample
+    from vian_jax.sim.envs import backflip as bf
+
+    if ecfg.reward.reference_clock == "plan":
+        tau = bf.video_time(seg, s, video_times)
+    else:
+        tau = bf.elapsed_video_time(step * ecfg.ctrl_dt, ecfg.plan.time_scale, video_times)
+    return sample(reference, tau / reference.period)["beta"]
+
+
 def c_engine_measure(env, model):
     """A jitted function of one control step's C-engine state that applies the env's definitions: the
     unwrapped pitch, roll, the geometric crash check (body clearance), the success detector and the
     reference angle on the env's clock (``model``: the C engine's, for the body ids of the crash check)."""
-    from vian_jax.motion.reference import sample
     from vian_jax.sim import rewards
     from vian_jax.sim.envs import backflip as bf, base
 
@@ -304,11 +318,7 @@ def c_engine_measure(env, model):
         clearance = bf.body_clearance(xpos, xmat, ids)
         crash = clearance < ecfg.termination.crash_margin
         progress, landing = bf.success_update(progress, beta, roll, qpos[2], any_foot, crash, ecfg.ctrl_dt, ecfg.success)
-        if ecfg.reward.reference_clock == "plan":
-            tau = bf.video_time(seg, s, video_times)
-        else:
-            tau = bf.elapsed_video_time(step * ecfg.ctrl_dt, ecfg.plan.time_scale, video_times)
-        beta_ref = sample(reference, tau / reference.period)["beta"]
+        beta_ref = reference_pitch(reference, video_times, ecfg, step, seg, s)
         return progress, beta, {
             "success": progress.success, "max_rotation": progress.max_rotation, "pitch_rotation": beta,
             "landing": landing.astype(jnp.float32), "landed": progress.landed, "tilt": bf.tilt_from_upright(beta, roll),
@@ -379,6 +389,81 @@ def c_engine_results(traj: dict, env, cfg, protocol: dict) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------------------------
+# The player (python -m vian_jax.play RUN_DIR): the reference's trunk, a ghost beside the flip.
+
+GHOST_RGBA = (0.55, 0.75, 1.0, 0.5)  #: the ghost trunk box: translucent light blue
+NOSE_RGBA = (1.0, 0.5, 0.0, 1.0)  #: the ghost's nose pointer (the robot's: the same, half opaque)
+BACK_RGBA = (0.6, 0.2, 0.8, 1.0)  #: the ghost's back pointer (the trunk's +z)
+NOSE_LENGTH, BACK_LENGTH = 0.3, 0.2  #: the pointers' length from the trunk's centre [m]
+POINTER_RADIUS, TIP_RADIUS = 0.012, 0.025  #: a pointer's rod and its ball at the tip [m]
+
+
+def pitch_rotation(beta: float) -> np.ndarray:
+    """World <- trunk rotation (3, 3) of a trunk pitched by ``beta`` (nose up > 0, upright yaw and roll):
+    a turn of -beta about the world y axis, whose pitch_angle (atan2(R[2, 0], R[0, 0])) is beta."""
+    c, s = math.cos(beta), math.sin(beta)
+    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+
+
+def pointer(tail, direction, length: float, rgba) -> list[Marker]:
+    """A rod (capsule) from ``tail`` along the unit vector ``direction`` for ``length`` [m], and a ball at its tip."""
+    tail, z = np.asarray(tail, np.float64), np.asarray(direction, np.float64)
+    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    frame = np.stack([x, np.cross(z, x), z], axis=1)  # its third column: the rod's axis
+    return [Marker("capsule", (POINTER_RADIUS, length / 2, 0.0), tail + z * length / 2, frame, rgba),
+            Marker("sphere", (TIP_RADIUS, 0.0, 0.0), tail + z * length, np.eye(3), rgba)]
+
+
+def trunk_ghost(trunk_pos, trunk_rot, beta_ref: float, half_size) -> list[Marker]:
+    """The reference's trunk beside the robot: a translucent box of the trunk's ``half_size`` centred
+    ``PLAY_SIDE_OFFSET`` from the robot's trunk ``trunk_pos``, pitched by ``beta_ref``, with pointers
+    along its nose (+x) and its back (+z); then a pointer along the robot's own nose (``trunk_rot``'s
+    first column), to compare with the ghost's. In that order: box, nose (rod, ball), back (rod,
+    ball), robot's nose (rod, ball)."""
+    rot = pitch_rotation(beta_ref)
+    centre = np.asarray(trunk_pos, np.float64) + np.asarray(PLAY_SIDE_OFFSET)
+    return [
+        Marker("box", tuple(np.asarray(half_size, np.float64)), centre, rot, GHOST_RGBA),
+        *pointer(centre, rot[:, 0], NOSE_LENGTH, NOSE_RGBA),
+        *pointer(centre, rot[:, 2], BACK_LENGTH, BACK_RGBA),
+        *pointer(trunk_pos, np.asarray(trunk_rot)[:, 0], NOSE_LENGTH, (*NOSE_RGBA[:3], 0.5)),
+    ]
+
+
+def play_markers(run_dir, env_cfg, walk):
+    """The player's markers of a flip: :func:`trunk_ghost` at the reference angle of the env's clock
+    (:func:`reference_pitch`; the run's reference.npz, the key frames' video times of its deploy file)."""
+    import json
+    from pathlib import Path
+
+    import mujoco
+
+    from vian_jax.motion.reference import load_reference
+    from vian_jax.sim.deploy import DEPLOY_FILE
+    from vian_jax.sim.robot import constants as c
+
+    reference = load_reference(Path(run_dir) / "reference.npz")
+    video_times = jnp.asarray(json.loads((Path(run_dir) / DEPLOY_FILE).read_text())["plan"]["video_times"])
+    half_size = walk.model.geom_size[mujoco.mj_name2id(walk.model, mujoco.mjtObj.mjOBJ_GEOM, c.TRUNK_GEOM)].copy()
+
+    pitch = jax.jit(lambda step, seg, s: reference_pitch(reference, video_times, env_cfg, step, seg, s))
+
+    def markers(walk, cmd, step: int) -> list[Marker]:
+        beta_ref = float(pitch(np.int32(step), np.int32(cmd.keyframe), np.float32(cmd.segment_progress)))
+        return trunk_ghost(walk.data.qpos[:3], walk.data.xmat[walk.trunk_id].reshape(3, 3), beta_ref, half_size)
+
+    return markers
+
+
+def play_seconds(env_cfg, walk) -> float:
+    """How long the player plays a flip by default: a C-engine trial, the nominal plan (the deploy
+    file's segment durations), ``success.hold_time`` and 1 s, in whole control periods [s]."""
+    dt = walk.ctrl.dt
+    return math.ceil((float(np.sum(walk.ctrl.intervals)) + env_cfg.success.hold_time + 1.0) / dt) * dt
+
+
+# --------------------------------------------------------------------------------------------
 # The task's registration (vian_jax.learn.tasks.REGISTRY).
 
 
@@ -402,4 +487,5 @@ TASK = Task(name="backflip", env_class=BackflipEnv, config_class=BackflipConfig,
             summary="a standing backflip from the clip's key frames (aperiodic reference)",
             deploy_spec=deploy_spec, deploy_controller="BackflipController",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
-                             results=c_engine_results))
+                             results=c_engine_results),
+            play=Play(markers=play_markers, seconds=play_seconds))

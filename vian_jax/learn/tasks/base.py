@@ -39,6 +39,40 @@ class CEngine:
     per-trial ``trials``."""
 
 
+#: Where ``python -m vian_jax.play`` draws a task's reference, from the robot's trunk: to its left, world frame [m].
+PLAY_SIDE_OFFSET = (0.0, 0.6, 0.0)
+
+
+@dataclass(frozen=True)
+class Marker:
+    """One shape that ``python -m vian_jax.play`` draws into the scene: a MuJoCo user geom
+    (``mujoco.mjv_initGeom``), in world coordinates."""
+
+    kind: str
+    """The geom type, ``mujoco.mjtGeom.mjGEOM_<KIND>``: "sphere", "capsule", "box", ..."""
+    size: Any
+    """(3,) MuJoCo's geom size: a sphere's radius first, a capsule's radius and half-length, a box's half sizes [m]."""
+    pos: Any
+    """(3,) the centre [m]."""
+    mat: Any
+    """(3, 3) world <- geom rotation (a capsule lies along its third column)."""
+    rgba: Any
+    """(4,) colour and opacity."""
+
+
+@dataclass(frozen=True)
+class Play:
+    """What ``python -m vian_jax.play RUN_DIR`` draws beside the deployed controller in the MuJoCo C engine
+    (`vian_jax.learn.play`), and for how long it plays by default."""
+
+    markers: Callable[[Any, Any, Any], Callable[[Any, Any, int], list]]
+    """``(run_dir, env_cfg, walk) -> markers``, once per play (``env_cfg``: the run's env configuration,
+    ``walk``: its `vian_jax.learn.sim2sim.Walk`); ``markers(walk, cmd, step) -> [Marker, ...]``: the
+    shapes to draw after control period ``step`` (1, 2, ...), ``cmd`` the controller's command of it."""
+    seconds: Callable[[Any, Any], float]
+    """``(env_cfg, walk) -> seconds``: how long it plays unless ``--seconds`` is given [s]."""
+
+
 @dataclass(frozen=True)
 class Task:
     """One task, registered once in :data:`vian_jax.learn.tasks.REGISTRY` under :attr:`name`.
@@ -77,6 +111,9 @@ class Task:
     c_engine: CEngine | None = None
     """The task's evaluation in the MuJoCo C engine (``python -m vian_jax.evaluate RUN_DIR engine=mujoco``);
     None: the task has none."""
+    play: Play | None = None
+    """What ``python -m vian_jax.play RUN_DIR`` draws beside the deployed controller (the reference) and
+    for how long; None: the task has no player."""
     smoke_note: Callable[[Any], str] = _no_note
     """``cfg -> text``: what the task adds to the note at the end of a preset=smoke run, why its short
     evaluation cannot succeed (empty: nothing to add)."""

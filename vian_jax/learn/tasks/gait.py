@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vian_jax.learn.tasks.base import CEngine, Task
+from vian_jax.learn.tasks.base import PLAY_SIDE_OFFSET, CEngine, Marker, Play, Task
 from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
 
 
@@ -234,6 +234,45 @@ def smoke_note(cfg) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+# The player (python -m vian_jax.play RUN_DIR): the reference feet beside the walk.
+
+#: The feet's colours in FR, FL, RR, RL order (reference beside the robot and commanded on it).
+FOOT_COLORS = ((0.9, 0.2, 0.2), (0.2, 0.4, 0.9), (0.1, 0.7, 0.2), (0.9, 0.7, 0.1))
+
+
+def play_feet(walk, cmd) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (4, 3) of the reference feet beside the robot (nominal stance + f_i(phase) at the
+    controller's phase, the zero action's foot targets, at the start height under the trunk, shifted
+    by ``PLAY_SIDE_OFFSET``) and (4, 3) of the feet the robot is commanded to."""
+    from vian_jax.sim.deploy import sample_foot
+
+    ctrl, d = walk.ctrl, walk.data
+    ref = sample_foot(ctrl.foot_ref, cmd.phase)
+    ref_feet = ctrl.nominal_feet + np.stack([ref[:, 0], np.zeros(4), ref[:, 1]], axis=-1)
+    trunk = d.qpos[:3].copy()
+    ground = np.array([trunk[0], trunk[1], walk.start[2]])
+    rot = d.xmat[walk.trunk_id].reshape(3, 3)
+    return ground + np.asarray(PLAY_SIDE_OFFSET) + ref_feet, trunk + cmd.feet @ rot.T
+
+
+def play_markers(run_dir, env_cfg, walk):
+    """The player's markers of a walk: the reference feet (spheres r 2 cm) and the commanded feet (r 1 cm)."""
+
+    def markers(walk, cmd, step: int) -> list[Marker]:
+        out = []
+        for points, radius, alpha in zip(play_feet(walk, cmd), (0.02, 0.01), (1.0, 0.6)):
+            out += [Marker("sphere", (radius, 0.0, 0.0), p, np.eye(3), (*FOOT_COLORS[i], alpha)) for i, p in enumerate(points)]
+        return out
+
+    return markers
+
+
+def play_seconds(env_cfg, walk) -> float:
+    """How long the player walks a gait by default: 10 s [s]."""
+    return 10.0
+
+
+# --------------------------------------------------------------------------------------------
 # The task's registration (vian_jax.learn.tasks.REGISTRY).
 
 
@@ -269,4 +308,5 @@ TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_refer
             deploy_spec=deploy_spec, deploy_controller="Controller",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
                              results=c_engine_results),
+            play=Play(markers=play_markers, seconds=play_seconds),
             smoke_note=smoke_note)
