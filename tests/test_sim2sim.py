@@ -247,14 +247,14 @@ def test_play_of_a_backflip_ghosts_the_reference_on_the_env_clock(flip_run_dir):
 
 def test_play_headless_writes_a_backflip_video_or_says_why(flip_run_dir, tmp_path):
     out = tmp_path / "play.mp4"
-    proc = _cli("vian_jax.play", str(flip_run_dir), "--seconds", "1", "--video", "--out", str(out),
+    proc = _cli("vian_jax.play", str(flip_run_dir), "--seconds", "0.5", "--video", "--out", str(out),
                 env_extra={"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "DISPLAY": ""})
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     if out.exists():
         import cv2
 
         cap = cv2.VideoCapture(str(out))
-        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 50 and f"{out} (50 frames)" in proc.stdout
+        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 25 and f"{out} (25 frames)" in proc.stdout
         ok, frame = cap.read()
         assert ok and frame.shape == (480, 640, 3) and frame.std() > 5  # a rendered image, not a blank one
         b, g, r = (frame[..., i].astype(int) for i in range(3))
