@@ -104,6 +104,7 @@ def main(argv: list[str] | None = None) -> None:
 
         engine, config_overrides = sim2sim.split_engine(args.overrides)  # engine=mujoco: the C engine
         cfg = runs.load_config(run_dir, config_overrides)
+        runs.use_compilation_cache(cfg.compilation_cache)  # a second evaluation loads its compiled rollout
         out = Path(args.out) if args.out else results_path(run_dir, args.overrides)
         run = sim2sim.evaluate if engine == "mujoco" else evaluate
         results = run(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=config_overrides)

@@ -7,7 +7,9 @@ What a run is made of, from its configuration (`TrainConfig`, RUN_DIR/config.yam
 * its environment: the task's env with the run's `env` overrides (`resolved_env`, `make_env`,
   `make_randomization_fn`; the evaluation's own settings: `eval_env`);
 * its trained policy, RUN_DIR/policy/ (`load_policy`; the zero policy for variant x11);
-* where an evaluation's results go (`results_path`).
+* where an evaluation's results go (`results_path`);
+* the compiled programs its commands reuse: JAX's persistent compilation cache in the run's
+  `compilation_cache` folder (`use_compilation_cache`).
 
 This module sits below the commands that use a run folder (vian_jax.learn.train, evaluate, video,
 export, play, sim2sim) and imports none of them; importing it loads neither JAX nor MuJoCo (the
@@ -24,7 +26,7 @@ from vian_jax.config import TrainConfig
 from vian_jax.examples import clip_path
 
 __all__ = ["build_reference", "clip_path", "env_eval_overrides", "eval_env", "load_clip", "load_config", "load_policy",
-           "load_reference", "make_env", "make_randomization_fn", "resolved_env", "results_path", "zero_policy"]
+           "load_reference", "make_env", "make_randomization_fn", "resolved_env", "results_path", "use_compilation_cache", "zero_policy"]
 
 
 def load_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
@@ -170,3 +172,29 @@ def results_path(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = (
         return Path(run_dir) / "eval.json"
     slug = "_".join(re.sub(r"[^A-Za-z0-9.=-]+", "-", o).replace("=", "-") for o in overrides)
     return Path(run_dir) / f"eval_{slug}.json"
+
+
+def use_compilation_cache(directory: str | None) -> Path | None:
+    """Turns on JAX's persistent compilation cache in `directory` (`~` expanded; None or "" leaves JAX's
+    setting alone). A second run of the same command then loads its compiled programs (the training
+    epoch, the evaluation, X-11) from there instead of compiling them. Returns the folder in use."""
+    if not directory:
+        return None
+    path = Path(directory).expanduser()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"compilation_cache={directory!r}: cannot make the folder ({err.strerror}); expected a"
+                         " writable folder, or compilation_cache=null to compile without a cache") from None
+    import jax
+
+    previous = jax.config.jax_compilation_cache_dir
+    if previous != str(path):
+        jax.config.update("jax_compilation_cache_dir", str(path))
+        if previous:  # a cache already opened elsewhere (a notebook) moves here
+            from jax.experimental.compilation_cache import compilation_cache
+
+            compilation_cache.reset_cache()
+        # programs that compile in half a second are cached too (X-11's, the evaluation's small ones)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    return path

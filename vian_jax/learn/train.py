@@ -28,7 +28,7 @@ import numpy as np
 from vian_jax import config as config_lib
 from vian_jax.learn import rundir
 from vian_jax.learn.runs import (  # noqa: F401  (also offered here, where they were defined before)
-    build_reference, load_clip, make_env, make_randomization_fn, resolved_env)
+    build_reference, load_clip, make_env, make_randomization_fn, resolved_env, use_compilation_cache)
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
 from vian_jax.learn.timing import PhaseTimes
@@ -242,30 +242,6 @@ def run(cfg: TrainConfig, overrides: Sequence[str] = (), times: PhaseTimes | Non
         if changes:
             print(f"[vian_jax] resume with {'; '.join(changes)} ({run_dir / 'config.yaml'} updated)", flush=True)
         return _run_in_folder(cfg, run_dir, times)
-
-
-def use_compilation_cache(directory: str | None) -> Path | None:
-    """Turns on JAX's persistent compilation cache in `directory` (`~` expanded; None or "" leaves JAX's
-    setting alone). A second run of the same command then loads its compiled programs (the training
-    epoch, the evaluation, X-11) from there instead of compiling them. Returns the folder in use."""
-    if not directory:
-        return None
-    path = Path(directory).expanduser()
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValueError(f"compilation_cache={directory!r}: cannot make the folder ({err.strerror}); expected a"
-                         " writable folder, or compilation_cache=null to compile without a cache") from None
-    previous = jax.config.jax_compilation_cache_dir
-    if previous != str(path):
-        jax.config.update("jax_compilation_cache_dir", str(path))
-        if previous:  # a cache already opened elsewhere (a notebook) moves here
-            from jax.experimental.compilation_cache import compilation_cache
-
-            compilation_cache.reset_cache()
-        # programs that compile in half a second are cached too (X-11's, the evaluation's small ones)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    return path
 
 
 def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:

@@ -167,6 +167,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     run_dir = Path(args.run_dir)
     cfg = runs.load_config(run_dir)
+    runs.use_compilation_cache(cfg.compilation_cache)
     reference = runs.load_reference(run_dir)
     env = runs.make_env(cfg, reference, randomize=False)
     if rollout_video(run_dir, cfg=cfg, env=env, reference=reference, out_name=args.out) is None:
