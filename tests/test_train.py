@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from experiments_util import experiment_path
+from smoke_run import smoke_run_dir, smoke_run_output
 
 from vian_jax import config as config_lib
 
@@ -26,9 +27,8 @@ def _cli(module: str, *args: str, timeout: int = 900) -> subprocess.CompletedPro
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory) -> tuple[Path, str]:
-    run_dir = tmp_path_factory.mktemp("runs") / "horse_smoke"
-    proc = _cli("vian_jax.train", "gait=horse", "preset=smoke", f"run_dir={run_dir}")
-    return run_dir, proc.stdout
+    """`python -m vian_jax.train gait=horse preset=smoke`: the session's shared run folder (read only) and output."""
+    return smoke_run_dir(tmp_path_factory), smoke_run_output(tmp_path_factory)
 
 
 def test_smoke_trains_end_to_end(smoke_run):
@@ -42,6 +42,7 @@ def test_smoke_trains_end_to_end(smoke_run):
     assert (run_dir / "reference.npz").exists()
     assert list((run_dir / "checkpoints").iterdir()), "no checkpoint written"
     assert list((run_dir / "tb").iterdir()), "no TensorBoard log"
+    assert (run_dir / "rollout.mp4").stat().st_size > 10_000, "no rollout video"
     rows = [json.loads(l) for l in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == cfg.ppo.num_epochs
     assert any(k.startswith("episode/reward/") for k in rows[-1]), sorted(rows[-1])
@@ -261,9 +262,8 @@ def test_env_overrides_need_no_plus_and_update_reward_weights():
         "gait=dog", "++env.steering.gain=1", "+env.x=1", "ppo.num_envs=8"]
 
 
-def test_backflip_smoke_trains_and_evaluates(tmp_path):
-    run_dir = tmp_path / "flip"
-    out = _cli("vian_jax.train", "task=backflip", "preset=smoke", "video=false", f"run_dir={run_dir}").stdout
+def test_backflip_smoke_trains_and_evaluates(tmp_path_factory):
+    run_dir, out = smoke_run_dir(tmp_path_factory, "backflip"), smoke_run_output(tmp_path_factory, "backflip")
     assert "steps/s" in out
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
     assert cfg.task == "backflip" and cfg.ppo.policy_distribution == "normal"
