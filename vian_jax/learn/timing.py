@@ -21,12 +21,20 @@ The phases of `python -m vian_jax.train` (docs/PERF.md, "Where the time goes"):
 * save, plots, evaluation: the policy's parameters (policy/), training.png, the 10 m protocol;
   `to_evaluated_policy_s` in timings.json is the sum up to here.
 * export, video: the robot's file sets (NumPy, ONNX, the controller's) and rollout.mp4.
+
+Inside each phase timed with `PhaseTimes.phase`, the share that JAX spent making programs (tracing,
+lowering to MLIR, and compiling or loading the compiled program from the persistent cache) is kept
+too: the printed line says e.g. "evaluation 19.0 s (jit 12.1)", timings.json has "jit_s". It is the
+union of the spans JAX reports through `jax.monitoring` (`COMPILE_EVENTS`; a jitted function traced
+inside another one is not counted twice), so the rest of the phase is running the programs.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -43,11 +51,61 @@ def process_age() -> float | None:
         return None
 
 
+#: The `jax.monitoring` time spans of making a program: tracing, lowering, compiling (or a cache load).
+COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                  "/jax/core/compile/backend_compile_duration")
+
+
+def union_seconds(spans, t0: float, t1: float) -> float:
+    """Length of the union of the (start, end) `spans`, each clipped to [t0, t1]."""
+    total, reach = 0.0, t0
+    for start, end in sorted(spans):
+        start, end = max(start, reach), min(end, t1)
+        if end > start:
+            total += end - start
+            reach = end
+    return total
+
+
+class CompileSpans:
+    """The spans of `COMPILE_EVENTS` that JAX reports, from every thread, once `listen` has run."""
+
+    def __init__(self) -> None:
+        self.spans: list[tuple[float, float]] = []
+        self._lock = threading.Lock()
+        self._listening = False
+
+    def __call__(self, event: str, start: float, end: float, **_) -> None:
+        if event in COMPILE_EVENTS:
+            with self._lock:
+                self.spans.append((start, end))
+
+    def listen(self) -> bool:
+        """Registers with `jax.monitoring` where JAX is imported (this module never imports it); True when listening."""
+        if not self._listening and "jax" in sys.modules:
+            from jax import monitoring
+
+            monitoring.register_event_time_span_listener(self)
+            self._listening = True
+        return self._listening
+
+    def seconds(self, t0: float, t1: float) -> float:
+        """Seconds of [t0, t1] (`time.time()`, JAX's clock of the spans) spent making programs."""
+        with self._lock:
+            spans = list(self.spans)
+        return union_seconds(spans, t0, t1)
+
+
+COMPILE_SPANS = CompileSpans()
+
+
 class PhaseTimes:
-    """Wall seconds of named phases, in the order first seen (a phase seen twice adds up)."""
+    """Wall seconds of named phases, in the order first seen (a phase seen twice adds up), and of
+    each `phase`'s seconds the share JAX spent making programs (`jit`)."""
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
+        self.jit: dict[str, float] = {}
         self._t0 = time.perf_counter()
 
     def add(self, name: str, seconds: float) -> None:
@@ -55,11 +113,14 @@ class PhaseTimes:
 
     @contextmanager
     def phase(self, name: str) -> Iterator[None]:
-        t0 = time.perf_counter()
+        t0, wall0 = time.perf_counter(), time.time()
+        listening = COMPILE_SPANS.listen()
         try:
             yield
         finally:
             self.add(name, time.perf_counter() - t0)
+            if listening or COMPILE_SPANS.listen():  # JAX imported inside the phase: its later spans count
+                self.jit[name] = self.jit.get(name, 0.0) + COMPILE_SPANS.seconds(wall0, time.time())
 
     def since_created(self) -> float:
         """Wall seconds since this object was made."""
@@ -72,15 +133,17 @@ class PhaseTimes:
         """One line: each phase's seconds, then the total (of the phases up to and including `until`)."""
         parts, total = [], 0.0
         for name, s in self.seconds.items():
-            parts.append(f"{name} {s:.1f} s")
+            jit = self.jit.get(name, 0.0)
+            parts.append(f"{name} {s:.1f} s" + (f" (jit {jit:.1f})" if jit >= 0.05 else ""))
             total += s
             if name == until:
                 break
         return " | ".join(parts) + f" | total {total:.1f} s"
 
     def write(self, path: str | Path, **extra) -> Path:
-        """timings.json: {"phases_s": {...}, "total_s": ..., **extra}."""
+        """timings.json: {"phases_s": {...}, "jit_s": {...}, "total_s": ..., **extra}."""
         path = Path(path)
         path.write_text(json.dumps({"phases_s": {k: round(v, 3) for k, v in self.seconds.items()},
+                                    "jit_s": {k: round(v, 3) for k, v in self.jit.items()},
                                     "total_s": round(self.total(), 3), **extra}, indent=2) + "\n")
         return path

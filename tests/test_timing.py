@@ -1,0 +1,44 @@
+"""The phase clock of a run (vian_jax.learn.timing): phases, and the share of each spent making JAX programs."""
+
+import json
+import time
+
+import pytest
+
+from vian_jax.learn.timing import PhaseTimes, union_seconds
+
+
+def test_union_of_spans_by_hand():
+    spans = [(0.0, 2.0), (1.0, 3.0), (5.0, 6.0)]
+    assert union_seconds(spans, 0.0, 10.0) == pytest.approx(4.0)  # [0, 3] and [5, 6]
+    assert union_seconds(spans, 1.5, 5.5) == pytest.approx(2.0)  # [1.5, 3] and [5, 5.5]
+    assert union_seconds([(0.0, 10.0), (2.0, 3.0)], 0.0, 20.0) == pytest.approx(10.0)  # a span inside another
+    assert union_seconds([(5.0, 6.0), (0.0, 1.0)], 2.0, 4.0) == 0.0  # none in the window
+    assert union_seconds([], 0.0, 1.0) == 0.0
+
+
+def test_a_phase_keeps_the_seconds_jax_spent_compiling(tmp_path):
+    import jax
+    import jax.numpy as jnp
+
+    @jax.jit
+    def inner(x):
+        return jnp.sin(x) * 3.0
+
+    @jax.jit
+    def outer(x):  # traced with `inner` inside: its spans overlap and count once
+        return inner(x) + jnp.cumsum(x) ** 2
+
+    times = PhaseTimes()
+    with times.phase("compile_and_run"):
+        jax.block_until_ready(outer(jnp.arange(4099.0)))  # a shape no other test compiles
+    with times.phase("run_only"):
+        jax.block_until_ready(outer(jnp.arange(4099.0)))  # the same program: no compile
+        time.sleep(0.2)
+    assert 0.0 < times.jit["compile_and_run"] <= times.seconds["compile_and_run"]
+    assert times.jit["run_only"] == 0.0 and times.seconds["run_only"] >= 0.2
+    assert "compile_and_run" in times.line() and "(jit " in times.line()
+    path = times.write(tmp_path / "timings.json")
+    written = json.loads(path.read_text())
+    assert written["jit_s"]["compile_and_run"] == pytest.approx(times.jit["compile_and_run"], abs=1e-3)
+    assert set(written["phases_s"]) == {"compile_and_run", "run_only"}
