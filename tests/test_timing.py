@@ -42,3 +42,28 @@ def test_a_phase_keeps_the_seconds_jax_spent_compiling(tmp_path):
     written = json.loads(path.read_text())
     assert written["jit_s"]["compile_and_run"] == pytest.approx(times.jit["compile_and_run"], abs=1e-3)
     assert set(written["phases_s"]) == {"compile_and_run", "run_only"}
+
+
+def test_later_figures_draw_in_a_thread_and_a_failure_is_one_line(tmp_path, capsys):
+    from vian_jax import config as config_lib
+    from vian_jax.learn import runs
+    from vian_jax.learn.train import LaterFigures
+
+    jobs = []
+    runs.build_reference(config_lib.compose(["gait=horse"]), figures_dir=tmp_path / "figs",
+                         draw=lambda *job: jobs.append(job))
+    (ref, details, _), = jobs
+    later = LaterFigures()
+    assert later.wait() == []  # nothing asked for
+    later.add(ref, details, tmp_path / "figs")
+    later.start()
+    later.start()  # once only
+    paths = later.wait()
+    assert sorted(p.name for p in paths) == sorted(p.name for p in (tmp_path / "figs").iterdir())
+    assert {"decomposition_x.png", "cycle.png", "motion.png"} <= {p.name for p in paths}
+
+    broken = LaterFigures()
+    broken.add(ref, None, tmp_path / "broken")  # no details: the drawing fails
+    assert broken.wait() == []  # never started: drawn (and failed) at the wait, the run goes on
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"[vian_jax] figures not written to {tmp_path / 'broken'}: "), err

@@ -43,6 +43,11 @@ def test_smoke_trains_end_to_end(smoke_run):
     assert list((run_dir / "checkpoints").iterdir()), "no checkpoint written"
     assert list((run_dir / "tb").iterdir()), "no TensorBoard log"
     assert (run_dir / "rollout.mp4").stat().st_size > 10_000, "no rollout video"
+    figures = {p.name for p in (run_dir / "figures").iterdir()}  # drawn in a thread during the epochs
+    assert {"decomposition_x.png", "decomposition_z.png", "cycle.png", "gait.png", "contact.png", "motion.png"} <= figures
+    phases = json.loads((run_dir / "timings.json").read_text())["phases_s"]
+    assert list(phases)[:4] == ["start", "config", "reference", "env"] and "figures" in phases, phases
+    assert "where the time went: start" in out
     rows = [json.loads(l) for l in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == cfg.ppo.num_epochs
     assert any(k.startswith("episode/reward/") for k in rows[-1]), sorted(rows[-1])

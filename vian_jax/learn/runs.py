@@ -41,10 +41,13 @@ def load_reference(run_dir: str | Path):
     return load(Path(run_dir) / "reference.npz")
 
 
-def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
+def build_reference(cfg: TrainConfig, figures_dir: Path | None = None, draw=None):
     """The run's reference from its clip, as its task builds it (`vian_jax.learn.tasks`: a gait's cycle by
     X-11 or raw, played by phase or in time; a backflip's key frames), with the figures of the
-    reference in `figures_dir` when given (the folded cycle and the clip's series, for gaits)."""
+    reference in `figures_dir` when given (the folded cycle and the clip's series, for gaits).
+
+    `draw(ref, details, figures_dir)` draws them (default `vian_jax.motion.plots.reference_figures`,
+    at once); training passes one that draws them later (`vian_jax.learn.train.LaterFigures`)."""
     from vian_jax.learn import tasks
     from vian_jax.motion.keypoints import body_frame
 
@@ -53,9 +56,11 @@ def build_reference(cfg: TrainConfig, figures_dir: Path | None = None):
     print(f"[vian_jax] {kp.summary()}", flush=True)
     ref, details = task.build_reference(cfg, body_frame(kp), kp)
     if figures_dir is not None:
-        from vian_jax.motion import plots
+        if draw is None:
+            from vian_jax.motion import plots
 
-        plots.reference_figures(ref, details, figures_dir)
+            draw = plots.reference_figures
+        draw(ref, details, figures_dir)
     return task.index_reference(ref, details, cfg)
 
 

@@ -11,12 +11,14 @@ The phases of `python -m vian_jax.train` (docs/PERF.md, "Where the time goes"):
 * start: from the process's start to the training entry point: Python, `import vian_jax.learn.train`
   and what it imports (JAX, ...). Only measured from the command line (`process_age`).
 * config: Hydra's composition, the checks of the configuration and of the clip, the run folder.
-* reference: reading the clip, X-11 (compiled on first use), figures.
+* reference: reading the clip, X-11 (compiled on first use). Its figures are drawn in a thread
+  during the training epochs (`vian_jax.learn.train.LaterFigures`).
 * env: the MJX model and the environment.
 * setup: inside `ppo.train`: the training wrappers, one randomized model per environment, the first
   reset (compiled), the networks.
 * compile: the training epoch, compiled ahead of time.
 * epochs: the training epochs themselves (environment steps and PPO updates).
+* figures: the wait for the reference's figures after the epochs (what the epochs did not hide).
 * checkpoints: the checkpoint saves after each epoch (complete on disk before the epoch is reported).
 * save, plots, evaluation: the policy's parameters (policy/), training.png, the 10 m protocol;
   `to_evaluated_policy_s` in timings.json is the sum up to here.

@@ -244,6 +244,50 @@ def run(cfg: TrainConfig, overrides: Sequence[str] = (), times: PhaseTimes | Non
         return _run_in_folder(cfg, run_dir, times)
 
 
+class LaterFigures:
+    """The reference's figures (`vian_jax.motion.plots.reference_figures`), drawn in a thread from
+    `start` on, so that matplotlib's seconds (most of the reference phase: 6 PNGs, 4-8 s on 2 CPU
+    cores) overlap the training epochs, while the main thread mostly waits for the device. It starts
+    after the training epoch is compiled, not before: tracing holds Python's lock as drawing does,
+    and the two would only take turns. `wait` joins it, reports a failure in one line (the figures
+    are not needed by the run: it goes on) and returns the paths written."""
+
+    def __init__(self) -> None:
+        self._job: tuple | None = None
+        self._thread: threading.Thread | None = None
+        self._paths: list[Path] = []
+        self._error: BaseException | None = None
+
+    def add(self, ref, details, out_dir) -> None:
+        self._job = (ref, details, Path(out_dir))
+
+    def start(self) -> None:
+        if self._job is None or self._thread is not None:
+            return
+
+        def draw(ref, details, out_dir):
+            from vian_jax.motion import plots
+
+            try:
+                self._paths = plots.reference_figures(ref, details, out_dir)
+            except Exception as err:  # noqa: BLE001 - reported by wait()
+                self._error = err
+
+        self._thread = threading.Thread(target=draw, args=self._job, name="vian_jax-figures", daemon=True)
+        self._thread.start()
+
+    def wait(self) -> list[Path]:
+        if self._job is None:
+            return []
+        self.start()  # never started (e.g. training stopped before its first epoch): draw now
+        self._thread.join()
+        job, self._job = self._job, None
+        if self._error is not None:
+            print(f"[vian_jax] figures not written to {job[2]}: {type(self._error).__name__}: {self._error}",
+                  file=sys.stderr, flush=True)
+        return self._paths
+
+
 def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
     from vian_jax.learn import distributed, evaluate as eval_lib, export, ppo
@@ -253,11 +297,12 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     print(f"[vian_jax] run folder {run_dir}  (jax {jax.__version__}, {jax.device_count()} x {jax.devices()[0].device_kind})", flush=True)
 
     ref_path = run_dir / "reference.npz"
+    figures = LaterFigures()  # the reference's figures, drawn while the epochs run on the device
     with times.phase("reference"):
         if ref_path.exists():
             reference = load_reference(ref_path)
         else:
-            reference = build_reference(cfg, figures_dir=run_dir / "figures")
+            reference = build_reference(cfg, figures_dir=run_dir / "figures", draw=figures.add)
             partial = save_reference(reference, run_dir / ".reference.tmp.npz")
             partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
     with times.phase("env"):
@@ -272,6 +317,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
         def on_compile(seconds: float) -> None:
             logger.compiled(seconds)
             stop.arm()
+            figures.start()
 
         def on_epoch(report) -> None:
             stop.arm()  # (several processes compile on the first call: no on_compile)
@@ -292,9 +338,13 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
         finally:
             stop.disarm()
             logger.close()
+            waited = time.perf_counter()
+            figures.wait()  # what the epochs did not hide; also when training failed (a bad clip shows there)
+            waited = time.perf_counter() - waited
         for name in ("setup", "restore", "compile", "epochs", "checkpoints"):
             if f"{name}_s" in result.timings:
                 times.add(name, result.timings[f"{name}_s"])
+        times.add("figures", waited)
         with times.phase("save"):
             export.save_params(run_dir / "policy", result.params, env)
         with times.phase("plots"):
@@ -305,6 +355,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
 
     if not distributed.is_main_process():
         return run_dir
+    figures.start()  # variant x11 trains nothing: drawn during its evaluation
     with times.phase("evaluation"):
         results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference)
     print(eval_lib.format_table(results), flush=True)
@@ -323,6 +374,8 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
 
         with times.phase("video"):
             video.rollout_video(run_dir, cfg=cfg, env=env, reference=reference)
+    with times.phase("figures"):
+        figures.wait()
     times.write(run_dir / "timings.json", to_evaluated_policy_s=round(evaluated, 3),
                 device=f"{jax.device_count()} x {jax.devices()[0].device_kind}", jax=jax.__version__)
     print(f"[vian_jax] where the time went: {times.line()} ({evaluated:.1f} s to the evaluated policy;"
