@@ -55,7 +55,7 @@
 # collects their one-line summaries.
 set -o pipefail
 cd "$(dirname "$0")/.." || exit 1
-source experiments/device_env.sh || exit 1
+[ -n "${VIAN_DEVICE_ENV:-}" ] || source experiments/device_env.sh || exit 1  # set up once per shell
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
 
