@@ -125,7 +125,7 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = Fal
     """Evaluates each run folder again (its config.yaml plus `overrides`), or with `stored` reads its
     eval.json; one result per folder."""
     from vian_jax import config as config_lib
-    from vian_jax.learn import evaluate
+    from vian_jax.learn import evaluate, runs
 
     results = []
     for run_dir in run_dirs:
@@ -139,6 +139,7 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = Fal
                 raise FileNotFoundError(f"paper_table.py --stored: {run_dir}/eval.json not found (the run was not evaluated)")
             results.append(_row_result(cfg, json.loads((run_dir / "eval.json").read_text()), 0.0, run_dir))
             continue
+        runs.use_compilation_cache(cfg.compilation_cache)  # runs of one clip and network share the compiled rollout
         t0 = time.perf_counter()
         # never over the run's own eval.json: eval_paper_table.json, or eval_<overrides>.json
         out = evaluate.results_path(run_dir, overrides) if overrides else run_dir / "eval_paper_table.json"

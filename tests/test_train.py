@@ -88,7 +88,7 @@ def test_resume_continues_from_checkpoint(smoke_run, tmp_path):
                                 num_timesteps=cfg.ppo.num_timesteps * (cfg.ppo.num_epochs + 1) // cfg.ppo.num_epochs))
     cfg_path.write_text(config_lib.to_yaml(longer))
     before = sorted(int(p.name) for p in (copy / "checkpoints").iterdir() if p.name.isdigit())
-    out = _cli("vian_jax.train", f"resume={copy}").stdout
+    out = _cli("vian_jax.train", f"resume={copy}", "video=false").stdout  # (a safe resume key: the video is tested above)
     after = sorted(int(p.name) for p in (copy / "checkpoints").iterdir() if p.name.isdigit())
     assert f"epoch {cfg.ppo.num_epochs + 1:>3}" in out and "epoch   1" not in out, out
     assert after[-1] > before[-1]
@@ -109,12 +109,13 @@ def test_x11_variant_evaluates_open_loop(tmp_path):
     again = _cli("vian_jax.evaluate", str(run_dir)).stdout
     assert "x11" in again
     own = (run_dir / "eval.json").read_text()
-    changed = _cli("vian_jax.evaluate", str(run_dir), "eval.num_trials=3", "eval.seed=5").stdout
-    out = run_dir / "eval_eval.num-trials-3_eval.seed-5.json"
+    # overrides the compiled rollout takes as data (the seed) or leaves to the measures (the distance)
+    changed = _cli("vian_jax.evaluate", str(run_dir), "eval.distance=0.5", "eval.seed=5").stdout
+    out = run_dir / "eval_eval.distance-0.5_eval.seed-5.json"
     assert str(out) in changed
     res = json.loads(out.read_text())
-    assert res["num_trials"] == 3 and res["protocol"]["seed"] == 5
-    assert res["overrides"] == ["eval.num_trials=3", "eval.seed=5"]
+    assert res["protocol"]["distance_m"] == 0.5 and res["protocol"]["seed"] == 5
+    assert res["overrides"] == ["eval.distance=0.5", "eval.seed=5"]
     assert (run_dir / "eval.json").read_text() == own  # the run's own evaluation is kept
     bad = subprocess.run([sys.executable, "-m", "vian_jax.evaluate", str(run_dir), "seed5"], capture_output=True,
                          text=True, timeout=300, env={**os.environ, "JAX_PLATFORMS": "cpu"})
