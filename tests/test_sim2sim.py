@@ -90,21 +90,28 @@ def test_push_and_payload_act_on_the_trunk(run_dir):
     assert heavy.model.body_mass[heavy.trunk_id] == pytest.approx(light.body_mass[heavy.trunk_id] + 3.0)
 
 
-def test_play_headless_writes_a_video_or_says_why(run_dir, tmp_path):
-    out = tmp_path / "play.mp4"
+def _play_headless(run_dir, out):
+    """`python -m vian_jax.play RUN_DIR --seconds 0.5 --video` with no display: (its output, the video's
+    first frame), checked: 25 frames of 640 x 480, not blank; or (output, None) after checking the one
+    "no OpenGL context" line where no GL context could be made."""
     proc = _cli("vian_jax.play", str(run_dir), "--seconds", "0.5", "--video", "--out", str(out),
                 env_extra={"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "DISPLAY": ""})
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    if out.exists():
-        import cv2
-
-        cap = cv2.VideoCapture(str(out))
-        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 25
-        ok, frame = cap.read()
-        assert ok and frame.shape == (480, 640, 3) and frame.std() > 5  # a rendered image, not a blank one
-    else:
+    if not out.exists():
         lines = [line for line in proc.stdout.splitlines() if "no OpenGL context" in line]
         assert len(lines) == 1, proc.stdout
+        return proc, None
+    import cv2
+
+    cap = cv2.VideoCapture(str(out))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 25
+    ok, frame = cap.read()
+    assert ok and frame.shape == (480, 640, 3) and frame.std() > 5  # a rendered image, not a blank one
+    return proc, frame
+
+
+def test_play_headless_writes_a_video_or_says_why(run_dir, tmp_path):
+    _play_headless(run_dir, tmp_path / "play.mp4")
 
 
 def test_terrain_steps_reach_the_full_collision_model():
@@ -247,21 +254,11 @@ def test_play_of_a_backflip_ghosts_the_reference_on_the_env_clock(flip_run_dir):
 
 def test_play_headless_writes_a_backflip_video_or_says_why(flip_run_dir, tmp_path):
     out = tmp_path / "play.mp4"
-    proc = _cli("vian_jax.play", str(flip_run_dir), "--seconds", "0.5", "--video", "--out", str(out),
-                env_extra={"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "DISPLAY": ""})
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    if out.exists():
-        import cv2
-
-        cap = cv2.VideoCapture(str(out))
-        assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 25 and f"{out} (25 frames)" in proc.stdout
-        ok, frame = cap.read()
-        assert ok and frame.shape == (480, 640, 3) and frame.std() > 5  # a rendered image, not a blank one
+    proc, frame = _play_headless(flip_run_dir, out)
+    if frame is not None:
+        assert f"{out} (25 frames)" in proc.stdout
         b, g, r = (frame[..., i].astype(int) for i in range(3))
         assert np.sum((r > 150) & (r - g > 50) & (b < 90)) > 20  # the ghost's orange nose arrow is in the picture
-    else:
-        lines = [line for line in proc.stdout.splitlines() if "no OpenGL context" in line]
-        assert len(lines) == 1, proc.stdout
 
 
 def test_play_errors_name_the_run_folder_and_the_task_field(flip_run_dir, tmp_path, monkeypatch, capsys):
