@@ -32,10 +32,12 @@ def smoke_run_dir(tmp_path_factory, task: str = "gait") -> Path:
                                   capture_output=True, text=True, timeout=1200, env=env)
             assert proc.returncode == 0, f"smoke training failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
             (shared / f"{name}.stdout").write_text(proc.stdout)
+            (shared / f"{name}.stderr").write_text(proc.stderr)
     return run_dir
 
 
-def smoke_run_output(tmp_path_factory, task: str = "gait") -> str:
-    """What ``python -m vian_jax.train`` printed while training `smoke_run_dir(task)`."""
+def smoke_run_output(tmp_path_factory, task: str = "gait", stream: str = "stdout") -> str:
+    """What ``python -m vian_jax.train`` printed while training `smoke_run_dir(task)` (``stream="stderr"``:
+    to its standard error)."""
     run_dir = smoke_run_dir(tmp_path_factory, task)
-    return (run_dir.parent / f"{run_dir.name}.stdout").read_text()
+    return (run_dir.parent / f"{run_dir.name}.{stream}").read_text()

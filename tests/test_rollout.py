@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from jax.tree_util import Partial
 
-from vian_jax.learn import tasks
+from vian_jax.learn import tasks, timing
+from vian_jax.learn import rollout as rollout_lib
 from vian_jax.learn.rollout import rollout
 from vian_jax.learn.tasks.gait import gait_trace, outcomes_known, trial_metrics
 from vian_jax.motion.reference import sine_reference
@@ -34,6 +35,29 @@ def test_stopping_at_known_outcomes_keeps_every_measure():
         np.testing.assert_array_equal(cut[key], full[key][: len(cut[key])])
     dt = float(env.dt)
     assert trial_metrics(cut, dt, distance, corridor) == trial_metrics(full, dt, distance, corridor)
+
+    # Compiled ahead with other parameters (as training does with the initial network), the same rollout
+    # runs in those programs: nothing is traced or compiled, and the arrays are the same.
+    def evaluation(env, policy):
+        rollout(env, policy, rng, 6, steps, env.randomization_fn, trace=gait_trace, chunk=20,
+                until=lambda t: outcomes_known(t, distance, corridor))
+        raise AssertionError("precompile ran the rollout")
+
+    assert not rollout_lib.has_programs(env)
+    assert rollout_lib.precompile(evaluation, env, Partial(_policy, jnp.float32(0.7)))
+    assert rollout_lib.has_programs(env)
+    spans = timing.CompileSpans()
+    jax.monitoring.register_event_time_span_listener(spans)
+    try:
+        again = rollout(env, policy, rng, 6, steps, env.randomization_fn, trace=gait_trace, chunk=20)
+        assert spans.spans == [], "the precompiled rollout traced or compiled again"
+        other = rollout(env, policy, rng, 5, steps, env.randomization_fn, trace=gait_trace, chunk=20)  # another trial count
+        assert spans.spans and other["alive"].shape == (steps, 5)
+    finally:
+        jax.monitoring.unregister_event_time_span_listener(spans)
+    for key in full:
+        np.testing.assert_array_equal(again[key], full[key])
+    assert not rollout_lib.precompile(lambda env: None, env)  # no rollout in it: it ran in full
 
 
 @pytest.mark.slow

@@ -31,7 +31,7 @@ def smoke_run(tmp_path_factory) -> tuple[Path, str]:
     return smoke_run_dir(tmp_path_factory), smoke_run_output(tmp_path_factory)
 
 
-def test_smoke_trains_end_to_end(smoke_run):
+def test_smoke_trains_end_to_end(smoke_run, tmp_path_factory):
     run_dir, out = smoke_run
     assert "steps/s" in out and "ETA" in out and "compiled" in out
     assert "preset=smoke: every stage ran end to end" in out  # and what it cannot show
@@ -48,6 +48,8 @@ def test_smoke_trains_end_to_end(smoke_run):
     phases = json.loads((run_dir / "timings.json").read_text())["phases_s"]
     assert list(phases)[:4] == ["start", "config", "reference", "env"] and "figures" in phases, phases
     assert "where the time went: start" in out
+    errors = smoke_run_output(tmp_path_factory, stream="stderr")
+    assert "not compiled during training" not in errors and "figures not written" not in errors, errors[-2000:]
     rows = [json.loads(l) for l in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == cfg.ppo.num_epochs
     assert any(k.startswith("episode/reward/") for k in rows[-1]), sorted(rows[-1])
@@ -56,6 +58,28 @@ def test_smoke_trains_end_to_end(smoke_run):
         assert k in results and np.isfinite(results[k]), (k, results.get(k))
     assert results["num_trials"] == cfg.eval.num_trials == len(results["trials"])
     assert 0.0 <= results["mean_stamp_consistency"] <= 1.0
+
+
+def test_the_evaluation_compiled_during_training_fits_the_trained_policy(smoke_run):
+    """Training compiles its evaluation's rollout with the network's initial parameters
+    (train.LaterEvaluation); the trained policy, loaded from the run folder, must have the same
+    program key, or the evaluation compiles again (and the time saved is lost)."""
+    from vian_jax.learn import policy, rollout, runs
+    from vian_jax.learn.tasks.gait import gait_trace
+
+    run_dir, _ = smoke_run
+    cfg = runs.load_config(run_dir)
+    env = runs.eval_env(cfg, runs.load_reference(run_dir))
+    trained = runs.load_policy(run_dir, env, cfg)
+    ahead = policy.make_jax_policy(policy.template_params(env, cfg), env, cfg, deterministic=cfg.eval.deterministic)
+
+    def key(p):
+        return rollout._program_key(cfg.eval.num_trials, 250, env.randomization_fn, gait_trace, p)
+
+    assert env.randomization_fn is env.randomization_fn  # one function object per env
+    assert key(trained) == key(ahead)
+    other = policy.make_jax_policy(policy.template_params(env, cfg), env, cfg, deterministic=not cfg.eval.deterministic)
+    assert key(other) != key(ahead)  # the key can tell networks apart
 
 
 def test_exported_numpy_policy_matches_jax(smoke_run):

@@ -108,6 +108,9 @@ class EvalConfig:
     """Use the policy's mean action."""
     seed: int = 1234
     """Seed of the evaluation trials (separate from training)."""
+    precompile: bool = True
+    """Compile the evaluation's rollout in a thread while the training epochs run, so the evaluation
+    after training starts at once (vian_jax.learn.train.LaterEvaluation); false: compiled when it starts."""
 
 
 @dataclass

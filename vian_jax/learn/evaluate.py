@@ -41,13 +41,15 @@ def __getattr__(name: str):
 
 
 def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, reference=None, num_trials: int | None = None,
-             out: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> dict:
+             out: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (), eval_env=None) -> dict:
     """Evaluates the run in `run_dir` with its task's protocol (`Task.evaluate`, in the evaluation's env
     `runs.eval_env` with the run's policy), writes the results to `out` (default RUN_DIR/eval.json)
     and returns them: task, clip and variant, then the protocol's summary, protocol and trials.
 
-    `env` and `reference` are the run's own when the caller has them (training does); `overrides`
-    are only recorded (under "overrides"): the caller applies them to `cfg`.
+    `env` and `reference` are the run's own when the caller has them (training does); `eval_env`
+    the evaluation's env when the caller built it (`runs.eval_env`; training's, whose rollout it
+    compiled during the epochs: vian_jax.learn.train.LaterEvaluation); `overrides` are only
+    recorded (under "overrides"): the caller applies them to `cfg`.
     """
     from vian_jax.learn import tasks
 
@@ -56,7 +58,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
     task = tasks.get(cfg.task)
     if reference is None:
         reference = runs.load_reference(run_dir)
-    eval_env = runs.eval_env(cfg, reference, env=env)
+    eval_env = eval_env if eval_env is not None else runs.eval_env(cfg, reference, env=env)
     policy = runs.load_policy(run_dir, eval_env, cfg)
     results = {"task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
                **task.evaluate(eval_env, policy, cfg, num_trials)}

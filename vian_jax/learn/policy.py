@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import json
+import weakref
 from pathlib import Path
 
 import flax.serialization
@@ -41,6 +42,18 @@ def _template(env, cfg):
     )
 
 
+def template_params(env, cfg: TrainConfig) -> tuple:
+    """Parameters of the run's network (fixed initial values) as `load_params` gives a trained policy's:
+    the same tree, shapes and types (NumPy arrays, float32 where floating)."""
+    import numpy as np
+
+    def as_trained(x):
+        x = np.asarray(x)
+        return x.astype(np.float32) if np.issubdtype(x.dtype, np.floating) else x
+
+    return jax.tree.map(as_trained, _template(env, cfg)[1])
+
+
 def save_params(directory: str | Path, params: tuple, env) -> None:
     """Writes `directory`/params.msgpack and network.json (the sizes the network was built for)."""
     directory = Path(directory)
@@ -68,8 +81,22 @@ def make_jax_policy(params: tuple, env, cfg: TrainConfig, deterministic: bool = 
     """Brax's inference function `policy(obs, key) -> (action, extras)` for `params`, as a
     `jax.tree_util.Partial` holding the parameters: a jitted function that takes it as an argument
     gets the parameters as data (its compiled program serves every policy of this network)."""
-    net, _ = _template(env, cfg)
-    return jax.tree_util.Partial(functools.partial(_inference, ppo_networks.make_inference_fn(net), deterministic), params)
+    return jax.tree_util.Partial(_inference_fn(env, cfg, deterministic), params)
+
+
+# The inference function of each env's network, by (ppo configuration, deterministic): one object per
+# network, so that two policies of one network have the same tree structure (a compiled rollout of
+# one runs the other: vian_jax.learn.rollout.precompile).
+_INFERENCE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _inference_fn(env, cfg: TrainConfig, deterministic: bool):
+    per_env = _INFERENCE.setdefault(env, {})
+    key = (repr(cfg.ppo), bool(deterministic))
+    if key not in per_env:
+        net, _ = _template(env, cfg)
+        per_env[key] = functools.partial(_inference, ppo_networks.make_inference_fn(net), bool(deterministic))
+    return per_env[key]
 
 
 def _inference(make_policy, deterministic: bool, params: tuple, obs, key):

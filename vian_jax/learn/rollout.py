@@ -2,9 +2,17 @@
 
 Shared by the tasks' evaluation protocols (vian_jax.learn.tasks); it knows nothing of any task: what is
 recorded per step is the caller's `trace`.
+
+`precompile(evaluation, ...)` compiles the programs of the rollout an evaluation would run, without
+running it, and keeps them for the env: training calls it in a thread while the epochs run on the
+device, so that its evaluation afterwards starts with compiled programs (no tracing, lowering or
+compiling on the way to the evaluated policy).
 """
 
 from __future__ import annotations
+
+import threading
+import weakref
 
 import jax
 import jax.numpy as jnp
@@ -14,6 +22,45 @@ from brax.envs.wrappers.training import VmapWrapper
 
 def _no_trace(first, nxt) -> dict:
     return {}
+
+
+# Compiled (start, run_chunk) programs by env (held weakly: they go with it), then by what they were
+# compiled for (`_program_key`); filled by `precompile`, used by `rollout`.
+_PROGRAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_COMPILE_ONLY = threading.local()  # precompile's mode, per thread: another thread's rollout runs as usual
+
+
+class _Compiled(Exception):
+    """Ends a precompiled evaluation at its rollout (precompile catches it)."""
+
+
+def _program_key(num_trials: int, chunk: int, randomization_fn, trace, policy) -> tuple:
+    """What a rollout's compiled programs depend on besides the env: the trial count, the chunk length,
+    the functions they close over (by identity) and the policy's structure and parameter shapes."""
+    leaves, treedef = jax.tree.flatten(policy)
+    return (num_trials, chunk, randomization_fn, trace, treedef,
+            tuple((np.shape(x), jax.dtypes.canonicalize_dtype(np.result_type(x))) for x in leaves))
+
+
+def precompile(evaluation, env, *args, **kwargs) -> bool:
+    """Runs `evaluation(env, *args, **kwargs)` (e.g. a task's `evaluate`) up to its first `rollout` call,
+    compiles that rollout's programs instead of running it and keeps them for `env`: the same call
+    later (the same env object, trial count, functions, and a policy of the same network, any
+    parameters) runs them without compiling. True when a rollout was compiled, False when the
+    evaluation ran to its end without one (it then ran in full)."""
+    _COMPILE_ONLY.on = True
+    try:
+        evaluation(env, *args, **kwargs)
+    except _Compiled:
+        return True
+    finally:
+        _COMPILE_ONLY.on = False
+    return False
+
+
+def has_programs(env) -> bool:
+    """True when `precompile` has compiled a rollout's programs for `env`."""
+    return bool(_PROGRAMS.get(env))
 
 
 def rollout(env, policy, rng, num_trials: int, num_steps: int, randomization_fn=None, trace=_no_trace, *,
@@ -51,21 +98,33 @@ def rollout(env, policy, rng, num_trials: int, num_steps: int, randomization_fn=
         keys = jnp.concatenate([keys, jax.random.split(jax.random.fold_in(k_act, 1), n_chunks * chunk - num_steps)])
     keys = keys.reshape(n_chunks, chunk, *keys.shape[1:])
 
-    @jax.jit
-    def start(k):
-        first = venv.reset(k)
-        return first, (first, jnp.ones((num_trials,)))
+    key = _program_key(num_trials, chunk, randomization_fn, trace, policy)
+    compiled = _PROGRAMS.get(env, {}).get(key)
+    if compiled is not None and not getattr(_COMPILE_ONLY, "on", False):
+        start, run_chunk = compiled
+    else:
+        @jax.jit
+        def start(k):
+            first = venv.reset(k)
+            return first, (first, jnp.ones((num_trials,)))
 
-    @jax.jit
-    def run_chunk(policy, first, carry, ks):
-        def step(carry, k):
-            state, alive = carry
-            action, _ = policy(state.obs, k)
-            nxt = venv.step(state, action)
-            out = {**trace(first, nxt), "alive": alive, "done": nxt.done}
-            return (nxt, alive * (1.0 - nxt.done)), out
+        @jax.jit
+        def run_chunk(policy, first, carry, ks):
+            def step(carry, k):
+                state, alive = carry
+                action, _ = policy(state.obs, k)
+                nxt = venv.step(state, action)
+                out = {**trace(first, nxt), "alive": alive, "done": nxt.done}
+                return (nxt, alive * (1.0 - nxt.done)), out
 
-        return jax.lax.scan(step, carry, ks)
+            return jax.lax.scan(step, carry, ks)
+
+    if getattr(_COMPILE_ONLY, "on", False):
+        lowered = start.lower(reset_k)
+        first_and_carry = jax.tree.map(lambda o: jax.ShapeDtypeStruct(o.shape, o.dtype), lowered.out_info)
+        programs = (lowered.compile(), run_chunk.lower(policy, *first_and_carry, keys[0]).compile())
+        _PROGRAMS.setdefault(env, {})[key] = programs
+        raise _Compiled
 
     first, carry = start(reset_k)
     parts: list[dict] = []

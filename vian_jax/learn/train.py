@@ -244,48 +244,98 @@ def run(cfg: TrainConfig, overrides: Sequence[str] = (), times: PhaseTimes | Non
         return _run_in_folder(cfg, run_dir, times)
 
 
-class LaterFigures:
-    """The reference's figures (`vian_jax.motion.plots.reference_figures`), drawn in a thread from
-    `start` on, so that matplotlib's seconds (most of the reference phase: 6 PNGs, 4-8 s on 2 CPU
-    cores) overlap the training epochs, while the main thread mostly waits for the device. It starts
-    after the training epoch is compiled, not before: tracing holds Python's lock as drawing does,
-    and the two would only take turns. `wait` joins it, reports a failure in one line (the figures
-    are not needed by the run: it goes on) and returns the paths written."""
+class _Later:
+    """A job run in a thread from `start` on (once), while the main thread mostly waits for the device.
+    `wait` joins it and returns its result; a failure is one stderr line (`_failure`) and the result
+    `_default`: the run goes on without it."""
+
+    _default = None
+    _start_at_wait = True  # a job never started (training stopped before its first epoch) runs at the wait
 
     def __init__(self) -> None:
         self._job: tuple | None = None
         self._thread: threading.Thread | None = None
-        self._paths: list[Path] = []
+        self._result = self._default
         self._error: BaseException | None = None
 
-    def add(self, ref, details, out_dir) -> None:
-        self._job = (ref, details, Path(out_dir))
+    def add(self, *job) -> None:
+        self._job = job
+
+    def _run(self, *job):
+        raise NotImplementedError
+
+    def _failure(self, job, error: BaseException) -> str:
+        raise NotImplementedError
 
     def start(self) -> None:
         if self._job is None or self._thread is not None:
             return
 
-        def draw(ref, details, out_dir):
-            from vian_jax.motion import plots
-
+        def run(*job):
             try:
-                self._paths = plots.reference_figures(ref, details, out_dir)
+                self._result = self._run(*job)
             except Exception as err:  # noqa: BLE001 - reported by wait()
                 self._error = err
 
-        self._thread = threading.Thread(target=draw, args=self._job, name="vian_jax-figures", daemon=True)
+        self._thread = threading.Thread(target=run, args=self._job, name=f"vian_jax-{type(self).__name__}", daemon=True)
         self._thread.start()
 
-    def wait(self) -> list[Path]:
+    def wait(self):
         if self._job is None:
-            return []
-        self.start()  # never started (e.g. training stopped before its first epoch): draw now
+            return self._default
+        if self._thread is None and not self._start_at_wait:
+            self._job = None
+            return self._default
+        self.start()
         self._thread.join()
         job, self._job = self._job, None
         if self._error is not None:
-            print(f"[vian_jax] figures not written to {job[2]}: {type(self._error).__name__}: {self._error}",
-                  file=sys.stderr, flush=True)
-        return self._paths
+            print(f"[vian_jax] {self._failure(job, self._error)}", file=sys.stderr, flush=True)
+            return self._default
+        return self._result
+
+
+class LaterFigures(_Later):
+    """The reference's figures (`vian_jax.motion.plots.reference_figures`), drawn in a thread from
+    `start` on, so that matplotlib's seconds (most of the reference phase: 6 PNGs, 4-8 s on 2 CPU
+    cores) overlap the training epochs, while the main thread mostly waits for the device. It starts
+    after the training epoch is compiled, not before: tracing holds Python's lock as drawing does,
+    and the two would only take turns. `add(ref, details, out_dir)`; `wait` joins it, reports a
+    failure in one line (the figures are not needed by the run: it goes on) and returns the paths
+    written."""
+
+    _default: list = []
+
+    def _run(self, ref, details, out_dir):
+        from vian_jax.motion import plots
+
+        return plots.reference_figures(ref, details, Path(out_dir))
+
+    def _failure(self, job, error) -> str:
+        return f"figures not written to {job[2]}: {type(error).__name__}: {error}"
+
+
+class LaterEvaluation(_Later):
+    """The evaluation's rollout compiled in a thread while the epochs run (`add(cfg, env, reference)`,
+    the run's training env): its env is built and its programs compiled
+    (`vian_jax.learn.rollout.precompile`) with the network's initial parameters; the trained ones run
+    in them. `wait` returns that evaluation env (pass it to `evaluate.evaluate(eval_env=...)`), or
+    None when it was never started or failed (one line; the evaluation then compiles as before)."""
+
+    _start_at_wait = False  # no epochs to hide it: the evaluation compiles in the main thread as before
+
+    def _run(self, cfg, env, reference):
+        from vian_jax.learn import policy as policy_lib, rollout, runs, tasks
+
+        eval_env = runs.eval_env(cfg, reference, env=env)
+        if cfg.variant != "x11":
+            policy = policy_lib.make_jax_policy(policy_lib.template_params(eval_env, cfg), eval_env, cfg,
+                                                deterministic=cfg.eval.deterministic)
+            rollout.precompile(tasks.get(cfg.task).evaluate, eval_env, policy, cfg, None)
+        return eval_env
+
+    def _failure(self, job, error) -> str:
+        return f"evaluation not compiled during training ({type(error).__name__}: {error}); it compiles now"
 
 
 def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
@@ -298,6 +348,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
 
     ref_path = run_dir / "reference.npz"
     figures = LaterFigures()  # the reference's figures, drawn while the epochs run on the device
+    later_eval = LaterEvaluation()  # the evaluation's programs, compiled while the epochs run
     with times.phase("reference"):
         if ref_path.exists():
             reference = load_reference(ref_path)
@@ -307,6 +358,8 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
             partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
     with times.phase("env"):
         env = make_env(cfg, reference)
+    if distributed.is_main_process() and cfg.eval.precompile:
+        later_eval.add(cfg, env, reference)
 
     if cfg.variant == "x11":
         print("[vian_jax] variant=x11: the X-11 reference is played open loop; no training", flush=True)
@@ -318,6 +371,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
             logger.compiled(seconds)
             stop.arm()
             figures.start()
+            later_eval.start()
 
         def on_epoch(report) -> None:
             stop.arm()  # (several processes compile on the first call: no on_compile)
@@ -356,8 +410,8 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     if not distributed.is_main_process():
         return run_dir
     figures.start()  # variant x11 trains nothing: drawn during its evaluation
-    with times.phase("evaluation"):
-        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference)
+    with times.phase("evaluation"):  # (waits for what the epochs did not hide of its compilation)
+        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference, eval_env=later_eval.wait())
     print(eval_lib.format_table(results), flush=True)
     print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
     evaluated = times.total()

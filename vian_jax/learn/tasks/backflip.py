@@ -53,8 +53,12 @@ def rollout_backflip(env, policy: Callable, rng: jax.Array, num_trials: int, num
 
     if num_trials < 1 or num_steps < 1:
         raise ValueError(f"{_FILE} rollout_backflip: expected num_trials >= 1 and num_steps >= 1, got {num_trials}, {num_steps}")
-    return rollout(env, policy, rng, num_trials, num_steps, randomization_fn,
-                   trace=lambda first, nxt: {key: nxt.metrics[key] for key in TRACE_KEYS})
+    return rollout(env, policy, rng, num_trials, num_steps, randomization_fn, trace=_trace)
+
+
+def _trace(first, nxt) -> dict:
+    """What `rollout_backflip` records per step (one function, so that a precompiled rollout serves it)."""
+    return {key: nxt.metrics[key] for key in TRACE_KEYS}
 
 
 def trial_metrics(traj: dict[str, np.ndarray], dt: float, hold_time: float) -> list[dict[str, Any]]:

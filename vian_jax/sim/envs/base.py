@@ -263,10 +263,17 @@ class A1Env(brax_base.Env):
 
     @property
     def randomization_fn(self):
-        """Brax ``randomization_fn(model, rng)`` for this env's rows, or None when randomization is off."""
-        if not self.config.randomization.enabled:
+        """Brax ``randomization_fn(model, rng)`` for this env's rows, or None when randomization is off.
+        The same function object on every call while the rows stay the same object (a compiled rollout
+        that closes over it is found again: vian_jax.learn.rollout.precompile)."""
+        rows = self.config.randomization
+        if not rows.enabled:
             return None
-        return randomize.make_randomization_fn(self.config.randomization)
+        made = self.__dict__.get("_randomization_fn")
+        if made is None or made[0] is not rows:
+            made = (rows, randomize.make_randomization_fn(rows))
+            self.__dict__["_randomization_fn"] = made
+        return made[1]
 
     # ---- rewards -------------------------------------------------------------------------
 
