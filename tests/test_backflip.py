@@ -1,7 +1,8 @@
 """Backflip task (vian_jax/sim/envs/backflip.py) and its evaluation (vian_jax/learn/backflip_eval.py), on CPU.
 
-Two MJX compiles (one env without randomization on a hand-made reference with round timings, one
-with the paper's randomization on the built-in clip), shared through module-scoped fixtures.
+Two MJX envs, shared through module-scoped fixtures: one without randomization on a hand-made reference
+with round timings (compiled here), one with the paper's randomization on the built-in clip (the session's
+shared programs, tests/shared_envs.py, which tests/test_randomize.py steps too).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import shared_envs
 
 from vian_jax.learn import tasks
 from vian_jax.motion.reference import Reference
@@ -78,13 +80,26 @@ def plain():
     return env, run, run(jax.random.PRNGKey(0), _actions(0))
 
 
+def _randomized_rollout(seed: int, actions: jax.Array):
+    """(first state, per-step (obs, reward, done, metrics, targets, seg, s), stacked) of the randomized backflip
+    (the paper's randomization, the built-in clip) through the session's shared programs (tests/shared_envs.py:
+    training's wrappers, one randomized model per env from `seed`, episodes of 20 steps)."""
+    programs = shared_envs.randomized("backflip")
+    state = first = programs.reset(shared_envs.keys(seed, seed + 1))
+    steps = []
+    for a in actions:
+        state = programs.step(state, a)
+        steps.append((state.obs, state.reward, state.done, state.metrics, state.info["targets"], state.info["seg"],
+                      state.info["s"]))
+    return first, jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *steps)
+
+
 @pytest.fixture(scope="module")
 def randomized():
-    env = tasks.make("backflip")
-    run = _compiled_rollout(env, episode_length=1000)
-    out1 = run(jax.random.PRNGKey(3), _actions(1))
-    out2 = run(jax.random.PRNGKey(3), _actions(1))
-    return env, out1, out2
+    assert shared_envs.BATCH == BATCH
+    out1 = _randomized_rollout(3, _actions(1))
+    out2 = _randomized_rollout(3, _actions(1))
+    return shared_envs.randomized("backflip").env, out1, out2
 
 
 # ---- pure functions ---------------------------------------------------------------------------

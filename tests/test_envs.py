@@ -7,6 +7,7 @@ two workers at once.
 """
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -37,11 +38,16 @@ class Compiled:
     step: object
 
 
-@pytest.fixture(scope="module", params=tasks.NAMES)
-def compiled(request) -> Compiled:
-    name = request.param
+@functools.cache
+def _compile(name: str) -> Compiled:
+    """`name`'s env (its default config, randomization off) with jitted, vmapped reset and step; once per process."""
     env = tasks.make(name, randomization={"enabled": False})
     return Compiled(name, env, jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step)))
+
+
+@pytest.fixture(scope="module", params=tasks.NAMES)
+def compiled(request) -> Compiled:
+    return _compile(request.param)
 
 
 def _keys(seed: int):
@@ -273,17 +279,21 @@ def test_corridor_heading_hand_values():
 
 def test_steering_turns_the_observed_heading_and_the_yaw_reward():
     """A trunk 0.4 m left of the line, facing +x: it observes the heading error to psi_cmd = -0.2 rad
-    and r_body's yaw term is taken on that error; with gain 0 both see yaw 0."""
+    and r_body's yaw term is taken on that error; with gain 0 both see yaw 0. (On the gait programs of
+    `compiled`: the default steering, every env of the batch moved; env 0 checked.)"""
     ref_env = tasks.make("gait", randomization={"enabled": False}, steering={"gain": 0.0})
-    env = tasks.make("gait", randomization={"enabled": False}, steering={"gain": 0.5, "max_heading": 0.3})
-    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    gait = _compile("gait")
+    env = gait.env
+    assert (env.config.steering.gain, env.config.steering.max_heading) == (0.5, 0.3)
+    state = gait.reset(_keys(0))
     data = state.pipeline_state
-    state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[1].set(0.4)))
-    trunk = env.trunk_state(state.pipeline_state)
-    np.testing.assert_allclose(float(env.heading(trunk, state.info["start"])), 0.2, atol=1e-3)  # yaw 0 - (-0.2)
-    np.testing.assert_allclose(float(ref_env.heading(trunk, state.info["start"])), 0.0, atol=1e-3)
+    state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[:, 1].set(0.4)))
+    first = jax.tree_util.tree_map(lambda x: x[0], state)
+    trunk = env.trunk_state(first.pipeline_state)
+    np.testing.assert_allclose(float(env.heading(trunk, first.info["start"])), 0.2, atol=1e-3)  # yaw 0 - (-0.2)
+    np.testing.assert_allclose(float(ref_env.heading(trunk, first.info["start"])), 0.0, atol=1e-3)
     # the observed (sin, cos) of the heading: index after the joint history and gravity
-    nxt = jax.jit(env.step)(state, jnp.zeros(env.action_size))
+    nxt = jax.tree_util.tree_map(lambda x: x[0], gait.step(state, jnp.zeros((BATCH, env.action_size))))
     i = 12 * env.config.history + 3
     sin_cos = np.asarray(nxt.obs["state"][i : i + 2])
     yaw = float(env.trunk_state(nxt.pipeline_state)["rpy"][2])

@@ -1,13 +1,13 @@
 """Domain randomization: sampled values inside the paper's ranges, and reaching the MJX physics."""
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+import shared_envs
 from mujoco import mjx
 
 from vian_jax.learn import tasks
@@ -307,12 +307,12 @@ def test_latency_delays_targets(physics):
 
 
 # --------------------------------------------------------------------------------------------
-# Every registered task WITH randomization, as training runs it: Brax's training wrappers
-# (DomainRandomizationVmapWrapper with the task's randomization_fn, EpisodeWrapper with a 20-step
-# limit, AutoResetWrapper), batch of 4, 50 steps of random actions. (tests/test_envs.py has the
-# same checks without randomization.)
+# Every registered task WITH randomization, as training runs it: `wrap_for_training` (one randomized model
+# per env made in the traced reset, the task's randomization_fn; Brax's EpisodeWrapper with a 20-step
+# limit and AutoResetWrapper), batch of 4, 50 steps of random actions; the programs are the session's
+# shared ones (tests/shared_envs.py). (tests/test_envs.py has the same checks without randomization.)
 
-BATCH = 4
+BATCH = shared_envs.BATCH
 STEPS = 50
 
 
@@ -321,7 +321,7 @@ def _finite(tree) -> bool:
 
 
 def _dr_rollout(reset, step, action_size: int, seed: int):
-    state = reset(jax.random.split(jax.random.PRNGKey(seed), BATCH))
+    state = reset(shared_envs.keys(seed, 7))  # env i's model from key i of PRNGKey(7)
     key = jax.random.PRNGKey(seed + 1)
     states = []
     for _ in range(STEPS):
@@ -333,14 +333,10 @@ def _dr_rollout(reset, step, action_size: int, seed: int):
 
 @pytest.fixture(scope="module", params=tasks.NAMES)
 def randomized(request):
-    from brax.envs.wrappers import training as brax_training
-
-    env = tasks.make(request.param)
-    assert env.randomization_fn is not None
-    rand_fn = functools.partial(env.randomization_fn, rng=jax.random.split(jax.random.PRNGKey(7), BATCH))
-    wrapped = brax_training.wrap(env, episode_length=20, randomization_fn=rand_fn)
-    reset, step = jax.jit(wrapped.reset), jax.jit(wrapped.step)
-    s0 = reset(jax.random.split(jax.random.PRNGKey(3), BATCH))
+    programs = shared_envs.randomized(request.param)
+    env, reset, step = programs.env, programs.reset, programs.step
+    assert shared_envs.EPISODE == 20
+    s0 = reset(shared_envs.keys(3, 7))
     return request.param, env, reset, step, s0, _dr_rollout(reset, step, env.action_size, 3)
 
 
@@ -400,9 +396,10 @@ PUSH_ONLY = {**{r: False for r in randomize.MODEL_FIELDS}, "latency": False, "ex
 
 
 def _push_episode(offset: float, interval: float, seed: int = 3) -> randomize.EpisodeParams:
+    # float32, not weak-typed: the types the env's step returns, so that a jitted step compiles once
     return randomize.EpisodeParams(latency_substeps=jnp.zeros((), jnp.int32), force=jnp.zeros(3),
-                                   push_interval=jnp.asarray(interval), push_offset=jnp.asarray(offset),
-                                   push_key=jax.random.PRNGKey(seed))
+                                   push_interval=jnp.asarray(interval, jnp.float32),
+                                   push_offset=jnp.asarray(offset, jnp.float32), push_key=jax.random.PRNGKey(seed))
 
 
 def test_push_schedule_gives_whole_impulses_at_the_drawn_times():
@@ -447,12 +444,12 @@ def test_a_push_changes_the_robots_velocity_by_impulse_over_mass():
     mass = float(mj.body_mass[1:].sum())
     assert mass == pytest.approx(12.453, abs=1e-3)
     step = jax.jit(env.step)
+    start = jax.jit(env.reset)(jax.random.PRNGKey(0))
 
     def com_velocities(offset):
-        state = env.reset(jax.random.PRNGKey(0))
-        data = state.pipeline_state
-        state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[2].add(1.0)),  # far above the floor
-                              info={**state.info, "episode": _push_episode(offset=offset, interval=2.0)})
+        data = start.pipeline_state
+        state = start.replace(pipeline_state=data.replace(qpos=data.qpos.at[2].add(1.0)),  # far above the floor
+                              info={**start.info, "episode": _push_episode(offset=offset, interval=2.0)})
         v, d = [], mujoco.MjData(mj)
         for _ in range(13):
             d.qpos[:], d.qvel[:] = np.asarray(state.pipeline_state.qpos), np.asarray(state.pipeline_state.qvel)

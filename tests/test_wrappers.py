@@ -8,17 +8,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import shared_envs
 
-from vian_jax.learn import tasks
-from vian_jax.motion.reference import sine_reference
-from vian_jax.sim.envs.wrappers import INFO_KEY, RandomizedVmap, reset_keys, wrap_for_training
+from vian_jax.sim.envs.wrappers import INFO_KEY, RandomizedVmap, reset_keys
 
-N = 4
+N = shared_envs.BATCH
 
 
 @pytest.fixture(scope="module")
-def env():
-    return tasks.make("gait", reference=sine_reference())
+def shared():
+    """The randomized gait env (the built-in clip), wrapped as training wraps it (`wrap_for_training`:
+    `RandomizedVmap` inside Brax's episode limit and automatic reset), and its jitted reset and step: the
+    session's shared programs (tests/shared_envs.py)."""
+    return shared_envs.randomized("gait")
+
+
+@pytest.fixture(scope="module")
+def env(shared):
+    return shared.env
 
 
 def _keys(seed: int):
@@ -27,10 +34,10 @@ def _keys(seed: int):
 
 
 @pytest.mark.slow
-def test_each_env_gets_the_model_brax_would_give_it_and_keeps_it(env):
+def test_each_env_gets_the_model_brax_would_give_it_and_keeps_it(shared):
+    env = shared.env
     reset_k, model_k = _keys(0)
-    wrapped = RandomizedVmap(env, env.randomization_fn)
-    state = jax.jit(wrapped.reset)(reset_keys(reset_k, model_k))
+    state = shared.reset(reset_keys(reset_k, model_k))
     models, axes = env.randomization_fn(env.sys, model_k)  # what Brax's eager wrapper would hold
     for name in ("body_mass", "geom_friction", "actuator_gainprm"):
         assert getattr(axes, name) == 0, name
@@ -43,22 +50,21 @@ def test_each_env_gets_the_model_brax_would_give_it_and_keeps_it(env):
     # envs differ from each other (the friction is one value per env)
     friction = np.asarray(models.geom_friction[:, 0, 0])
     assert len(np.unique(friction)) == N
-    nxt = jax.jit(wrapped.step)(state, jnp.zeros((N, env.action_size)))
+    nxt = shared.step(state, jnp.zeros((N, env.action_size)))
     for before, after in zip(state.info[INFO_KEY], nxt.info[INFO_KEY]):
         np.testing.assert_array_equal(np.asarray(before), np.asarray(after))
     assert np.all(np.isfinite(np.asarray(nxt.obs["state"] if isinstance(nxt.obs, dict) else nxt.obs)))
 
 
 @pytest.mark.slow
-def test_the_stepped_model_is_the_env_own_one(env):
+def test_the_stepped_model_is_the_env_own_one(shared):
     """Two envs with the same reset key but different models move differently; with the same
     model key they move identically (the model, not the key, is what differs)."""
     reset_k, model_k = _keys(1)
     same_reset = jnp.repeat(reset_k[:1], N, axis=0)
-    wrapped = wrap_for_training(env, episode_length=10, randomization_fn=env.randomization_fn)
-    run = jax.jit(lambda k: wrapped.step(wrapped.reset(k), jnp.full((N, env.action_size), 0.3)))
-    differ = run(reset_keys(same_reset, model_k))
-    alike = run(reset_keys(same_reset, jnp.repeat(model_k[:1], N, axis=0)))
+    action = jnp.full((N, shared.env.action_size), 0.3, jnp.float32)  # not weak-typed: the shared step as compiled
+    differ = shared.step(shared.reset(reset_keys(same_reset, model_k)), action)
+    alike = shared.step(shared.reset(reset_keys(same_reset, jnp.repeat(model_k[:1], N, axis=0))), action)
     q_differ, q_alike = np.asarray(differ.pipeline_state.qpos), np.asarray(alike.pipeline_state.qpos)
     assert np.ptp(q_alike, axis=0).max() == 0.0
     assert np.ptp(q_differ, axis=0).max() > 1e-6
