@@ -23,7 +23,8 @@ def smoke_run_dir(tmp_path_factory, task: str = "gait") -> Path:
     shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
     name = "deploy_smoke_run" if task == "gait" else f"deploy_smoke_run_{task}"
     run_dir = shared / name
-    task_args = ["gait=horse"] if task == "gait" else [f"task={task}", "video=false"]
+    # the gait run compiles its evaluation during training as on a GPU (eval.precompile's default is off on the CPU)
+    task_args = ["gait=horse", "eval.precompile=true"] if task == "gait" else [f"task={task}", "video=false"]
     with open(shared / f"{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (run_dir / "policy_deploy.json").exists():

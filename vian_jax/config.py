@@ -108,9 +108,11 @@ class EvalConfig:
     """Use the policy's mean action."""
     seed: int = 1234
     """Seed of the evaluation trials (separate from training)."""
-    precompile: bool = True
+    precompile: Optional[bool] = None
     """Compile the evaluation's rollout in a thread while the training epochs run, so the evaluation
-    after training starts at once (vian_jax.learn.train.LaterEvaluation); false: compiled when it starts."""
+    after training starts at once (vian_jax.learn.train.LaterEvaluation); false: compiled when it
+    starts. None: true where training runs on an accelerator (the epochs leave the host's cores
+    free), false on the CPU (there the thread only takes the epochs' cores; docs/PERF.md)."""
 
 
 @dataclass

@@ -358,7 +358,8 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
             partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
     with times.phase("env"):
         env = make_env(cfg, reference)
-    if distributed.is_main_process() and cfg.eval.precompile:
+    precompile = cfg.eval.precompile if cfg.eval.precompile is not None else jax.default_backend() != "cpu"
+    if distributed.is_main_process() and precompile:
         later_eval.add(cfg, env, reference)
 
     if cfg.variant == "x11":
