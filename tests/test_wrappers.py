@@ -1,5 +1,8 @@
 """RandomizedVmap: one randomized model per env, made inside the traced reset (no seed in the program)."""
 
+import json
+import os
+import secrets
 import subprocess
 import sys
 import textwrap
@@ -9,7 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import shared_envs
+from smoke_run import smoke_run_dir
 
+from vian_jax.learn import runs
 from vian_jax.sim.envs.wrappers import INFO_KEY, RandomizedVmap, reset_keys
 
 N = shared_envs.BATCH
@@ -76,35 +81,53 @@ def test_step_before_reset_is_an_error(env):
 
 
 @pytest.mark.slow
-def test_a_new_seed_reuses_the_compiled_training_epoch(tmp_path):
-    """The training epoch compiled for seed 0 is loaded from JAX's persistent cache for seed 1:
+def test_a_new_seed_reuses_the_compiled_training_epoch(tmp_path_factory):
+    """The training epoch compiled for seed 0 is loaded from JAX's persistent cache for a new seed:
     the randomized models are data, not constants of the program (with Brax's eager wrapper every
-    seed compiled anew)."""
-    script = textwrap.dedent(f"""
-        import json, sys, jax
-        jax.config.update("jax_compilation_cache_dir", {str(tmp_path / 'cache')!r})
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    seed compiled anew).
+
+    Seed 0 is the session's shared smoke run (tests/smoke_run.py, ``python -m vian_jax.train gait=horse
+    preset=smoke``), whose programs are in the run's `compilation_cache`. A subprocess rebuilds its env
+    from the run folder as the training command does (`vian_jax.learn.runs`; where that command changes how
+    it builds the env or calls `ppo.train`, this rebuild follows), trains it with `ppo.train`
+    at a seed drawn here, on that cache, and counts the programs of 5 s or more that it compiled and
+    wrote there (JAX's monitoring events). The seed is new to every session: a cache kept between
+    sessions then never holds a seed's programs from an earlier run."""
+    run_dir = smoke_run_dir(tmp_path_factory)
+    cfg = runs.load_config(run_dir)
+    assert cfg.compilation_cache, f"{run_dir / 'config.yaml'}: compilation_cache is null; the test reads the run's cache"
+    seed = cfg.seed + 1 + secrets.randbelow(2**30)
+    script = textwrap.dedent("""
+        import json, logging, sys, jax
+        events, written = [], []
+        jax.monitoring.register_event_listener(lambda event, **_: events.append(event))
+
+        class Written(logging.Handler):  # the names of the programs written (JAX's debug line)
+            def emit(self, record):
+                if record.getMessage().startswith("Writing "):
+                    written.append(record.getMessage().split()[1])
+
+        log = logging.getLogger("jax._src.compilation_cache")
+        log.setLevel(logging.DEBUG)
+        log.addHandler(Written())
         from vian_jax._compat import ensure_brax_compat
         ensure_brax_compat()
-        from vian_jax import config as config_lib
-        from vian_jax.learn import ppo, tasks
-        from vian_jax.motion.reference import sine_reference
-        cfg = config_lib.compose(["preset=smoke"])
-        env = tasks.make("gait", reference=sine_reference())
-        out = ppo.train(env, cfg.ppo, seed=int(sys.argv[1]), randomization_fn=env.randomization_fn)
-        print(json.dumps(out.timings))
+        from vian_jax.learn import ppo, runs
+        run_dir, seed = sys.argv[1], int(sys.argv[2])
+        cfg = runs.load_config(run_dir)
+        runs.use_compilation_cache(cfg.compilation_cache)
+        # written (and counted) only what takes 5 s or more to compile: the training epoch and the env's
+        # programs, not JAX's small helpers, which the cache holds only where they took 0.5 s that day
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 5.0)
+        env = runs.make_env(cfg, runs.load_reference(run_dir))
+        ppo.train(env, cfg.ppo, seed=seed, randomization_fn=runs.make_randomization_fn(env))
+        print(json.dumps({"hits": events.count("/jax/compilation_cache/cache_hits"),
+                          "writes": events.count("/jax/compilation_cache/cache_misses"), "written": written}))
     """)
-    import json
-
-    def entries() -> set:
-        return {p.name for p in (tmp_path / "cache").iterdir()} if (tmp_path / "cache").exists() else set()
-
-    timings = []
-    for seed in (0, 1):
-        res = subprocess.run([sys.executable, "-c", script, str(seed)], capture_output=True, text=True, timeout=900)
-        assert res.returncode == 0, res.stderr[-3000:]
-        timings.append(json.loads(res.stdout.strip().splitlines()[-1]))
-        if seed == 0:
-            first = entries()
-    assert first, "nothing was written to the compilation cache"
-    assert entries() == first, f"seed 1 compiled new programs: {sorted(entries() - first)}"
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    res = subprocess.run([sys.executable, "-c", script, str(run_dir), str(seed)], capture_output=True, text=True,
+                         timeout=900, env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["hits"] > 0, f"seed {seed}: nothing was loaded from {cfg.compilation_cache}"
+    assert out["writes"] == 0, f"seed {seed} compiled new programs: {out['written']}"
