@@ -16,6 +16,11 @@ import sys
 from pathlib import Path
 
 
+#: The gait run's command-line arguments (with ``preset=smoke``): it compiles its evaluation during
+#: training as on a GPU (eval.precompile's default is off on the CPU).
+GAIT_ARGS = ["gait=horse", "eval.precompile=true"]
+
+
 def smoke_run_dir(tmp_path_factory, task: str = "gait") -> Path:
     """The run folder (config.yaml, reference.npz, policy/, policy.onnx, policy_deploy.json, ...);
     ``task="backflip"``: a smoke-trained backflip run (``task=backflip preset=smoke``) instead."""
@@ -23,8 +28,7 @@ def smoke_run_dir(tmp_path_factory, task: str = "gait") -> Path:
     shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
     name = "deploy_smoke_run" if task == "gait" else f"deploy_smoke_run_{task}"
     run_dir = shared / name
-    # the gait run compiles its evaluation during training as on a GPU (eval.precompile's default is off on the CPU)
-    task_args = ["gait=horse", "eval.precompile=true"] if task == "gait" else [f"task={task}", "video=false"]
+    task_args = GAIT_ARGS if task == "gait" else [f"task={task}", "video=false"]
     with open(shared / f"{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (run_dir / "policy_deploy.json").exists():

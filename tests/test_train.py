@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from experiments_util import experiment_path
-from smoke_run import smoke_run_dir, smoke_run_output
+from smoke_run import GAIT_ARGS, smoke_run_dir, smoke_run_output
 
 from vian_jax import config as config_lib
 
@@ -170,7 +170,7 @@ def test_notebook_config_equals_cli_config(smoke_run):
 
     run_dir, _ = smoke_run
     stored = config_lib.from_yaml(run_dir / "config.yaml")
-    composed = config_lib.compose(["gait=horse", "preset=smoke", f"run_dir={run_dir}"])
+    composed = config_lib.compose([*GAIT_ARGS, "preset=smoke", f"run_dir={run_dir}"])
     assert config_lib.replace(composed, env=train.resolved_env(composed)) == stored
 
 
