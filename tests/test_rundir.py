@@ -21,8 +21,9 @@ import pytest
 from vian_jax import config as config_lib
 from vian_jax.learn import rundir
 
-TINY = ["gait=horse", "preset=smoke", "ppo.num_epochs=4", "ppo.num_timesteps=4096", "video=false",
-        "eval.num_trials=1", "eval.time_limit=0.5"]
+#: the smoke preset, 4 epochs; 2 evaluation trials, which the resume test changes to the preset's 4 trials of 2 s:
+#: the shared smoke run's evaluation (tests/smoke_run.py), whose compiled programs the resumed run then loads
+TINY = ["gait=horse", "preset=smoke", "ppo.num_epochs=4", "ppo.num_timesteps=4096", "video=false", "eval.num_trials=2"]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
 
 
@@ -107,7 +108,7 @@ def test_ctrl_c_stops_after_the_epoch_with_one_line_and_a_resumable_folder(inter
 @pytest.fixture(scope="module")
 def resumed(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess, dict]:
     """A tiny run killed (SIGKILL) once epoch 2 is reported, then resumed with its newest checkpoint cut in
-    half and eval.num_trials=2."""
+    half and eval.num_trials=4."""
     run_dir = tmp_path_factory.mktemp("runs") / "killed"
     killed = _train_until(run_dir, "epoch   2", signal.SIGKILL)
     assert killed.returncode == -signal.SIGKILL, killed.stderr[-3000:]
@@ -115,7 +116,7 @@ def resumed(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess, dict]:
     newest = run_dir / "checkpoints" / str(before["steps"][-1])
     cut = _cut_in_half(newest)
     size = cut.stat().st_size
-    proc = _cli("vian_jax.train", f"resume={run_dir}", "eval.num_trials=2")
+    proc = _cli("vian_jax.train", f"resume={run_dir}", "eval.num_trials=4")
     assert proc.returncode == 0, (proc.stdout[-3000:], proc.stderr[-3000:])
     return run_dir, proc, {"newest": newest, "cut": cut.relative_to(newest), "size": size, "before": before}
 
@@ -157,9 +158,9 @@ def test_resume_never_lists_an_epoch_twice(resumed):
 @pytest.mark.slow
 def test_resume_applies_a_safe_override(resumed):
     run_dir, proc, _ = resumed
-    assert "resume with eval.num_trials: 1 -> 2" in proc.stdout
-    assert config_lib.from_yaml(run_dir / "config.yaml").eval.num_trials == 2
-    assert json.loads((run_dir / "eval.json").read_text())["num_trials"] == 2
+    assert "resume with eval.num_trials: 2 -> 4" in proc.stdout
+    assert config_lib.from_yaml(run_dir / "config.yaml").eval.num_trials == 4
+    assert json.loads((run_dir / "eval.json").read_text())["num_trials"] == 4
 
 
 @pytest.mark.slow
