@@ -280,6 +280,12 @@ class _Later:
         self._thread = threading.Thread(target=run, args=self._job, name=f"vian_jax-{type(self).__name__}", daemon=True)
         self._thread.start()
 
+    def join(self) -> None:
+        """Waits for a started job to end, keeping its result for `wait` (a process must not exit while
+        the thread is inside JAX: Ctrl-C or an error during training would end it mid-compile)."""
+        if self._thread is not None:
+            self._thread.join()
+
     def wait(self):
         if self._job is None:
             return self._default
@@ -390,6 +396,9 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
                 on_epoch=on_epoch,
                 on_compile=on_compile,
             )
+        except BaseException:
+            later_eval.join()  # never leave the process while that thread is inside JAX's compiler
+            raise
         finally:
             stop.disarm()
             logger.close()
