@@ -99,8 +99,9 @@ def rollout(env, policy, rng, num_trials: int, num_steps: int, randomization_fn=
     keys = keys.reshape(n_chunks, chunk, *keys.shape[1:])
 
     key = _program_key(num_trials, chunk, randomization_fn, trace, policy)
+    compile_only = getattr(_COMPILE_ONLY, "on", False)
     compiled = _PROGRAMS.get(env, {}).get(key)
-    if compiled is not None and not getattr(_COMPILE_ONLY, "on", False):
+    if compiled is not None and not compile_only:
         start, run_chunk = compiled
     else:
         @jax.jit
@@ -119,7 +120,7 @@ def rollout(env, policy, rng, num_trials: int, num_steps: int, randomization_fn=
 
             return jax.lax.scan(step, carry, ks)
 
-    if getattr(_COMPILE_ONLY, "on", False):
+    if compile_only:
         lowered = start.lower(reset_k)
         first_and_carry = jax.tree.map(lambda o: jax.ShapeDtypeStruct(o.shape, o.dtype), lowered.out_info)
         programs = (lowered.compile(), run_chunk.lower(policy, *first_and_carry, keys[0]).compile())

@@ -334,10 +334,9 @@ class LaterEvaluation(_Later):
         from vian_jax.learn import policy as policy_lib, rollout, runs, tasks
 
         eval_env = runs.eval_env(cfg, reference, env=env)
-        if cfg.variant != "x11":
-            policy = policy_lib.make_jax_policy(policy_lib.template_params(eval_env, cfg), eval_env, cfg,
-                                                deterministic=cfg.eval.deterministic)
-            rollout.precompile(tasks.get(cfg.task).evaluate, eval_env, policy, cfg, None)
+        policy = policy_lib.make_jax_policy(policy_lib.template_params(eval_env, cfg), eval_env, cfg,
+                                            deterministic=cfg.eval.deterministic)
+        rollout.precompile(tasks.get(cfg.task).evaluate, eval_env, policy, cfg, None)
         return eval_env
 
     def _failure(self, job, error) -> str:
@@ -365,7 +364,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     with times.phase("env"):
         env = make_env(cfg, reference)
     precompile = cfg.eval.precompile if cfg.eval.precompile is not None else jax.default_backend() != "cpu"
-    if distributed.is_main_process() and precompile:
+    if distributed.is_main_process() and precompile and cfg.variant != "x11":  # (x11 trains nothing to hide it behind)
         later_eval.add(cfg, env, reference)
 
     if cfg.variant == "x11":
