@@ -14,6 +14,9 @@ collection order, so a minutes-long file collected last (test_wrappers.py sorts 
 alone while the other worker idles. `SLOW_FIRST` sends the files of minutes first and leaves the
 many quick ones to fill in at the end. test_train.py leads: it trains the session's shared smoke run
 folders (tests/smoke_run.py) that test_deploy.py and test_sim2sim.py reuse later without waiting.
+pytest-xdist 3.8 and later re-sort loadfile's files by their number of tests unless
+``--no-loadscope-reorder`` is given (pyproject's addopts): files of few but long tests (test_wrappers.py,
+test_rollout.py, test_notebook.py) then came last, each alone on a worker.
 """
 
 from __future__ import annotations
