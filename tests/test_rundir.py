@@ -65,9 +65,9 @@ def _cut_in_half(step_dir: Path) -> Path:
     return data
 
 
-def _train_until(run_dir: Path, marker: str, sig: int) -> subprocess.CompletedProcess:
-    """A tiny training in `run_dir`, sent `sig` once a line with `marker` is printed."""
-    proc = subprocess.Popen([sys.executable, "-m", "vian_jax.train", *TINY, f"run_dir={run_dir}"], stdout=subprocess.PIPE,
+def _train_until(run_dir: Path, marker: str, sig: int, *extra: str) -> subprocess.CompletedProcess:
+    """A tiny training in `run_dir` (overrides `extra` added), sent `sig` once a line with `marker` is printed."""
+    proc = subprocess.Popen([sys.executable, "-m", "vian_jax.train", *TINY, *extra, f"run_dir={run_dir}"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     seen = []
     for line in proc.stdout:
@@ -86,17 +86,21 @@ def _state(run_dir: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def interrupted(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess, dict]:
-    """A tiny run sent SIGINT (Ctrl-C) once epoch 2 is reported, and the folder's state right after."""
+    """A tiny run sent SIGINT (Ctrl-C) once epoch 2 is reported, and the folder's state right after. It
+    compiles its evaluation in a thread during the epochs, as on a GPU (eval.precompile's default there),
+    so on 2 CPU cores the stop comes while that thread is still inside XLA's compiler (the run waits for
+    it, and says so in one line)."""
     run_dir = tmp_path_factory.mktemp("runs") / "interrupted"
-    proc = _train_until(run_dir, "epoch   2", signal.SIGINT)
+    proc = _train_until(run_dir, "epoch   2", signal.SIGINT, "eval.precompile=true")
     return run_dir, proc, _state(run_dir)
 
 
 @pytest.mark.slow
 def test_ctrl_c_stops_after_the_epoch_with_one_line_and_a_resumable_folder(interrupted):
     run_dir, proc, state = interrupted
-    assert proc.returncode == 130, (proc.stdout[-2000:], proc.stderr[-3000:])
+    assert proc.returncode == 130, (proc.stdout[-2000:], proc.stderr[-3000:])  # (a C++ abort would be -6)
     assert "Traceback" not in proc.stderr and "KeyboardInterrupt" not in proc.stderr, proc.stderr[-3000:]
+    assert "terminate called" not in proc.stderr, proc.stderr[-3000:]
     lines = [line for line in proc.stderr.splitlines() if line.startswith("[vian_jax] interrupted")]
     assert len(lines) == 1 and f"resume={run_dir}" in lines[0], proc.stderr[-3000:]
     assert "Ctrl-C: stopping after this epoch" in proc.stdout

@@ -250,6 +250,7 @@ class _Later:
     `_default`: the run goes on without it."""
 
     _default = None
+    _what = "a background job"  # for the line that says a stop waits for it
     _start_at_wait = True  # a job never started (training stopped before its first epoch) runs at the wait
 
     def __init__(self) -> None:
@@ -284,6 +285,8 @@ class _Later:
         """Waits for a started job to end, keeping its result for `wait` (a process must not exit while
         the thread is inside JAX: Ctrl-C or an error during training would end it mid-compile)."""
         if self._thread is not None:
+            if self._thread.is_alive():
+                print(f"[vian_jax] waiting for {self._what} to finish before stopping", file=sys.stderr, flush=True)
             self._thread.join()
 
     def wait(self):
@@ -311,6 +314,7 @@ class LaterFigures(_Later):
     written."""
 
     _default: list = []
+    _what = "the reference's figures"
 
     def _run(self, ref, details, out_dir):
         from vian_jax.motion import plots
@@ -328,6 +332,7 @@ class LaterEvaluation(_Later):
     in them. `wait` returns that evaluation env (pass it to `evaluate.evaluate(eval_env=...)`), or
     None when it was never started or failed (one line; the evaluation then compiles as before)."""
 
+    _what = "the evaluation's compilation"
     _start_at_wait = False  # no epochs to hide it: the evaluation compiles in the main thread as before
 
     def _run(self, cfg, env, reference):
