@@ -51,8 +51,9 @@ def test_checkpoint_resume_restores_optimizer_state(tmp_path):
 
     ck = ppo.Checkpointer(tmp_path)
     assert ck.latest_step() == 128
-    saved = ck.restore({"state": _template(env), "key": jax.random.PRNGKey(0), "env_steps": np.int64(0), "epoch": np.int64(0)})
-    adam_mu = saved["state"].optimizer_state[1][0].mu
+    saved = ck.restore(ppo.restore_template(_template(env), jax.random.PRNGKey(0)))
+    adam_mu = saved["state"].optimizer_state[1].inner_state[0].mu  # (clip, inject_hyperparams(adam)): the adaptive rate's
+    assert float(saved["state"].optimizer_state[1].hyperparams["learning_rate"]) > 0
     assert any(float(jnp.abs(x).sum()) > 0 for x in jax.tree.leaves(adam_mu)), "optimizer moments were not saved"
     np.testing.assert_allclose(
         np.asarray(jax.tree.leaves(saved["state"].params.policy)[0]), np.asarray(jax.tree.leaves(first.params[1])[0])
@@ -72,12 +73,9 @@ def _template(env):
     net = ppo.make_networks(state.obs.shape[-1], env.action_size, cfg)
     from brax.training.acme import running_statistics, specs
     from brax.training.agents.ppo import losses as ppo_losses
-    import optax
-
     params = ppo_losses.PPONetworkParams(policy=net.policy_network.init(jax.random.PRNGKey(0)),
                                          value=net.value_network.init(jax.random.PRNGKey(1)))
-    opt = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
-    return ppo.TrainingState(optimizer_state=opt.init(params), params=params,
+    return ppo.TrainingState(optimizer_state=ppo._optimizer(cfg).init(params), params=params,
                              normalizer_params=running_statistics.init_state(specs.Array((state.obs.shape[-1],), jnp.float32)))
 
 
@@ -130,8 +128,7 @@ def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path):
         ppo.train(env, tiny(num_timesteps=6 * 64, num_epochs=6, episode_length=1000), seed=0, checkpoint_dir=tmp_path)
     ck = ppo.Checkpointer(tmp_path)
     assert ck.latest_step() is not None, str(err.value)
-    restored = ck.restore({"state": _template(envs.get_environment("fast")), "key": jax.random.PRNGKey(0),
-                           "env_steps": np.int64(0), "epoch": np.int64(0)})
+    restored = ck.restore(ppo.restore_template(_template(envs.get_environment("fast")), jax.random.PRNGKey(0)))
     assert all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(restored["state"].params))
 
 
@@ -169,3 +166,91 @@ def test_normal_distribution_with_small_initial_noise_trains():
                                                        init_noise_std=0.3), seed=0)
     assert out.env_steps == 128
     assert all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(out.params))
+
+
+def _rates(reports):
+    return [r.metrics["loss/learning_rate"] for r in reports]
+
+
+def test_adaptive_kl_schedule_moves_the_rate_with_the_kl_and_constant_keeps_it():
+    env = envs.get_environment("fast")
+    runs = {}
+    for name, kw in {"constant": dict(learning_rate_schedule="constant"),
+                     "kl_too_high": dict(desired_kl=1e-9),  # every minibatch's KL is above 2e-9: the rate falls
+                     "kl_too_low": dict(desired_kl=1e3)}.items():  # and below 500: the rate rises
+        reports = []
+        ppo.train(env, tiny(num_timesteps=2 * 64, num_epochs=2, learning_rate=1e-3, **kw), seed=0, on_epoch=reports.append)
+        runs[name] = reports
+    assert _rates(runs["constant"]) == pytest.approx([1e-3, 1e-3])
+    # 2 training steps x 2 minibatches: each minibatch divides (multiplies) by 1.5 within [1e-5, 1e-2]
+    low, high = _rates(runs["kl_too_high"]), _rates(runs["kl_too_low"])
+    assert low[1] < low[0] < 1e-3 and low[1] >= 1e-5, low
+    assert 1e-3 < high[0] < high[1] <= 1e-2, high
+    for r in runs["constant"] + runs["kl_too_high"]:
+        m = r.metrics
+        assert 0.0 <= m["loss/clip_fraction"] <= 1.0
+        assert np.isfinite(m["loss/entropy"]) and m["loss/kl_max"] >= m["loss/kl_mean"] >= 0.0
+
+
+def test_the_best_scored_epoch_is_kept_and_survives_resume(tmp_path):
+    env = envs.get_environment("fast")
+    seen = {}
+    scores = {1: 1.0, 2: 3.0, 3: 3.0, 4: 0.5}  # ties go to the later epoch: epoch 3
+
+    def select(report, params):
+        seen[report.epoch] = jax.device_get(params)
+        return scores.get(report.epoch)
+
+    cfg = tiny(num_timesteps=4 * 64, num_epochs=4, checkpoint_every=1)
+    out = ppo.train(env, cfg, seed=1, checkpoint_dir=tmp_path, select=select)
+    assert out.best == {"epoch": 3, "env_steps": 3 * 64, "score": 3.0}
+    _assert_same(out.params, seen[3])
+    _assert_same(out.last_params, seen[4])
+    assert not np.allclose(jax.tree.leaves(seen[3][1])[0], jax.tree.leaves(seen[4][1])[0])
+
+    # resumed from the checkpoint of epoch 4 (which holds the best of epochs 1-4) to 6 epochs: a lower score
+    # does not replace it, a higher one does
+    scores.update({5: 2.0, 6: 2.5})
+    longer = tiny(num_timesteps=6 * 64, num_epochs=6, checkpoint_every=1)
+    again = ppo.train(env, longer, seed=1, checkpoint_dir=tmp_path, resume=True, select=select)
+    assert again.best["epoch"] == 3
+    _assert_same(again.params, seen[3])
+    scores.update({7: 9.0})
+    third = ppo.train(env, tiny(num_timesteps=7 * 64, num_epochs=7, checkpoint_every=1), seed=1, checkpoint_dir=tmp_path,
+                      resume=True, select=select)
+    assert third.best == {"epoch": 7, "env_steps": 7 * 64, "score": 9.0}
+
+
+def test_without_a_score_the_last_policy_is_kept():
+    out = ppo.train(envs.get_environment("fast"), tiny(num_timesteps=2 * 64, num_epochs=2), seed=0,
+                    select=lambda report, params: None)
+    assert out.best == {"epoch": 2, "env_steps": 128, "score": None}
+    _assert_same(out.params, out.last_params)
+
+
+def test_checkpoints_every_n_epochs_the_last_and_where_a_stop_comes(tmp_path):
+    env = envs.get_environment("fast")
+    ppo.train(env, tiny(num_timesteps=5 * 64, num_epochs=5, checkpoint_every=2), seed=0, checkpoint_dir=tmp_path / "a")
+    assert sorted(ppo.Checkpointer(tmp_path / "a").manager.all_steps()) == [2 * 64, 4 * 64, 5 * 64]
+
+    def stop_at_3(report):
+        if report.epoch == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        ppo.train(env, tiny(num_timesteps=5 * 64, num_epochs=5, checkpoint_every=2), seed=0, checkpoint_dir=tmp_path / "b",
+                  on_epoch=stop_at_3)
+    assert sorted(ppo.Checkpointer(tmp_path / "b").manager.all_steps()) == [2 * 64, 3 * 64]
+
+
+def test_layout_runs_no_epoch_past_the_steps_asked_for():
+    # 184 training steps in epochs of ceil(184 / 50) = 4: 46 epochs, not 50 (200 steps, 9 % more)
+    cfg = PPOConfig(num_timesteps=30_000_000, num_epochs=50)
+    lay = ppo.layout(cfg, 1)
+    assert (lay.training_steps_per_epoch, lay.num_epochs) == (4, 46)
+    assert cfg.num_timesteps <= lay.total_env_steps < cfg.num_timesteps + lay.env_steps_per_training_step
+
+
+def _assert_same(a, b):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

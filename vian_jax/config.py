@@ -19,6 +19,8 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 VARIANTS = ("vian", "rl", "rl_folded", "x11")
+#: PPO's learning-rate schedules (PPOConfig.learning_rate_schedule).
+LR_SCHEDULES = ("constant", "adaptive_kl")
 #: How the env indexes the reference: one folded cycle by phase, or the clip's own cycles by time.
 INDEXES = ("cycle", "time")
 #: Folder of the tasks' Hydra defaults, one <task>.yaml per task registered in vian_jax.learn.tasks.REGISTRY.
@@ -67,7 +69,18 @@ class PPOConfig:
     gae_lambda: float = 0.95
     """GAE lambda."""
     learning_rate: float = 1e-3
-    """Adam learning rate (paper: 1e-3)."""
+    """Adam learning rate (paper: 1e-3); with the adaptive_kl schedule, the rate it starts from."""
+    learning_rate_schedule: str = "adaptive_kl"
+    """constant: Adam at `learning_rate` throughout; adaptive_kl: after every minibatch the rate is divided by
+    1.5 when the policy's KL divergence from the one that collected the batch is above 2 `desired_kl` and
+    multiplied by 1.5 below `desired_kl` / 2, within [`min_learning_rate`, `max_learning_rate`] (rsl_rl's
+    rule, as Brax's `ppo.train` applies it: `brax.training.agents.ppo.optimizer`)."""
+    desired_kl: float = 0.01
+    """KL divergence per minibatch that the adaptive_kl schedule steers to."""
+    min_learning_rate: float = 1e-5
+    """Lowest rate of the adaptive_kl schedule."""
+    max_learning_rate: float = 1e-2
+    """Highest rate of the adaptive_kl schedule."""
     entropy_cost: float = 1e-2
     """Entropy bonus weight."""
     clipping_epsilon: float = 0.2
@@ -86,8 +99,12 @@ class PPOConfig:
     """Brax action distribution: tanh_normal (squashed, state-dependent std) or normal (learned std)."""
     init_noise_std: float = 1.0
     """Initial action noise std of the normal distribution (ignored by tanh_normal)."""
-    num_epochs: int = 10
-    """Training is split into this many epochs; progress, logs and checkpoints after each."""
+    num_epochs: int = 50
+    """Training is split into about this many epochs (fewer when the training steps do not divide
+    evenly: vian_jax.learn.ppo.layout); progress, logs and the policy selection after each."""
+    checkpoint_every: int = 5
+    """Save a checkpoint every this many epochs; the last epoch, and the epoch a Ctrl-C stops at, are
+    always saved."""
 
 
 @dataclass
@@ -113,6 +130,25 @@ class EvalConfig:
     after training starts at once (vian_jax.learn.train.LaterEvaluation); false: compiled when it
     starts. None: true where training runs on an accelerator (the epochs leave the host's cores
     free), false on the CPU (there the thread only takes the epochs' cores; docs/PERF.md)."""
+
+
+@dataclass
+class SelectConfig:
+    """Which policy a run keeps: the one that scored best in a randomized evaluation during training."""
+
+    every: int = 5
+    """Evaluate every this many epochs, counted back from the last epoch (always evaluated); 0: no
+    evaluation during training, the last epoch's policy is kept."""
+    start: float = 0.5
+    """Fraction of the training before the first evaluation."""
+    num_trials: Optional[int] = None
+    """Trials per evaluation; None: eval.num_trials (then the evaluation after training runs the same
+    compiled program)."""
+    seed: int = 4321
+    """Seed of these trials, other than eval.seed: the run's eval.json is measured on trials that
+    played no part in choosing the policy."""
+    metric: str = "success_rate"
+    """The measure of the task's evaluation summary that is maximized (ties go to the later epoch)."""
 
 
 @dataclass
@@ -187,6 +223,8 @@ class TrainConfig:
     """PPO hyperparameters."""
     eval: EvalConfig = field(default_factory=EvalConfig)
     """Evaluation protocol."""
+    select: SelectConfig = field(default_factory=SelectConfig)
+    """Which epoch's policy is kept (policy/): the best of the evaluations during training."""
     distributed: DistributedConfig = field(default_factory=DistributedConfig)
     """Multi-host launch (see docs/training.md)."""
     run_dir: Optional[str] = None
@@ -254,6 +292,13 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
                          f" ({TASK_CONF_DIR.name}/{cfg.task}.yaml; only a gait has cycles to play in time)")
     _check_numbers(cfg)
     p = cfg.ppo
+    if p.learning_rate_schedule not in LR_SCHEDULES:
+        raise ValueError(f"ppo.learning_rate_schedule={p.learning_rate_schedule!r}: expected one of {LR_SCHEDULES}")
+    if not p.min_learning_rate <= p.max_learning_rate:
+        raise ValueError(f"ppo.min_learning_rate={p.min_learning_rate} > ppo.max_learning_rate={p.max_learning_rate}:"
+                         " expected min <= max")
+    if not 0 <= cfg.select.start <= 1:
+        raise ValueError(f"select.start={cfg.select.start}: expected a fraction of the training in [0, 1]")
     if p.policy_distribution not in ("tanh_normal", "normal"):
         raise ValueError(f"ppo.policy_distribution={p.policy_distribution!r}: expected tanh_normal or normal")
     if check_paths:
@@ -265,10 +310,11 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
 _POSITIVE = (
     "ppo.num_timesteps", "ppo.num_envs", "ppo.episode_length", "ppo.unroll_length", "ppo.batch_size",
     "ppo.num_minibatches", "ppo.num_updates_per_batch", "ppo.num_epochs", "ppo.learning_rate",
-    "ppo.clipping_epsilon", "ppo.reward_scaling", "ppo.max_grad_norm", "ppo.init_noise_std",
+    "ppo.clipping_epsilon", "ppo.reward_scaling", "ppo.max_grad_norm", "ppo.init_noise_std", "ppo.desired_kl",
+    "ppo.min_learning_rate", "ppo.max_learning_rate", "ppo.checkpoint_every",
     "eval.num_trials", "eval.distance", "eval.time_limit", "eval.corridor", "video_seconds",
 )
-_NON_NEGATIVE = ("ppo.entropy_cost",)
+_NON_NEGATIVE = ("ppo.entropy_cost", "select.every")
 
 
 def _field(cfg: TrainConfig, name: str):

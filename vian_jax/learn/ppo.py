@@ -8,7 +8,11 @@ parameters; this module drives the same jitted training epoch from Python so tha
 * saves orbax checkpoints of the whole training state (optimizer state and step count included)
   and resumes from them,
 * stops with a clear message, keeping the last good checkpoint, when parameters turn non-finite,
-* reports compile time, steps/s, ETA and every episode metric (reward terms) after each epoch,
+* follows the KL divergence with its learning rate (`learning_rate_schedule=adaptive_kl`, Brax's own
+  rule `brax.training.agents.ppo.optimizer.adaptive_kl_learning_rate`, applied after every minibatch),
+* keeps the best policy of the epochs a caller's `select` scores, beside the last (in the checkpoints too),
+* reports compile time, steps/s, ETA, every episode metric (reward terms) and the update's KL,
+  learning rate, clip fraction and entropy after each epoch,
 * runs on every local GPU and, after `jax.distributed.initialize`, on several hosts.
 """
 
@@ -34,6 +38,7 @@ from brax.training import acting, gradients, types
 from brax.training.acme import running_statistics, specs
 from brax.training.agents.ppo import losses as ppo_losses
 from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import optimizer as ppo_optimizer
 
 from vian_jax._compat import device_put_replicated
 from vian_jax.config import PPOConfig
@@ -94,6 +99,7 @@ def layout(cfg: PPOConfig, local_device_count: int, process_count: int = 1) -> B
     per_step = rollouts * cfg.unroll_length
     total_steps = math.ceil(cfg.num_timesteps / per_step)
     per_epoch = max(1, math.ceil(total_steps / cfg.num_epochs))
+    num_epochs = math.ceil(total_steps / per_epoch)  # no epoch past the steps asked for (<= cfg.num_epochs)
     return BatchLayout(
         num_envs=cfg.num_envs,
         device_count=device_count,
@@ -102,7 +108,7 @@ def layout(cfg: PPOConfig, local_device_count: int, process_count: int = 1) -> B
         unrolls_per_step=rollouts // cfg.num_envs,
         env_steps_per_training_step=per_step,
         training_steps_per_epoch=per_epoch,
-        num_epochs=cfg.num_epochs,
+        num_epochs=num_epochs,
     )
 
 
@@ -141,6 +147,8 @@ class EpochReport:
     steps_per_second: float
     eta_seconds: float
     metrics: dict[str, float]
+    checkpointed: bool = False
+    """Whether this epoch's checkpoint was written (every `PPOConfig.checkpoint_every` epochs and the last)."""
 
 
 class CheckpointError(RuntimeError):
@@ -296,12 +304,39 @@ def _why_unreadable(step_dir: Path, err: Exception) -> str:
 class TrainResult:
     make_policy: Callable
     params: tuple
+    """(normalizer, policy, value) parameters of the policy kept: the best one `select` scored (the
+    last epoch's where it scored none)."""
     networks: ppo_networks.PPONetworks
     env_steps: int
     history: list[EpochReport]
     timings: dict[str, float] = field(default_factory=dict)
     """Wall seconds of `train`'s steps: setup (env reset, randomized models, networks; compiles the
-    reset), restore, compile (the training epoch), epochs (sum), checkpoints (the saves), total."""
+    reset), restore, compile (the training epoch), epochs (sum), select (the caller's scoring),
+    checkpoints (the saves), total."""
+    last_params: tuple | None = None
+    """The last epoch's parameters."""
+    best: dict = field(default_factory=dict)
+    """The kept policy's epoch, env_steps and score (score None: `select` scored no epoch, the last is kept)."""
+
+
+def _best_record(params: tuple, score: float = -math.inf, epoch: int = 0, env_steps: int = 0) -> dict:
+    """The best policy so far as the checkpoints hold it (score -inf: none scored yet)."""
+    return {"params": params, "score": np.float64(score), "epoch": np.int64(epoch), "env_steps": np.int64(env_steps)}
+
+
+def checkpoint_payload(ts: TrainingState, key, env_steps: int, epoch: int, best: dict) -> dict:
+    """What a checkpoint holds: the training state, the key, the step and epoch counts and the best policy
+    so far (`_best_record`); with any values of the right structure, the template a restore reads into."""
+    return {"state": ts, "key": key, "env_steps": np.int64(env_steps), "epoch": np.int64(epoch), "best": best}
+
+
+def restore_template(ts: TrainingState, key) -> dict:
+    """A checkpoint's structure for `Checkpointer.restore`, from any training state of the run's network."""
+    return checkpoint_payload(ts, key, 0, 0, _best_record(_params(ts)))
+
+
+def _params(ts: TrainingState) -> tuple:
+    return (ts.normalizer_params, ts.params.policy, ts.params.value)
 
 
 def _split_keys(seed: int):
@@ -335,8 +370,33 @@ def _obs_size(env_state):
     return obs_size
 
 
+def _adaptive_kl(cfg: PPOConfig) -> bool:
+    return cfg.learning_rate_schedule == "adaptive_kl"
+
+
 def _optimizer(cfg: PPOConfig):
-    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+    """Adam after a global-norm clip; with the adaptive_kl schedule its rate is a hyperparameter in the
+    optimizer state (optax.inject_hyperparams, as Brax's `ppo.train` makes it), so checkpoints keep it."""
+    adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate) if _adaptive_kl(cfg) else optax.adam(cfg.learning_rate)
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam)
+
+
+def _loss_with_diagnostics(params, normalizer_params, data, rng, *, network, cfg: PPOConfig):
+    """Brax's `compute_ppo_loss`, and beside its metrics the fraction of the minibatch's samples whose
+    probability ratio PPO clips (`clip_fraction`) and the policy's entropy (`entropy`, the term the
+    entropy cost weights)."""
+    loss, metrics = ppo_losses.compute_ppo_loss(
+        params, normalizer_params, data, rng, ppo_network=network, entropy_cost=cfg.entropy_cost,
+        discounting=cfg.discounting, reward_scaling=cfg.reward_scaling, gae_lambda=cfg.gae_lambda,
+        clipping_epsilon=cfg.clipping_epsilon, normalize_advantage=True,
+    )
+    dist = network.parametric_action_distribution
+    logits = jax.lax.stop_gradient(network.policy_network.apply(normalizer_params, params.policy, data.observation))
+    extras = data.extras["policy_extras"]
+    ratio = jnp.exp(dist.log_prob(logits, extras["raw_action"]) - extras["log_prob"])
+    metrics["clip_fraction"] = jnp.mean((jnp.abs(ratio - 1.0) > cfg.clipping_epsilon).astype(jnp.float32))
+    metrics["entropy"] = jnp.mean(dist.entropy(logits, rng))
+    return loss, metrics
 
 
 def _initial_state(network, obs_size, cfg: PPOConfig, key_policy, key_value) -> TrainingState:
@@ -359,22 +419,21 @@ def _make_training_epoch(wrapped, network, cfg: PPOConfig, lay: BatchLayout):
     on Brax's PPO loss."""
     make_policy = ppo_networks.make_inference_fn(network)
     optimizer = _optimizer(cfg)
-    loss_fn = functools.partial(
-        ppo_losses.compute_ppo_loss,
-        ppo_network=network,
-        entropy_cost=cfg.entropy_cost,
-        discounting=cfg.discounting,
-        reward_scaling=cfg.reward_scaling,
-        gae_lambda=cfg.gae_lambda,
-        clipping_epsilon=cfg.clipping_epsilon,
-        normalize_advantage=True,
-    )
+    adaptive = _adaptive_kl(cfg)
+    loss_fn = functools.partial(_loss_with_diagnostics, network=network, cfg=cfg)
     loss_and_pgrad = gradients.loss_and_pgrad(loss_fn, pmap_axis_name=AXIS, has_aux=True)
 
     def minibatch_step(carry, data, normalizer_params):
         opt_state, params, k = carry
         k, k_loss = jax.random.split(k)
         (_, metrics), grads = loss_and_pgrad(params, normalizer_params, data, k_loss)
+        if adaptive:  # Brax's rule, on the KL averaged over devices (every device then has the same rate)
+            opt_state, lr = ppo_optimizer.adaptive_kl_learning_rate(
+                opt_state, jax.lax.pmean(metrics["kl_mean"], AXIS), cfg.desired_kl,
+                min_learning_rate=cfg.min_learning_rate, max_learning_rate=cfg.max_learning_rate)
+        else:
+            lr = jnp.asarray(cfg.learning_rate, jnp.float32)
+        metrics["learning_rate"] = lr
         updates, opt_state = optimizer.update(grads, opt_state, params)
         return (opt_state, optax.apply_updates(params, updates), k), metrics
 
@@ -418,38 +477,47 @@ def _make_training_epoch(wrapped, network, cfg: PPOConfig, lay: BatchLayout):
         # every transition of the batch, not only the episodes that ended in it (see "reward per step" in docs/training.md)
         episode["_reward_sum"] = jnp.sum(data.reward)
 
-        normalizer_params = running_statistics.update(ts.normalizer_params, data.observation, pmap_axis_name=AXIS)
+        # The observation statistics take the batch before the updates (Brax's order for a constant rate) or,
+        # for the adaptive rate, after them (Brax's order there: the KL then compares the new policy with the
+        # one that collected the batch under the statistics it acted with).
+        normalizer_params = ts.normalizer_params
+        if not adaptive:
+            normalizer_params = running_statistics.update(normalizer_params, data.observation, pmap_axis_name=AXIS)
         (opt_state, params, _), loss_metrics = jax.lax.scan(
             functools.partial(sgd_step, data=data, normalizer_params=normalizer_params),
             (ts.optimizer_state, ts.params, k_sgd),
             (),
             length=cfg.num_updates_per_batch,
         )
+        if adaptive:
+            normalizer_params = running_statistics.update(normalizer_params, data.observation, pmap_axis_name=AXIS)
         ts = TrainingState(optimizer_state=opt_state, params=params, normalizer_params=normalizer_params)
+        kl_max = jnp.max(loss_metrics["kl_mean"])
         loss_metrics = jax.tree.map(jnp.mean, loss_metrics)
+        loss_metrics["kl_max"] = kl_max  # the largest minibatch KL of the step: a spike shows here first
         return (ts, state, k_next), (loss_metrics, episode)
 
     def training_epoch(ts, state, k):
         (ts, state, _), (loss_metrics, episode) = jax.lax.scan(
             training_step, (ts, state, k), (), length=lay.training_steps_per_epoch
         )
-        loss_metrics = jax.tree.map(jnp.mean, loss_metrics)
+        loss_metrics = {name: (jnp.max(v) if name == "kl_max" else jnp.mean(v)) for name, v in loss_metrics.items()}
         episode = jax.lax.psum(jax.tree.map(jnp.sum, episode), AXIS)
         return ts, state, loss_metrics, episode
 
     return jax.pmap(training_epoch, axis_name=AXIS, donate_argnums=(0, 1))
 
 
-def _restore(checkpointer: Checkpointer | None, ts: TrainingState, local_key):
-    """(state, key, env steps, epoch) from the newest checkpoint that restores, or the fresh ones."""
+def _restore(checkpointer: Checkpointer | None, ts: TrainingState, local_key, best: dict):
+    """(state, key, env steps, epoch, best) from the newest checkpoint that restores, or the fresh ones."""
     if checkpointer is None:
         raise ValueError("resume requested without a checkpoint_dir (or on a process other than 0)")
-    latest = checkpointer.restore_latest({"state": ts, "key": local_key, "env_steps": np.int64(0), "epoch": np.int64(0)})
+    latest = checkpointer.restore_latest(restore_template(ts, local_key))
     if latest is None:
         print(f"[vian_jax] no checkpoint in {checkpointer.directory} yet: training from the start", flush=True)
-        return ts, local_key, 0, 0
+        return ts, local_key, 0, 0, best
     restored = latest[1]
-    return restored["state"], restored["key"], int(restored["env_steps"]), int(restored["epoch"])
+    return restored["state"], restored["key"], int(restored["env_steps"]), int(restored["epoch"]), restored["best"]
 
 
 def _check_finite(host_ts: TrainingState, checkpointer: Checkpointer | None, epoch: int, env_steps: int,
@@ -493,13 +561,21 @@ def train(
     resume: bool = False,
     on_epoch: Callable[[EpochReport], None] | None = None,
     on_compile: Callable[[float], None] | None = None,
+    select: Callable[[EpochReport, tuple], float | None] | None = None,
 ) -> TrainResult:
     """Trains `env` with Brax PPO. `randomization_fn(model, rng) -> (model, in_axes)` is Brax's form.
 
     Steps: split the seed's keys; wrap the env and reset it on every local device; make the networks
     and their fresh state (or restore the newest checkpoint); compile the training epoch ahead of
-    time; run the epochs, each checked for non-finite parameters, checkpointed and reported.
-    `TrainResult.timings` says where the time went.
+    time; run the epochs, each checked for non-finite parameters, scored, checkpointed (every
+    `cfg.checkpoint_every` epochs and the last) and reported.
+
+    `select(report, params) -> score or None` scores an epoch's (normalizer, policy, value) parameters
+    (None: not this epoch); the best score so far, ties to the later epoch, is the policy
+    `TrainResult.params` returns (the last epoch's where none was scored); checkpoints hold it, so a
+    resumed run keeps it. A score is added to the report's metrics as `select/score`, before
+    `on_epoch`. `on_epoch` may raise KeyboardInterrupt to stop: the epoch's checkpoint is then
+    written first, where it was not. `TrainResult.timings` says where the time went.
     """
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
@@ -515,9 +591,10 @@ def train(
 
     checkpointer = Checkpointer(checkpoint_dir) if checkpoint_dir is not None and jax.process_index() == 0 else None
     env_steps, start_epoch = 0, 0
+    best = _best_record(_params(ts))
     if resume:
         t0 = time.perf_counter()
-        ts, local_key, env_steps, start_epoch = _restore(checkpointer, ts, local_key)
+        ts, local_key, env_steps, start_epoch, best = _restore(checkpointer, ts, local_key, best)
         timings["restore_s"] = time.perf_counter() - t0
 
     ts = device_put_replicated(ts, local_devices)
@@ -532,7 +609,17 @@ def train(
         if on_compile is not None:
             on_compile(timings["compile_s"])
     history: list[EpochReport] = []
-    train_seconds = checkpoint_seconds = 0.0
+    train_seconds = checkpoint_seconds = select_seconds = 0.0
+
+    def save(report: EpochReport, host_ts: TrainingState) -> None:
+        nonlocal checkpoint_seconds
+        if checkpointer is None or report.checkpointed:
+            return
+        t0 = time.perf_counter()
+        checkpointer.save(report.env_steps, checkpoint_payload(host_ts, local_key, report.env_steps, report.epoch, best))
+        checkpoint_seconds += time.perf_counter() - t0
+        report.checkpointed = True
+
     try:
         for epoch in range(start_epoch, lay.num_epochs):
             local_key, epoch_key = jax.random.split(local_key)
@@ -552,23 +639,36 @@ def train(
             report = EpochReport(epoch + 1, env_steps, lay.total_env_steps, seconds, sps, eta,
                                  _epoch_metrics(loss_metrics, episode, lay))
             history.append(report)
-            if checkpointer is not None:
+            if select is not None:
                 t0 = time.perf_counter()
-                checkpointer.save(
-                    env_steps, {"state": host_ts, "key": local_key, "env_steps": np.int64(env_steps), "epoch": np.int64(epoch + 1)}
-                )
-                checkpoint_seconds += time.perf_counter() - t0
+                score = select(report, _params(host_ts))
+                select_seconds += time.perf_counter() - t0
+                if score is not None:
+                    report.metrics["select/score"] = float(score)
+                    if score >= float(best["score"]):  # (on the host: the device's buffers are donated to the next epoch)
+                        best = _best_record(jax.device_get(_params(host_ts)), score, report.epoch, env_steps)
+            if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == lay.num_epochs:
+                save(report, host_ts)
             if on_epoch is not None:
-                on_epoch(report)
+                try:
+                    on_epoch(report)
+                except KeyboardInterrupt:
+                    save(report, host_ts)  # a stop after epoch N resumes from epoch N
+                    raise
     finally:
         if checkpointer is not None:  # the last save (also after Ctrl-C in on_epoch) is complete on disk
             t0 = time.perf_counter()
             checkpointer.wait_until_finished()
             checkpoint_seconds += time.perf_counter() - t0
     timings["epochs_s"] = train_seconds
+    if select is not None:
+        timings["select_s"] = select_seconds
     timings["checkpoints_s"] = checkpoint_seconds
     timings["total_s"] = time.perf_counter() - t_start
 
-    host_ts = _unreplicate(ts)
-    params = (host_ts.normalizer_params, host_ts.params.policy, host_ts.params.value)
-    return TrainResult(ppo_networks.make_inference_fn(network), params, network, env_steps, history, timings)
+    last = _params(_unreplicate(ts))
+    scored = math.isfinite(float(best["score"]))
+    kept = {"epoch": int(best["epoch"]), "env_steps": int(best["env_steps"]), "score": float(best["score"])} if scored \
+        else {"epoch": lay.num_epochs, "env_steps": env_steps, "score": None}
+    return TrainResult(ppo_networks.make_inference_fn(network), best["params"] if scored else last, network, env_steps,
+                       history, timings, last_params=last, best=kept)
