@@ -19,6 +19,8 @@
 #   <part>_2p5ms      any training part with env.sim_dt=0.0025 (8 physics steps per control step; the backflip
 #                     transfers to the C engine at 2.5 ms or less, docs/deploy.md)
 #   <part>_lr3e-4     any training part with ppo.learning_rate=3e-4 (suffixes combine: dog_5ms_lr3e-4)
+#   <part>_const      any training part with ppo.learning_rate_schedule=constant (Adam at ppo.learning_rate throughout)
+#   <part>_nosel      any training part with select.every=0 (no evaluation during training: the last policy is kept)
 #   <part>_steps      any training part with Table I's terrain steps (env.scene=steps env.randomization.terrain_steps=null,
 #                     the row on because the scene has steps): the gaits' default now, so horse_steps trains what horse
 #                     does; the name is kept for the parts run under it when flat ground was the default (they passed
@@ -94,6 +96,8 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
             *_4ms) extra+=(env.sim_dt=0.004); part=${part%_4ms} ;;
             *_2p5ms) extra+=(env.sim_dt=0.0025); part=${part%_2p5ms} ;;
             *_lr3e-4) extra+=(ppo.learning_rate=3e-4); part=${part%_lr3e-4} ;;
+            *_const) extra+=(ppo.learning_rate_schedule=constant); part=${part%_const} ;;
+            *_nosel) extra+=(select.every=0); part=${part%_nosel} ;;
             *_steps) extra+=(env.scene=steps env.randomization.terrain_steps=null); part=${part%_steps} ;;
             *_flat) extra+=(env.scene=flat); part=${part%_flat} ;;
             *_s[0-9]) extra+=(seed="${part##*_s}"); part=${part%_s[0-9]} ;;

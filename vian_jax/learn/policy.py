@@ -42,16 +42,22 @@ def _template(env, cfg):
     )
 
 
+def as_loaded(params: tuple) -> tuple:
+    """`params` (on a device or the host) as `load_params` gives them: NumPy arrays, float32 where
+    floating, so that a policy of them runs in the programs compiled for a loaded one."""
+    import numpy as np
+
+    def one(x):
+        x = np.asarray(jax.device_get(x))
+        return x.astype(np.float32) if np.issubdtype(x.dtype, np.floating) else x
+
+    return jax.tree.map(one, params)
+
+
 def template_params(env, cfg: TrainConfig) -> tuple:
     """Parameters of the run's network (fixed initial values) as `load_params` gives a trained policy's:
     the same tree, shapes and types (NumPy arrays, float32 where floating)."""
-    import numpy as np
-
-    def as_trained(x):
-        x = np.asarray(x)
-        return x.astype(np.float32) if np.issubdtype(x.dtype, np.floating) else x
-
-    return jax.tree.map(as_trained, _template(env, cfg)[1])
+    return as_loaded(_template(env, cfg)[1])
 
 
 def save_params(directory: str | Path, params: tuple, env) -> None:

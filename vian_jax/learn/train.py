@@ -372,11 +372,18 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     if distributed.is_main_process() and precompile and cfg.variant != "x11":  # (x11 trains nothing to hide it behind)
         later_eval.add(cfg, env, reference)
 
+    selection = None  # which epoch's policy is kept (vian_jax.learn.selection); x11 trains none
     if cfg.variant == "x11":
         print("[vian_jax] variant=x11: the X-11 reference is played open loop; no training", flush=True)
     else:
         logger = RunLogger(run_dir, cfg.ppo.num_timesteps)
         stop = _StopAtEpochEnd()
+        if distributed.is_main_process() and cfg.select.every > 0:  # (the other processes keep what process 0 keeps)
+            from vian_jax.learn import runs as runs_lib, selection as selection_lib
+
+            epochs = ppo.layout(cfg.ppo, jax.local_device_count(), jax.process_count()).num_epochs
+            selection = selection_lib.Selection(
+                cfg, epochs, lambda: later_eval.wait() or runs_lib.eval_env(cfg, reference, env=env))
 
         def on_compile(seconds: float) -> None:
             logger.compiled(seconds)
@@ -399,6 +406,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
                 resume=bool(cfg.resume),
                 on_epoch=on_epoch,
                 on_compile=on_compile,
+                select=selection,
             )
         except BaseException:
             later_eval.join()  # never leave the process while that thread is inside JAX's compiler
@@ -409,12 +417,21 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
             waited = time.perf_counter()
             figures.wait()  # what the epochs did not hide; also when training failed (a bad clip shows there)
             waited = time.perf_counter() - waited
-        for name in ("setup", "restore", "compile", "epochs", "checkpoints"):
+        for name in ("setup", "restore", "compile", "epochs", "select", "checkpoints"):
             if f"{name}_s" in result.timings:
                 times.add(name, result.timings[f"{name}_s"])
         times.add("figures", waited)
         with times.phase("save"):
             export.save_params(run_dir / "policy", result.params, env)
+            if selection is not None:
+                export.save_params(run_dir / "policy_last", result.last_params, env)
+                selection.record(run_dir, result.best, result.history[-1].epoch if result.history else result.best["epoch"])
+        if selection is not None:
+            kept = result.best
+            print(f"[vian_jax] kept the policy of epoch {kept['epoch']} in policy/ ({cfg.select.metric} {kept['score']:.2f}"
+                  f" over {selection.num_trials} trials of select.seed={cfg.select.seed}; selection.json); the last epoch's"
+                  " is in policy_last/" if kept["score"] is not None else
+                  "[vian_jax] no epoch was evaluated: policy/ is the last epoch's", flush=True)
         with times.phase("plots"):
             from vian_jax.learn import training_plots
 
@@ -425,7 +442,9 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
         return run_dir
     figures.start()  # variant x11 trains nothing: drawn during its evaluation
     with times.phase("evaluation"):  # (waits for what the epochs did not hide of its compilation)
-        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference, eval_env=later_eval.wait())
+        selected_env = selection.eval_env if selection is not None else None
+        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference,
+                                    eval_env=selected_env or later_eval.wait())
     print(eval_lib.format_table(results), flush=True)
     print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
     evaluated = times.total()

@@ -12,6 +12,7 @@ ppo:
   policy_hidden: [32, 32]
   value_hidden: [32, 32]
   num_epochs: 2
+  checkpoint_every: 1
 eval:
   num_trials: 4
   time_limit: 2.0
