@@ -50,7 +50,7 @@ def task_reference_index(task: str) -> str | None:
 class PPOConfig:
     """Brax PPO hyperparameters (defaults: MuJoCo Playground's quadruped settings, paper's Adam lr)."""
 
-    num_timesteps: int = 60_000_000
+    num_timesteps: int = 30_000_000
     """Environment steps to train for."""
     num_envs: int = 8192
     """Parallel environments (over all devices)."""
@@ -75,8 +75,9 @@ class PPOConfig:
     1.5 when the policy's KL divergence from the one that collected the batch is above 2 `desired_kl` and
     multiplied by 1.5 below `desired_kl` / 2, within [`min_learning_rate`, `max_learning_rate`] (rsl_rl's
     rule, as Brax's `ppo.train` applies it: `brax.training.agents.ppo.optimizer`)."""
-    desired_kl: float = 0.01
-    """KL divergence per minibatch that the adaptive_kl schedule steers to."""
+    desired_kl: float = 0.02
+    """KL divergence per minibatch that the adaptive_kl schedule steers to (rsl_rl's 0.01 held the rate near
+    1e-4 and trained the horse more slowly: docs/training.md, "Learning rate")."""
     min_learning_rate: float = 1e-5
     """Lowest rate of the adaptive_kl schedule."""
     max_learning_rate: float = 1e-2

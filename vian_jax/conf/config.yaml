@@ -7,6 +7,8 @@ defaults:
   - preset: default
   - _self_
   - override hydra/job_logging: stdout
+  # -m (multirun): each job its own training process, hydra.launcher.par at a time, then SWEEP_DIR/table.md
+  - override hydra/launcher: vian_parallel
 
 hydra:
   run:

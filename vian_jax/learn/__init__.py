@@ -15,7 +15,7 @@ This stage reads the simulation and the motion; neither of them reads it.
 from vian_jax._lazy import lazy_attributes
 
 MODULES = ("tasks", "runs", "train", "ppo", "distributed", "rundir", "timing", "training_plots", "evaluate",
-           "rollout", "backflip_eval", "sim2sim", "policy", "export", "video", "play")
+           "rollout", "backflip_eval", "sim2sim", "policy", "export", "video", "play", "selection", "sweep")
 NAMES = {"Task": "tasks", "run": "train"}
 __getattr__, __dir__ = lazy_attributes(__name__, MODULES, NAMES)
 __all__ = [*MODULES, *NAMES]

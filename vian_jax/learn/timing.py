@@ -43,6 +43,24 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def source_commit() -> str | None:
+    """The git commit of the vian_jax source that runs (short hash, "+changes" when the checkout has
+    uncommitted changes to tracked files), None outside a git checkout (an installed wheel)."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              timeout=10)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head.stdout.strip() + ("+changes" if dirty else "")
+
+
 def process_age() -> float | None:
     """Seconds since this process started (Linux /proc), None where that cannot be read."""
     try:

@@ -26,7 +26,7 @@ import jax
 import numpy as np
 
 from vian_jax import config as config_lib
-from vian_jax.learn import rundir
+from vian_jax.learn import rundir, timing
 from vian_jax.learn.runs import (  # noqa: F401  (also offered here, where they were defined before)
     build_reference, load_clip, make_env, make_randomization_fn, resolved_env, use_compilation_cache)
 from vian_jax._compat import ensure_brax_compat
@@ -464,7 +464,8 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     with times.phase("figures"):
         figures.wait()
     times.write(run_dir / "timings.json", to_evaluated_policy_s=round(evaluated, 3),
-                device=f"{jax.device_count()} x {jax.devices()[0].device_kind}", jax=jax.__version__)
+                device=f"{jax.device_count()} x {jax.devices()[0].device_kind}", jax=jax.__version__,
+                commit=timing.source_commit())
     print(f"[vian_jax] where the time went: {times.line()} ({evaluated:.1f} s to the evaluated policy;"
           f" {run_dir / 'timings.json'})", flush=True)
     print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}", flush=True)

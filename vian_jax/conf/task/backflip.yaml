@@ -19,6 +19,8 @@ ppo:
   # the zero action is already the flip plan: keep the exploration noise small
   entropy_cost: 0.003
   learning_rate: 3.0e-4
+  # the setting its GPU runs were measured with (the gaits' adaptive_kl default is not yet measured here)
+  learning_rate_schedule: constant
   # Brax's tanh-normal policy starts with action noise std ~0.69, which breaks the zero-action
   # flip plan in ~75 % of rollouts (docs/backflip.md); a learned-std normal policy starting at 0.3
   # keeps about half of the early rollouts flipping. Not yet checked by a GPU training run.

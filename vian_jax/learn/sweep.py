@@ -1,0 +1,239 @@
+"""Seed tables: several trainings at once on one GPU, and one table of their results.
+
+    python -m vian_jax.train -m gait=horse,dog seed=0,1,2,3,4 hydra.launcher.par=4 hydra.launcher.c_engine=true
+    python -m vian_jax.sweep RUN_DIR_OR_SWEEP_DIR ... [--out table.md]
+
+The first is Hydra's multirun (`-m`) with this project's launcher (`vian_parallel`, the default of
+`conf/config.yaml`; hydra_plugins/vian_jax_launcher): each job of the sweep is its own
+``python -m vian_jax.train`` process, `par` at a time on the one GPU, each with 0.9/`par` of its memory
+(XLA_PYTHON_CLIENT_MEM_FRACTION), its output in the sweep folder's logs/; with `c_engine` each trained
+run is evaluated in the MuJoCo C engine as well (``python -m vian_jax.evaluate RUN engine=mujoco``, on
+the CPU). At the end the sweep folder gets table.md and table.json (`summarize`). The second command
+writes the same table for run folders that exist (or every run folder under a sweep folder).
+
+A row is a configuration (the runs' settings that differ, the seed left out); its cells are the
+mean, min and max over the row's seeds of the success in MJX (eval.json) and in the C engine
+(eval_engine-mujoco.json), the mean speed, the epoch of the policy kept (selection.json) and the
+time from the command to the evaluated policy (timings.json), with the commits and cards the runs
+recorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+#: Settings that never make two runs different rows.
+_NOT_A_ROW = ("seed", "run_dir", "resume", "video", "video_seconds", "compilation_cache", "eval.precompile")
+
+
+@dataclass
+class Job:
+    """One training of a sweep: its command-line overrides and its run folder."""
+
+    overrides: list[str]
+    run_dir: Path
+    log: Path
+    returncode: int | None = None
+    c_engine_returncode: int | None = None
+    seconds: float = 0.0
+    errors: list[str] = field(default_factory=list)
+
+
+def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_fraction: float = 0.9,
+             echo=print) -> list[Job]:
+    """Runs each job's ``python -m vian_jax.train OVERRIDES run_dir=RUN_DIR video=false``, `par` at a time
+    (each with `mem_fraction`/`par` of the GPU's memory when `par` > 1), then with `c_engine` its
+    evaluation in the C engine; the output of both goes to the job's log. Returns the jobs with their
+    exit codes; a failed job is reported and the others go on."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    if par > 1 and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in env:
+        env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{mem_fraction / par:.3f}"
+    pending, running, done = list(jobs), [], []
+    t_start = time.perf_counter()
+    while pending or running:
+        while pending and len(running) < par:
+            job = pending.pop(0)
+            job.log.parent.mkdir(parents=True, exist_ok=True)
+            cmd = [sys.executable, "-m", "vian_jax.train", *job.overrides, f"run_dir={job.run_dir}"]
+            if not any(o.startswith("video=") for o in job.overrides):
+                cmd.append("video=false")
+            handle = open(job.log, "w")
+            handle.write(" ".join(cmd) + "\n")
+            handle.flush()
+            echo(f"[vian_jax] sweep: started {' '.join(job.overrides) or '(defaults)'} -> {job.run_dir} (log {job.log})")
+            running.append((job, subprocess.Popen(cmd, stdout=handle, stderr=subprocess.STDOUT, env=env), handle,
+                            time.perf_counter(), "train"))
+        time.sleep(0.5)
+        for item in list(running):
+            job, proc, handle, t0, stage = item
+            if proc.poll() is None:
+                continue
+            running.remove(item)
+            if stage == "train":
+                job.returncode, job.seconds = proc.returncode, time.perf_counter() - t0
+                if proc.returncode == 0 and c_engine:
+                    cmd = [sys.executable, "-m", "vian_jax.evaluate", str(job.run_dir), "engine=mujoco"]
+                    handle.write("\n" + " ".join(cmd) + "\n")
+                    handle.flush()
+                    ce_env = {**env, "JAX_PLATFORMS": "cpu"}  # the C engine's measures: no GPU memory taken
+                    running.append((job, subprocess.Popen(cmd, stdout=handle, stderr=subprocess.STDOUT, env=ce_env),
+                                    handle, time.perf_counter(), "c_engine"))
+                    continue
+            else:
+                job.c_engine_returncode = proc.returncode
+            handle.close()
+            status = "done" if job.returncode == 0 and job.c_engine_returncode in (None, 0) else "FAILED"
+            done.append(job)
+            echo(f"[vian_jax] sweep: {status} {' '.join(job.overrides) or '(defaults)'} in {job.seconds:.0f} s"
+                 f" ({len(done)}/{len(jobs)}, {time.perf_counter() - t_start:.0f} s so far)"
+                 + ("" if status == "done" else f"; see {job.log}"))
+    return list(jobs)
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def find_runs(paths: Sequence[str | Path]) -> list[Path]:
+    """The run folders named, or found under the folders named (a folder with config.yaml is a run)."""
+    runs: list[Path] = []
+    for p in map(Path, paths):
+        if (p / "config.yaml").is_file():
+            runs.append(p)
+        elif p.is_dir():
+            runs.extend(sorted(c.parent for c in p.rglob("config.yaml") if "checkpoints" not in c.parts))
+        else:
+            raise FileNotFoundError(f"{p}: no such run folder or sweep folder")
+    return runs
+
+
+def run_record(run_dir: Path) -> dict:
+    """What the table reads of one run folder (missing parts are None)."""
+    import yaml
+
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
+    mjx = _read_json(run_dir / "eval.json") or {}
+    engine = _read_json(run_dir / "eval_engine-mujoco.json") or {}
+    timings = _read_json(run_dir / "timings.json") or {}
+    selection = _read_json(run_dir / "selection.json") or {}
+    return {
+        "run_dir": str(run_dir), "config": _flat(cfg), "seed": cfg.get("seed"),
+        "success_mjx": mjx.get("success_rate"), "success_c_engine": engine.get("success_rate"),
+        "speed": mjx.get("mean_speed"), "kept_epoch": (selection.get("kept") or {}).get("epoch"),
+        "last_epoch": selection.get("last_epoch"),
+        "to_evaluated_policy_s": timings.get("to_evaluated_policy_s"), "device": timings.get("device"),
+        "jax": timings.get("jax"), "commit": timings.get("commit"),
+    }
+
+
+def _label(config: dict, keys: Sequence[str]) -> str:
+    clip = Path(str(config.get("clip", "?"))).stem
+    base = f"{config.get('task', '?')} {clip} {config.get('variant', '?')}"
+    extra = " ".join(f"{k}={config.get(k)}" for k in keys if k not in ("task", "clip", "variant"))
+    return f"{base} {extra}".strip()
+
+
+def _stats(values: list) -> dict | None:
+    values = [float(v) for v in values if v is not None]
+    if not values:
+        return None
+    return {"mean": statistics.fmean(values), "min": min(values), "max": max(values), "n": len(values)}
+
+
+def summarize(run_dirs: Sequence[Path]) -> dict:
+    """One row per configuration of `run_dirs` (the seed left out): the statistics over its seeds."""
+    records = [run_record(Path(r)) for r in run_dirs]
+    keys = sorted({k for r in records for k in r["config"]})
+    differ = [k for k in keys if not k.startswith(_NOT_A_ROW) and not k.startswith("distributed.")
+              and len({json.dumps(r["config"].get(k), sort_keys=True) for r in records}) > 1]
+    rows: dict[str, list[dict]] = {}
+    for r in records:
+        rows.setdefault(_label(r["config"], differ), []).append(r)
+    table = []
+    for label, rs in rows.items():
+        table.append({
+            "row": label, "seeds": sorted(r["seed"] for r in rs if r["seed"] is not None),
+            "success_mjx": _stats([r["success_mjx"] for r in rs]),
+            "success_c_engine": _stats([r["success_c_engine"] for r in rs]),
+            "speed": _stats([r["speed"] for r in rs]), "kept_epoch": _stats([r["kept_epoch"] for r in rs]),
+            "to_evaluated_policy_s": _stats([r["to_evaluated_policy_s"] for r in rs]),
+            "runs": [r["run_dir"] for r in rs],
+        })
+    meta = {key: sorted({str(r[key]) for r in records if r[key] is not None})
+            for key in ("commit", "device", "jax")}
+    return {"rows": table, **meta, "runs": records}
+
+
+def _cell(s: dict | None, fmt: str = "{:.2f}") -> str:
+    if s is None:
+        return "-"
+    if s["n"] == 1 or s["min"] == s["max"]:
+        return fmt.format(s["mean"])
+    return f"{fmt.format(s['mean'])} ({fmt.format(s['min'])}-{fmt.format(s['max'])})"
+
+
+def format_table(summary: dict) -> str:
+    """The summary as a Markdown table: mean (min-max) over the seeds."""
+    head = ("| row | seeds | success MJX | success C engine | speed m/s | epoch kept | to evaluated policy s |\n"
+            "|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in summary["rows"]:
+        lines.append(f"| {r['row']} | {','.join(map(str, r['seeds'])) or '-'} | {_cell(r['success_mjx'])} |"
+                     f" {_cell(r['success_c_engine'])} | {_cell(r['speed'], '{:.3f}')} | {_cell(r['kept_epoch'], '{:.0f}')} |"
+                     f" {_cell(r['to_evaluated_policy_s'], '{:.0f}')} |")
+    meta = "; ".join(f"{k}: {', '.join(v) or 'not recorded'}" for k, v in
+                     (("commit", summary["commit"]), ("card", summary["device"]), ("jax", summary["jax"])))
+    return "\n".join(lines) + f"\n\nMean (min-max) over seeds; {meta}.\n"
+
+
+def write_table(run_dirs: Sequence[Path], out: Path) -> dict:
+    """`summarize` -> `out` (Markdown) and `out` with suffix .json."""
+    summary = summarize(run_dirs)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(format_table(summary))
+    out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m vian_jax.sweep PATH... [--out table.md]``: the seed table of existing run folders."""
+    from vian_jax import cli
+
+    parser = argparse.ArgumentParser(prog="python -m vian_jax.sweep", description=main.__doc__)
+    parser.add_argument("paths", nargs="+", help="run folders, or folders holding run folders (a sweep's)")
+    parser.add_argument("--out", help="where to write the table (Markdown; a .json beside it); default: print only")
+    args = parser.parse_args(argv)
+    with cli.cli_errors(ValueError, OSError):
+        runs = find_runs(args.paths)
+        if not runs:
+            raise ValueError(f"{', '.join(args.paths)}: no run folder (a folder with config.yaml) found")
+        summary = write_table(runs, Path(args.out)) if args.out else summarize(runs)
+        print(format_table(summary), end="")
+        if args.out:
+            print(f"[vian_jax] {args.out} and {Path(args.out).with_suffix('.json')} written ({len(runs)} runs)")
+
+
+if __name__ == "__main__":
+    main()
