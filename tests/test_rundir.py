@@ -131,7 +131,9 @@ def test_resume_skips_a_corrupt_newest_checkpoint_keeps_it_and_falls_back(resume
     newest, before = info["newest"], info["before"]
     moved = run_dir / "checkpoints_skipped" / newest.name
     line = next(line for line in proc.stdout.splitlines() if "skipped" in line)
-    assert f"checkpoint {newest} skipped: {newest / info['cut']}: cut short (" in line and f"moved to {moved}" in line, line
+    assert f"checkpoint {newest} skipped: {newest / info['cut']}: {info['size']} bytes, " in line, line
+    assert "when saved (cut short or changed)" in line, line
+    assert f"moved to {moved}" in line, line
     assert (moved / info["cut"]).stat().st_size == info["size"]  # kept as it was, not deleted
     assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
     resumed_from = before["steps"][-2] // 1024  # the previous checkpoint's epoch (1024 env steps each)
@@ -315,7 +317,7 @@ def test_checkpointer_falls_back_past_a_damaged_newest_checkpoint(tmp_path, dama
         bad = "default/d/"
     else:
         (newest / "default" / "_METADATA").write_text("")
-        bad = "default/_METADATA: not valid JSON"
+        bad = "default/_METADATA: 0 bytes, "
     lines = []
     step, payload = Checkpointer(tmp_path / "checkpoints").restore_latest(template, log=lines.append)
     assert step == 2 and int(payload["epoch"]) == 2 and float(payload["w"][0, 0]) == 2.0
@@ -350,7 +352,7 @@ def test_checkpointer_moves_nothing_when_no_checkpoint_restores(tmp_path):
     ck = Checkpointer(tmp_path / "checkpoints")
     ck.save(1, {"w": np.ones((8,), np.float32)})
     (tmp_path / "checkpoints" / "1" / "default" / "_METADATA").write_text("")
-    with pytest.raises(CheckpointError, match="no checkpoint in .* restores: step 1: .*_METADATA: not valid JSON"):
+    with pytest.raises(CheckpointError, match="no checkpoint in .* restores: step 1: .*_METADATA: 0 bytes, .* when saved"):
         Checkpointer(tmp_path / "checkpoints").restore_latest({"w": np.zeros((8,), np.float32)})
     assert (tmp_path / "checkpoints" / "1").is_dir() and not (tmp_path / "checkpoints_skipped").exists()
 

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import functools
 import math
-import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,6 +40,8 @@ from brax.training.agents.ppo import optimizer as ppo_optimizer
 
 from vian_jax._compat import device_put_replicated
 from vian_jax.config import PPOConfig
+from vian_jax.learn.checkpoints import (  # noqa: F401  (also offered here, where they were defined before)
+    CheckpointDamaged, CheckpointError, Checkpointer, _quiet_abandoned_orbax_reads, _why_unreadable)
 from vian_jax.sim.envs.wrappers import reset_keys, wrap_for_training
 
 AXIS = "devices"
@@ -149,155 +149,6 @@ class EpochReport:
     metrics: dict[str, float]
     checkpointed: bool = False
     """Whether this epoch's checkpoint was written (every `PPOConfig.checkpoint_every` epochs and the last)."""
-
-
-class CheckpointError(RuntimeError):
-    """No checkpoint of a run folder restores."""
-
-
-class Checkpointer:
-    """Orbax checkpoints of the whole training state under `directory` (keeps the newest few).
-
-    Orbax writes each step into a temporary folder and renames it when complete, so a process
-    killed during a save leaves the previous checkpoints intact. `restore_latest` falls back to
-    the newest checkpoint that restores; the newer ones that do not are moved aside (never deleted).
-    """
-
-    def __init__(self, directory: str | Path, max_to_keep: int = 3):
-        import orbax.checkpoint as ocp
-
-        self._ocp = ocp
-        self.directory = Path(directory).resolve()
-        self.manager = ocp.CheckpointManager(
-            self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
-        )
-
-    @property
-    def skipped_directory(self) -> Path:
-        """Where checkpoints that do not restore are moved (beside `directory`)."""
-        return self.directory.with_name(f"{self.directory.name}_skipped")
-
-    def latest_step(self) -> int | None:
-        return self.manager.latest_step()
-
-    def save(self, env_steps: int, payload: dict) -> None:
-        """Saves `payload` as step `env_steps`; returns when the files are complete on disk (a run
-        killed after its "epoch N" line resumes from epoch N)."""
-        self.manager.save(env_steps, args=self._ocp.args.StandardSave(payload))
-        self.manager.wait_until_finished()
-
-    def wait_until_finished(self) -> None:
-        """Returns when every started save is complete on disk."""
-        self.manager.wait_until_finished()
-
-    def restore(self, template: dict, step: int | None = None) -> dict:
-        step = self.latest_step() if step is None else step
-        if step is None:
-            raise FileNotFoundError(f"no checkpoint in {self.directory}")
-        abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), np.asarray(x).dtype), template)
-        return self.manager.restore(step, args=self._ocp.args.StandardRestore(abstract))
-
-    def restore_latest(self, template: dict, log: Callable[[str], None] = print) -> tuple[int, dict] | None:
-        """(step, payload) of the newest checkpoint that restores; None when there is none.
-
-        Each newer checkpoint that fails is reported through `log` (one line: which, why, where it
-        went) and moved to `skipped_directory`, so that later saves (and orbax's `max_to_keep`
-        clean-up) neither stop at it nor delete it. When none restores, nothing is moved and
-        `CheckpointError` lists why each failed.
-        """
-        failed = []
-        for step in sorted(self.manager.all_steps(), reverse=True):
-            try:
-                payload = self.restore(template, step)
-            except Exception as err:  # noqa: BLE001 - a damaged checkpoint fails in many ways (JSON, tensorstore, OS)
-                failed.append((step, _why_unreadable(self.directory / str(step), err)))
-                _quiet_abandoned_orbax_reads()
-                continue
-            for bad, why in failed:
-                moved = self._set_aside(bad)
-                log(f"[vian_jax] checkpoint {self.directory / str(bad)} skipped: {why}; moved to {moved}")
-            if failed:
-                self.manager.reload()
-            return step, payload
-        if failed:
-            raise CheckpointError(f"no checkpoint in {self.directory} restores: "
-                                  + "; ".join(f"step {step}: {why}" for step, why in failed))
-        return None
-
-    def _set_aside(self, step: int) -> Path:
-        self.skipped_directory.mkdir(exist_ok=True)
-        target = self.skipped_directory / str(step)
-        n = 1
-        while target.exists():
-            target = self.skipped_directory / f"{step}.{n}"
-            n += 1
-        (self.directory / str(step)).rename(target)
-        return target
-
-
-def _quiet_abandoned_orbax_reads() -> None:
-    """After a failed restore, orbax's other reads of that checkpoint are left as coroutines that
-    raise when they are collected, and Python prints each one ("Exception ignored in: <coroutine
-    ...>") with a traceback, and tensorstore finishes some of those reads after orbax closed its
-    event loop, each printing "RuntimeError: Event loop is closed" with a traceback. The failure is
-    already reported in one line, so from now on this process's unraisable-exception, exception and
-    thread-exception hooks drop those two kinds and pass every other one on to the hooks they had
-    (installed once)."""
-    previous = sys.unraisablehook
-    if getattr(previous, "_vian_orbax_filter", False):
-        return
-
-    def hook(unraisable) -> None:
-        code = getattr(unraisable.object, "cr_code", None)
-        if code is not None and "orbax" in code.co_filename:
-            return
-        if _loop_closed(unraisable.exc_value):
-            return  # tensorstore finishing one of those reads after orbax closed its event loop
-        previous(unraisable)
-
-    hook._vian_orbax_filter = True
-    sys.unraisablehook = hook
-
-    printed, threaded = sys.excepthook, threading.excepthook
-
-    def excepthook(exc_type, exc, tb) -> None:  # tensorstore's callbacks report through PyErr_Print
-        if not _loop_closed(exc):
-            printed(exc_type, exc, tb)
-
-    def thread_hook(args) -> None:
-        if not _loop_closed(args.exc_value):
-            threaded(args)
-
-    sys.excepthook, threading.excepthook = excepthook, thread_hook
-
-
-def _loop_closed(exc: BaseException | None) -> bool:
-    return isinstance(exc, RuntimeError) and str(exc) == "Event loop is closed"
-
-
-def _why_unreadable(step_dir: Path, err: Exception) -> str:
-    """One line on why the checkpoint in `step_dir` did not restore, naming the file where it can."""
-    import json
-    import re
-
-    texts, cause = [], err
-    while cause is not None and len(texts) < 8:  # orbax wraps tensorstore's error
-        texts.append(re.sub(r"\s*(\[tensorstore_spec=|See full TensorStore details).*", "", " ".join(str(cause).split())))
-        cause = cause.__cause__ or cause.__context__
-    if isinstance(err, json.JSONDecodeError):
-        for path in sorted(step_dir.rglob("*METADATA*")):
-            try:
-                json.loads(path.read_text())
-            except ValueError:
-                return f"{path}: not valid JSON ({err})"
-            except OSError:
-                continue
-    short = re.search(r"(Requested byte range \S+ \S+ is not valid for value of size (\d+))", " ".join(texts))
-    if short:  # a data file cut short: name the file of that size
-        cut = [p for p in step_dir.rglob("*") if p.is_file() and p.stat().st_size == int(short[2])]
-        if len(cut) == 1:
-            return f"{cut[0]}: cut short ({short[1]})"
-    return f"{type(err).__name__}: {texts[0][:300]}"
 
 
 @dataclass
@@ -509,30 +360,41 @@ def _make_training_epoch(wrapped, network, cfg: PPOConfig, lay: BatchLayout):
 
 
 def _restore(checkpointer: Checkpointer | None, ts: TrainingState, local_key, best: dict):
-    """(state, key, env steps, epoch, best) from the newest checkpoint that restores, or the fresh ones."""
+    """(state, key, env steps, epoch, best) from the newest checkpoint that verifies (its checksums,
+    then finite values) and restores, or the fresh ones."""
     if checkpointer is None:
         raise ValueError("resume requested without a checkpoint_dir (or on a process other than 0)")
     latest = checkpointer.restore_latest(restore_template(ts, local_key))
     if latest is None:
         print(f"[vian_jax] no checkpoint in {checkpointer.directory} yet: training from the start", flush=True)
         return ts, local_key, 0, 0, best
-    restored = latest[1]
+    step, restored = latest
+    print(f"[vian_jax] resuming from checkpoint {checkpointer.step_directory(step)} (epoch {int(restored['epoch'])},"
+          f" env step {int(restored['env_steps'])})", flush=True)
     return restored["state"], restored["key"], int(restored["env_steps"]), int(restored["epoch"]), restored["best"]
 
 
 def _check_finite(host_ts: TrainingState, checkpointer: Checkpointer | None, epoch: int, env_steps: int,
                   lay: BatchLayout) -> None:
-    """TrainingDivergedError when the epoch's parameters or statistics are not all finite."""
+    """TrainingDivergedError when the epoch's parameters or statistics are not all finite. The
+    message names the newest checkpoint whose files still match their checksums, and what to do
+    (advice that `resume=` accepts: it continues with the run's settings and cannot change
+    ppo.learning_rate)."""
     if _all_finite((host_ts.params, host_ts.normalizer_params)):
         return
     if checkpointer is not None:
         checkpointer.wait_until_finished()
-    last = checkpointer.latest_step() if checkpointer else None
-    where = f"the last good checkpoint (step {last}) is in {checkpointer.directory}" if last is not None else "no checkpoint had been written yet"
+    good = checkpointer.newest_verified_step() if checkpointer else None
+    if good is not None:
+        where = (f"the last good checkpoint (its checksums verify) is {checkpointer.step_directory(good)} (env step {good}):"
+                 f" resume={checkpointer.directory.parent} continues from it with the run's settings")
+    else:
+        where = "no checkpoint had been written yet"
     raise TrainingDivergedError(
         f"training produced non-finite parameters in epoch {epoch + 1} (env steps {env_steps}-"
         f"{env_steps + lay.env_steps_per_epoch}); stopped without saving them; {where}. "
-        "Lower ppo.learning_rate or check the environment's rewards for NaN."
+        "To train with a lower ppo.learning_rate start a new run (resume= cannot change it); check the environment's"
+        " rewards for NaN."
     )
 
 
