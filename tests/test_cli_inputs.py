@@ -142,7 +142,7 @@ def test_train_cli_missing_clip_is_refused_before_the_run_folder(tmp_path):
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run([sys.executable, "-m", "vian_jax.train", "preset=smoke", f"clip={tmp_path / 'none.csv'}",
                            *HYDRA_MAPPING, f"run_dir={run_dir}"], capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert proc.returncode == 2, proc.stderr[-2000:]
     assert "[vian_jax] error: clip=" in proc.stderr and "Traceback" not in proc.stderr
     assert not run_dir.exists()
 

@@ -32,8 +32,8 @@ def _cli(module: str, *args: str, timeout: int = 900) -> subprocess.CompletedPro
 
 
 def _one_line_error(proc: subprocess.CompletedProcess, *expected: str) -> str:
-    """The one `[vian_jax] error:` line of a failed command, checked: exit code 1, no traceback, `expected` in it."""
-    assert proc.returncode == 1, (proc.returncode, proc.stdout[-2000:], proc.stderr[-3000:])
+    """The one `[vian_jax] error:` line of a failed command, checked: exit code 2, no traceback, `expected` in it."""
+    assert proc.returncode == 2, (proc.returncode, proc.stdout[-2000:], proc.stderr[-3000:])
     assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
     lines = [line for line in proc.stderr.splitlines() if line.startswith("[vian_jax] error:")]
     assert len(lines) == 1, proc.stderr[-3000:]

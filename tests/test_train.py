@@ -160,7 +160,7 @@ def test_unknown_env_field_is_a_clear_error_before_anything_is_written(tmp_path)
     run_dir = tmp_path / "bad"
     proc = subprocess.run([sys.executable, "-m", "vian_jax.train", "preset=smoke", "env.sim_dtt=0.004", f"run_dir={run_dir}"],
                           capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert proc.returncode == 2, proc.stderr[-2000:]
     assert "[vian_jax] error: env (gait task): unknown field 'sim_dtt'; expected one of [" in proc.stderr
     assert "Traceback" not in proc.stderr and not (run_dir / "config.yaml").exists()
 

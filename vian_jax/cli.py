@@ -23,6 +23,9 @@ import textwrap
 import typing
 from typing import Any
 
+#: Exit code of a command that stops with its one `[vian_jax] error: ...` line (argparse's code for a
+#: usage error; Python's own uncaught exceptions exit 1).
+ERROR_EXIT = 2
 #: Set to 1 to see the traceback of an error that the command line otherwise prints as one line.
 DEBUG_ENV = "VIAN_DEBUG"
 #: Loggers whose INFO lines we drop (their warnings still show): PyOpenGL's "No OpenGL_accelerate
@@ -188,13 +191,14 @@ def smoke_note(cfg: Any) -> str:
 @contextlib.contextmanager
 def cli_errors(*kinds: type[BaseException]):
     """A command line's errors of `kinds` (and Ctrl-C) as one line on stderr with their notes, and exit
-    code 1 (130 for Ctrl-C, the shell's convention for SIGINT); with VIAN_DEBUG=1 the traceback instead."""
+    code 2 (:data:`ERROR_EXIT`; 130 for Ctrl-C, the shell's convention for SIGINT); with VIAN_DEBUG=1
+    the traceback instead."""
     try:
         yield
     except KeyboardInterrupt as err:
         _exit_line("interrupted", err, 130)
     except kinds as err:
-        _exit_line("error", err, 1)
+        _exit_line("error", err, ERROR_EXIT)
 
 
 def _exit_line(what: str, err: BaseException, code: int) -> None:

@@ -335,6 +335,14 @@ def _check_numbers(cfg: TrainConfig) -> None:
             raise ValueError(f"{name}={_field(cfg, name)}: expected a number >= 0")
     if cfg.fps is not None and not cfg.fps > 0:
         raise ValueError(f"fps={cfg.fps}: expected a frame rate > 0 [Hz] (or leave it unset)")
+    if not 0 <= cfg.likelihood_cutoff <= 1:
+        raise ValueError(f"likelihood_cutoff={cfg.likelihood_cutoff}: expected a likelihood in [0, 1]"
+                         " (DeepLabCut's likelihoods are probabilities)")
+    if cfg.max_gap < 0:
+        raise ValueError(f"max_gap={cfg.max_gap}: expected a number of frames >= 0")
+    for name in ("period", "image_height"):
+        if getattr(cfg, name) is not None and not getattr(cfg, name) > 0:
+            raise ValueError(f"{name}={getattr(cfg, name)}: expected a number > 0 (or leave it unset)")
     p = cfg.ppo
     if not 0 < p.discounting <= 1:
         raise ValueError(f"ppo.discounting={p.discounting}: expected gamma in (0, 1]")
@@ -410,17 +418,152 @@ def env_overrides(overrides: list[str] | tuple[str, ...]) -> list[str]:
     return [f"++{o}" if o.startswith(("env.", "mapping.")) else o for o in overrides]
 
 
-def compose(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """The notebook's entry: the same config the CLI builds from `overrides` (e.g. ["gait=dog"])."""
+def compose_node(overrides: list[str] | tuple[str, ...] = ()):
+    """The OmegaConf node Hydra composes from `overrides` (unvalidated); Hydra's own errors (an
+    unknown group option or field, a value of the wrong type, an override that does not parse) and
+    a `+key` that names no field are one-line ValueErrors naming the override and the valid choices."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
 
+    overrides = list(overrides)
+    for override in overrides:
+        check_added_key(override)
     register()
     GlobalHydra.instance().clear()
-    with initialize_config_module(config_module="vian_jax.conf", version_base=None):
-        node = hydra_compose(config_name="config", overrides=env_overrides(list(overrides)))
-    return to_object(node)
+    try:
+        with initialize_config_module(config_module="vian_jax.conf", version_base=None):
+            return hydra_compose(config_name="config", overrides=env_overrides(overrides))
+    except (HydraException, OmegaConfBaseException) as err:
+        raise ValueError(hydra_error_text(err, overrides)) from None
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def compose(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
+    """The notebook's entry: the same config the CLI builds from `overrides` (e.g. ["gait=dog"])."""
+    return to_object(compose_node(overrides))
+
+
+#: Fields whose values are free dicts (any key): the environment's overrides and a clip's mapping.
+FREE_DICTS = ("env", "mapping")
+
+
+def schema_keys(cls: type = None, prefix: str = "") -> list[str]:
+    """Every dotted field name of `TrainConfig` (nested dataclasses expanded; `env` and `mapping` as one key each)."""
+    import typing
+
+    cls = cls or TrainConfig
+    hints = typing.get_type_hints(cls)
+    keys = []
+    for f in dataclasses.fields(cls):
+        keys.append(prefix + f.name)
+        if dataclasses.is_dataclass(hints[f.name]):
+            keys += schema_keys(hints[f.name], f"{prefix}{f.name}.")
+    return keys
+
+
+def _unknown_key_text(key: str, given: str) -> str:
+    """`given`: <parent> has no field <name> (did you mean ...?); where --help lists them."""
+    import difflib
+
+    parent, _, name = key.rpartition(".")
+    keys = schema_keys()
+    siblings = [k for k in keys if k.rpartition(".")[0] == parent]
+    near = difflib.get_close_matches(key, keys, n=1, cutoff=0.75)
+    hint = f"; did you mean {near[0]}?" if near else ""
+    if parent and parent not in keys:
+        return f"{given}: no field {key!r}{hint} (python -m vian_jax.train --help lists every field)"
+    where = f"{parent} has no field {name!r}" if parent else f"no field {key!r}"
+    fields = ", ".join(k.rpartition(".")[2] for k in siblings)
+    return (f"{given}: {where}{hint} ({parent or 'the run'} has {fields};"
+            " python -m vian_jax.train --help lists every field)")
+
+
+def check_added_key(override: str) -> None:
+    """`+key=value` / `++key=value` adds `key` to the configuration in Hydra's syntax; here every key is
+    a field of `TrainConfig`, so one that names no field (a typo: `+ppo.num_env=64`) is a ValueError,
+    not a value silently ignored. Keys under `env.` and `mapping.` are free (see `env_overrides`)."""
+    if not override.startswith("+"):
+        return
+    key = override.lstrip("+").split("=", 1)[0]
+    if key.startswith("hydra.") or key.split(".")[0] in FREE_DICTS or key in schema_keys():
+        return
+    raise ValueError(_unknown_key_text(key, override) + "; '+' adds no new fields to a run's configuration")
+
+
+def hydra_error_text(err: BaseException, overrides: list[str]) -> str:
+    """One line for one of Hydra's (or OmegaConf's) composition errors: the override, what was wrong,
+    and the valid choices (a config group's options, the fields beside an unknown one, the type)."""
+    import re
+
+    text = str(err)
+    by_key = {o.lstrip("+~").split("=", 1)[0]: o for o in overrides}
+    missing = re.search(r"Could not find '([^'/]+)/([^']+)'", text)
+    if missing:
+        group, option = missing.groups()
+        options = re.search(r"Available options in '[^']+':\n((?:\t.*\n?)+)", text)
+        choices = ", ".join(line.strip() for line in options[1].splitlines()) if options else "none"
+        return f"{group}={option}: no such {group}; expected one of {choices} (vian_jax/conf/{group}/)"
+    cause = err.__cause__ if err.__cause__ is not None else err
+    detail = str(cause)
+    full_key = re.search(r"full_key: (\S+)", detail)
+    key = full_key[1] if full_key else None
+    given = by_key.get(key, key or "")
+    first = detail.splitlines()[0] if detail else type(cause).__name__
+    if key and re.search(r"Key '[^']+' not in", first):
+        return _unknown_key_text(key, given)
+    if key:
+        kind = re.search(r"could not be converted to (\w+)|is not a valid (\w+)|is not a (\w+)", first)
+        word = next((g for g in kind.groups() if g), "") if kind else ""
+        value = given.split("=", 1)[-1]
+        digits = " written in digits (20000000, not 2e7)" if any(ch in value.lower() for ch in "e.") else ""
+        expected = {"Integer": f"a whole number{digits}", "Float": "a number", "bool": "true or false",
+                    "ListConfig": "a list, e.g. [256, 128]"}.get(word)
+        return f"{given}: expected {expected or first}{_default_text(key)}"
+    token = re.search(r"input '([^']*)'", text)
+    bad = next((o for o in overrides if token and token[1] and token[1] in o), None)
+    if token:
+        return f"{bad + ': ' if bad else ''}not a valid override ({text.splitlines()[0]}); expected KEY=VALUE in Hydra's syntax"
+    at = re.search(r"at '([^']+)'", text)
+    bad = by_key.get(at[1]) if at else None
+    return f"{bad + ': ' if bad else ''}{' '.join(text.split())[:400]}"
+
+
+def _default_text(key: str) -> str:
+    """' (default: <value>)' of a field of `TrainConfig`, or '' where there is none."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        value = OmegaConf.select(OmegaConf.structured(TrainConfig), key, throw_on_missing=False)
+    except OmegaConfBaseException:
+        return ""
+    if value is None or OmegaConf.is_config(value):
+        return ""
+    return f" ({key} is {str(value).lower() if isinstance(value, bool) else value} by default)"
+
+
+def check_run_dir(run_dir: str | Path, key: str = "run_dir") -> None:
+    """ValueError when the folder `run_dir` cannot be made (a file of that name, a parent that is a
+    file or read-only, a place like /proc); makes nothing."""
+    path = Path(run_dir).expanduser()
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{key}={run_dir}: a file, not a folder")
+    if path.is_dir():
+        return
+    made = []
+    try:
+        for parent in [*reversed(path.parents), path]:
+            if not parent.exists():
+                parent.mkdir()
+                made.append(parent)
+    except OSError as err:
+        raise ValueError(f"{key}={run_dir}: cannot make this folder ({err.strerror or type(err).__name__}: {err.filename})") from None
+    finally:
+        for folder in reversed(made):
+            folder.rmdir()
 
 
 def to_yaml(cfg: TrainConfig) -> str:

@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     for o in args.overrides:
         if "=" not in o:
             parser.error(f"override {o!r}: expected key=value (e.g. env.sim_dt=0.005)")
-    with cli.cli_errors(ValueError, OSError):  # e.g. policy/ deleted or params.msgpack damaged: one line, exit 1
+    with cli.cli_errors(ValueError, OSError):  # e.g. policy/ deleted or params.msgpack damaged: one line, exit 2
         from vian_jax.learn import sim2sim
 
         engine, config_overrides = sim2sim.split_engine(args.overrides)  # engine=mujoco: the C engine

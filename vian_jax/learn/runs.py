@@ -94,7 +94,8 @@ def resolved_env(cfg: TrainConfig) -> dict:
     Plain YAML values (tuples become lists); `cfg.randomize` is not applied (it stays its own
     switch). A new run's config.yaml records this instead of the overrides alone, so that the run
     keeps its physics step, rewards and ranges when a later version changes a default. An unknown
-    field is a ValueError naming it (the CLI prints it as one error line).
+    field, or a value no environment is built with (`base.check_config`), is a ValueError naming it
+    (the CLI prints it as one error line).
     """
     from omegaconf import OmegaConf
 
@@ -107,6 +108,7 @@ def resolved_env(cfg: TrainConfig) -> dict:
             env_cfg = base.apply_overrides(env_cfg, dict(cfg.env), f"env ({cfg.task} task)")
         except KeyError as err:  # apply_overrides' KeyError: a bad input, not a bug
             raise ValueError(err.args[0]) from None
+    base.check_config(env_cfg, "env")  # a value no env is built with (env.sim_dt=0), before the run folder exists
     return OmegaConf.to_container(OmegaConf.structured(env_cfg))
 
 

@@ -472,6 +472,26 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     return run_dir
 
 
+def _check_command_line(args: list[str]) -> None:
+    """What Hydra would otherwise report in several lines, or not at all, as one ValueError: an unknown
+    group option or field, a value of the wrong type, an override that does not parse, a `+key` that
+    names no field, a value `config.validate` or the env refuses, a run folder (`run_dir=`, `resume=`)
+    that cannot be made or does not exist. All before Hydra makes the run folder.
+    With Hydra's flags (`-m` sweeps, `--cfg`, ...) only the `+key` check runs: Hydra composes those itself."""
+    overrides = [a for a in args if not a.startswith("hydra.")]
+    if any(a.startswith("-") for a in args):
+        for override in overrides:
+            config_lib.check_added_key(override)
+        return
+    node = config_lib.compose_node(overrides)
+    if node.get("resume"):  # the run's own config.yaml is checked when loaded
+        config_lib.validate(config_lib.TrainConfig(resume=str(node.resume)), check_paths=True)
+        return
+    resolved_env(config_lib.to_object(node))  # every field's value, the env's included
+    if node.get("run_dir"):
+        config_lib.check_run_dir(node.run_dir)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Hydra entry point (`python -m vian_jax.train key=value ...`)."""
     import os
@@ -497,6 +517,8 @@ def main(argv: list[str] | None = None) -> None:
     if "--help" in sys.argv[1:] or "-h" in sys.argv[1:]:  # our fields and their docstrings, not Hydra's page
         print(cli.train_help([a for a in sys.argv[1:] if a not in ("--help", "-h")]))
         return
+    with cli.cli_errors(ValueError):
+        _check_command_line(sys.argv[1:])  # before Hydra makes the run folder or prints its own errors
     sys.argv = [sys.argv[0], *config_lib.env_overrides(sys.argv[1:])]
 
     @hydra.main(version_base=None, config_path="pkg://vian_jax.conf", config_name="config")

@@ -170,6 +170,27 @@ def unit_interval_map(a: jax.Array, bounds: tuple[float, float], neutral: float)
     return jnp.where(a >= 0, neutral + a * (hi - neutral), neutral + a * (neutral - lo))
 
 
+def check_config(cfg: Any, where: str) -> None:
+    """ValueError naming the field of an environment config (`where`: its file or its override
+    prefix) whose value no environment can be built with: the physics and control steps, the
+    history, the contact mode, terrain steps on a scene without them."""
+    for name in ("sim_dt", "ctrl_dt"):
+        if not getattr(cfg, name) > 0:
+            raise ValueError(f"{where}.{name}: expected a time step > 0 [s], got {getattr(cfg, name)}")
+    n = cfg.ctrl_dt / cfg.sim_dt
+    if abs(n - round(n)) > 1e-6 or round(n) < 1:
+        raise ValueError(f"{where}.ctrl_dt: expected a whole multiple of sim_dt={cfg.sim_dt}, got {cfg.ctrl_dt}")
+    if cfg.history < 1:
+        raise ValueError(f"{where}.history: expected >= 1, got {cfg.history}")
+    if cfg.contact_mode not in ("distance", "height"):
+        raise ValueError(f"{where}.contact_mode: expected 'distance' or 'height', got {cfg.contact_mode!r}")
+    if cfg.randomization.for_scene(cfg.scene).on("terrain_steps") and cfg.scene != "steps":
+        raise ValueError(
+            f"{where}.randomization.terrain_steps: needs scene='steps' (box steps to randomize), got scene={cfg.scene!r};"
+            " for flat ground set terrain_steps to null (it follows the scene) or false"
+        )
+
+
 # --------------------------------------------------------------------------------------------
 # The environment base.
 
@@ -194,20 +215,8 @@ class A1Env(brax_base.Env):
         cfg = self.config
         # terrain_steps null follows the scene (RandomizationConfig.for_scene): the env keeps the decided rows
         cfg = self.config = dataclasses.replace(cfg, randomization=cfg.randomization.for_scene(cfg.scene))
-        where = self.config_where
-        n = cfg.ctrl_dt / cfg.sim_dt
-        if cfg.sim_dt <= 0 or abs(n - round(n)) > 1e-6 or round(n) < 1:
-            raise ValueError(f"{where}.ctrl_dt: expected a whole multiple of sim_dt={cfg.sim_dt}, got {cfg.ctrl_dt}")
-        if cfg.history < 1:
-            raise ValueError(f"{where}.history: expected >= 1, got {cfg.history}")
-        if cfg.contact_mode not in ("distance", "height"):
-            raise ValueError(f"{where}.contact_mode: expected 'distance' or 'height', got {cfg.contact_mode!r}")
-        if cfg.randomization.on("terrain_steps") and cfg.scene != "steps":
-            raise ValueError(
-                f"{where}.randomization.terrain_steps: needs scene='steps' (box steps to randomize), got scene={cfg.scene!r};"
-                " for flat ground set terrain_steps to null (it follows the scene) or false"
-            )
-        self.n_substeps = int(round(n))
+        check_config(cfg, self.config_where)
+        self.n_substeps = int(round(cfg.ctrl_dt / cfg.sim_dt))
         self._check_reward_methods()
 
         if mj_model is None:

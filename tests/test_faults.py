@@ -1,0 +1,217 @@
+"""Fault injection: what a careless or unlucky user does to a run, and what they must see.
+
+Each case is one `[vian_jax] error: ...` line naming the setting or file (with the valid choices
+where there are some), exit code 2, no traceback, and nothing left behind; or, for a damaged
+checkpoint, one line naming it and the run going on from the newest checkpoint that verifies.
+Nothing here trains: the checkpoints are small payloads saved through the run's own
+`Checkpointer`, and every command is refused before it compiles anything.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vian_jax import cli
+from vian_jax.learn import checkpoints, ppo, train
+
+ENV = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
+
+
+def _save_steps(directory: Path, steps=(1, 2, 3), value=None) -> checkpoints.Checkpointer:
+    ck = checkpoints.Checkpointer(directory)
+    for step in steps:
+        ck.save(step, {"w": np.full((64, 64), step if value is None else value, np.float32), "epoch": np.int64(step)})
+    return ck
+
+
+TEMPLATE = {"w": np.zeros((64, 64), np.float32), "epoch": np.int64(0)}
+
+
+def _largest_data_file(step_dir: Path) -> Path:
+    return max((p for p in step_dir.rglob("*") if p.is_file() and p.parent.name == "d"), key=lambda p: p.stat().st_size)
+
+
+def _flip_bytes(path: Path, start: int = 16, count: int = 64) -> None:
+    data = bytearray(path.read_bytes())
+    end = min(len(data), start + count)
+    data[start:end] = bytes(b ^ 0xFF for b in data[start:end])
+    path.write_bytes(bytes(data))
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints: a manifest of checksums, verified on restore
+
+
+def test_every_checkpoint_carries_a_manifest_of_its_files(tmp_path):
+    ck = _save_steps(tmp_path / "checkpoints", steps=(1,))
+    step_dir = ck.step_directory(1)
+    manifest = json.loads((step_dir / checkpoints.MANIFEST_FILE).read_text())
+    files = sorted(str(p.relative_to(step_dir)) for p in step_dir.rglob("*") if p.is_file()
+                   and p.name != checkpoints.MANIFEST_FILE)
+    assert sorted(manifest["files"]) == files and len(files) > 3
+    some = files[0]
+    assert manifest["files"][some]["sha256"] == checkpoints.file_digest(step_dir / some)
+    checkpoints.verify_manifest(step_dir)  # passes on what was just written
+
+
+def test_flipped_bytes_in_the_newest_checkpoint_are_named_set_aside_and_the_run_goes_on(tmp_path):
+    """Before: the flipped file restored silently (a leaf of 2.1e38 in a real run), and the run trained on it."""
+    _save_steps(tmp_path / "checkpoints")
+    newest = tmp_path / "checkpoints" / "3"
+    flipped = _largest_data_file(newest)
+    _flip_bytes(flipped)
+    lines = []
+    step, payload = checkpoints.Checkpointer(tmp_path / "checkpoints").restore_latest(TEMPLATE, log=lines.append)
+    assert step == 2 and float(payload["w"][0, 0]) == 2.0 and int(payload["epoch"]) == 2
+    moved = tmp_path / "checkpoints_skipped" / "3"
+    assert len(lines) == 1, lines
+    assert f"checkpoint {newest} skipped: {flipped}: its SHA-256 differs" in lines[0] and f"moved to {moved}" in lines[0]
+    assert moved.is_dir() and not newest.exists()
+
+
+def test_a_checkpoint_without_its_manifest_is_incomplete(tmp_path):
+    """A process stopped between orbax's rename and the manifest: that step is not trusted."""
+    _save_steps(tmp_path / "checkpoints")
+    (tmp_path / "checkpoints" / "3" / checkpoints.MANIFEST_FILE).unlink()
+    lines = []
+    step, _ = checkpoints.Checkpointer(tmp_path / "checkpoints").restore_latest(TEMPLATE, log=lines.append)
+    assert step == 2 and len(lines) == 1 and f"{checkpoints.MANIFEST_FILE}: missing" in lines[0], lines
+
+
+@pytest.mark.parametrize("damage", ["removed file", "added file", "manifest not JSON"])
+def test_other_mismatches_with_the_manifest_are_named(tmp_path, damage):
+    _save_steps(tmp_path / "checkpoints", steps=(1, 2))
+    newest = tmp_path / "checkpoints" / "2"
+    if damage == "removed file":
+        target = _largest_data_file(newest)
+        target.unlink()
+        expected = f"{target}: missing (listed in {checkpoints.MANIFEST_FILE})"
+    elif damage == "added file":
+        target = newest / "default" / "stray.bin"
+        target.write_bytes(b"x")
+        expected = f"{target}: not in {checkpoints.MANIFEST_FILE}"
+    else:
+        (newest / checkpoints.MANIFEST_FILE).write_text("{")
+        expected = f"{newest / checkpoints.MANIFEST_FILE}: not a readable manifest"
+    lines = []
+    step, _ = checkpoints.Checkpointer(tmp_path / "checkpoints").restore_latest(TEMPLATE, log=lines.append)
+    assert step == 1 and len(lines) == 1 and expected in lines[0], lines
+
+
+def test_a_checkpoint_holding_non_finite_values_is_not_restored(tmp_path):
+    ck = _save_steps(tmp_path / "checkpoints", steps=(1,))
+    ck.save(2, {"w": np.full((64, 64), np.nan, np.float32), "epoch": np.int64(2)})  # checksums match: the values are bad
+    lines = []
+    step, payload = checkpoints.Checkpointer(tmp_path / "checkpoints").restore_latest(TEMPLATE, log=lines.append)
+    assert step == 1 and np.isfinite(payload["w"]).all()
+    assert len(lines) == 1 and "restored ['w'] holds non-finite values" in lines[0], lines
+
+
+def test_when_no_checkpoint_verifies_nothing_is_moved_and_each_is_named(tmp_path):
+    _save_steps(tmp_path / "checkpoints", steps=(1, 2))
+    for step in (1, 2):
+        _flip_bytes(_largest_data_file(tmp_path / "checkpoints" / str(step)))
+    with pytest.raises(checkpoints.CheckpointError, match=r"no checkpoint in .* restores: step 2: .*SHA-256 differs.*; step 1: "):
+        checkpoints.Checkpointer(tmp_path / "checkpoints").restore_latest(TEMPLATE)
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir() if p.name.isdigit()) == ["1", "2"]
+    assert not (tmp_path / "checkpoints_skipped").exists()
+
+
+def test_checkpoints_written_before_manifests_restore_unverified_with_a_line(tmp_path):
+    _save_steps(tmp_path / "checkpoints", steps=(1, 2))
+    for step in (1, 2):
+        (tmp_path / "checkpoints" / str(step) / checkpoints.MANIFEST_FILE).unlink()
+    lines = []
+    ck = checkpoints.Checkpointer(tmp_path / "checkpoints")
+    step, _ = ck.restore_latest(TEMPLATE, log=lines.append)
+    assert step == 2 and len(lines) == 1 and "carry no checksums" in lines[0], lines
+    assert ck.newest_verified_step() == 2
+
+
+def test_the_divergence_error_names_a_checkpoint_that_verifies_and_advice_resume_accepts(tmp_path):
+    """Before: it named the newest checkpoint (the corrupt one) and advised a new learning rate, which
+    `resume=` refuses."""
+    run_dir = tmp_path / "run"
+    ck = _save_steps(run_dir / "checkpoints")
+    _flip_bytes(_largest_data_file(ck.step_directory(3)))
+    nan_state = ppo.TrainingState(optimizer_state=(), params={"w": np.full(3, np.nan, np.float32)},
+                                  normalizer_params={"mean": np.zeros(3, np.float32)})
+    lay = ppo.layout(ppo.PPOConfig(num_envs=4, batch_size=4, num_minibatches=1, unroll_length=2, num_timesteps=8,
+                                   num_epochs=1), 1)
+    with pytest.raises(ppo.TrainingDivergedError) as err:
+        ppo._check_finite(nan_state, ck, epoch=3, env_steps=3, lay=lay)
+    text = str(err.value)
+    assert f"the last good checkpoint (its checksums verify) is {ck.step_directory(2)}" in text, text
+    assert f"resume={run_dir} continues from it" in text and "resume= cannot change it" in text, text
+    assert "Lower ppo.learning_rate" not in text
+
+
+# ---------------------------------------------------------------------------------------------
+# The train command line: one line, exit code 2, nothing left behind
+
+
+def _train_cli(args: list[str], cwd: Path, capfd) -> tuple[int, str]:
+    """`python -m vian_jax.train ARGS` in this process (with the command's own entry point), from `cwd`."""
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with pytest.raises(SystemExit) as exit_info:
+            train.main(args)
+    finally:
+        os.chdir(old)
+    out, err = capfd.readouterr()
+    return exit_info.value.code, out + err
+
+
+def _one_error_line(code: int, text: str, *expected: str) -> str:
+    assert code == cli.ERROR_EXIT, (code, text[-3000:])
+    assert "Traceback" not in text and "HYDRA_FULL_ERROR" not in text, text[-3000:]
+    lines = [line for line in text.splitlines() if line.strip() and not line.startswith("Failed to import")]
+    assert len(lines) == 1 and lines[0].startswith("[vian_jax] error: "), text[-3000:]
+    for part in expected:
+        assert part in lines[0], (part, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize("override, expected", [
+    ("ppo.foo=1", ["ppo.foo=1: ppo has no field 'foo'", "learning_rate", "--help lists every field"]),
+    ("ppo.num_env=64", ["ppo.num_env=64: ppo has no field 'num_env'; did you mean ppo.num_envs?"]),
+    ("+ppo.num_env=64", ["+ppo.num_env=64: ppo has no field 'num_env'; did you mean ppo.num_envs?", "'+' adds no new fields"]),
+    ("ppo.learning_rate=abc", ["ppo.learning_rate=abc: expected a number (ppo.learning_rate is 0.001 by default)"]),
+    ("gait=zebra", ["gait=zebra: no such gait; expected one of dog, horse"]),
+    ("preset=fast", ["preset=fast: no such preset; expected one of default, smoke"]),
+    ("task=walk", ["task=walk: no such task; expected one of backflip, gait"]),
+    ("seed=abc", ["seed=abc: expected a whole number (seed is 0 by default)"]),
+    ("ppo.num_timesteps=1e30", ["ppo.num_timesteps=1e30: expected a whole number written in digits"]),
+    ("video=maybe", ["video=maybe: expected true or false"]),
+    ("ppo.learning_rate=[1", ["ppo.learning_rate=[1: not a valid override"]),
+    ("ppo.policy_distribution=beta", ["ppo.policy_distribution='beta': expected tanh_normal or normal"]),
+    ("likelihood_cutoff=5", ["likelihood_cutoff=5.0: expected a likelihood in [0, 1]"]),
+    ("env.sim_dt=0", ["env.sim_dt: expected a time step > 0 [s], got 0"]),
+    ("env.foo=1", ["foo"]),
+    ("run_dir=/proc/x", ["run_dir=/proc/x: cannot make this folder"]),
+    ("run_dir=AFILE", ["a file, not a folder"]),
+    ("resume=NOWHERE", ["no such folder"]),
+])
+def test_bad_settings_are_one_line_exit_2_and_leave_nothing(tmp_path, capfd, override, expected):
+    (tmp_path / "afile").write_text("")
+    override = override.replace("AFILE", str(tmp_path / "afile")).replace("NOWHERE", str(tmp_path / "nowhere"))
+    before = sorted(tmp_path.rglob("*"))
+    code, text = _train_cli(["preset=smoke", override], tmp_path, capfd)
+    _one_error_line(code, text, *expected)
+    assert sorted(tmp_path.rglob("*")) == before  # no run folder, no outputs/, nothing half written
+
+
+def test_a_typo_added_with_plus_does_not_start_a_run(tmp_path):
+    """Before: Hydra advised +ppo.num_env=64, which then trained with the typo ignored. As a real process."""
+    proc = subprocess.run([sys.executable, "-m", "vian_jax.train", "preset=smoke", "+ppo.num_env=64",
+                           f"run_dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300, env=ENV, cwd=tmp_path)
+    _one_error_line(proc.returncode, proc.stdout + proc.stderr, "did you mean ppo.num_envs?")
+    assert list(tmp_path.iterdir()) == []
