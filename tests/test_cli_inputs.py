@@ -92,7 +92,7 @@ def test_reference_cli_mapping_file_and_name(renamed_clip, tmp_path, capsys):
 
     assert parse_mapping(str(f), "--mapping") == MAPPING
     assert parse_mapping("horse10", "--mapping") == "horse10"
-    assert reference_cli.main([str(renamed_clip), "--mapping", "horse10", "--out", str(tmp_path / "r.npz")]) == 1
+    assert reference_cli.main([str(renamed_clip), "--mapping", "horse10", "--out", str(tmp_path / "r.npz")]) == 2
     assert "missing body part for role 'head'" in capsys.readouterr().err
 
 

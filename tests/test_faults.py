@@ -215,3 +215,117 @@ def test_a_typo_added_with_plus_does_not_start_a_run(tmp_path):
                            f"run_dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300, env=ENV, cwd=tmp_path)
     _one_error_line(proc.returncode, proc.stdout + proc.stderr, "did you mean ppo.num_envs?")
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------------------------
+# A user's clip and the reference command line (python -m vian_jax.reference)
+
+
+def _horse_csv(tmp_path: Path, edit=None) -> Path:
+    """The built-in horse clip as a user's CSV (its sidecar beside it); `edit(rows)` changes the data rows
+    (lists of cells; rows[0] is frame 0)."""
+    from vian_jax import examples
+
+    src = examples.example_path("horse_walk")
+    lines = src.read_text().splitlines()
+    head, rows = lines[:3], [line.split(",") for line in lines[3:]]
+    if edit is not None:
+        edit(rows)
+    out = tmp_path / "walk.csv"
+    out.write_text("\n".join(head + [",".join(r) for r in rows]) + "\n")
+    out.with_suffix(".json").write_text(src.with_suffix(".json").read_text())
+    return out
+
+
+def _column(path: Path, part: str, coord: str) -> int:
+    parts, coords = (line.split(",") for line in path.read_text().splitlines()[1:3])
+    return next(i for i, (p, c) in enumerate(zip(parts, coords)) if p == part and c == coord)
+
+
+def test_a_huge_coordinate_is_named_by_part_and_frame_and_read_as_missing(tmp_path, capfd):
+    """Before: overflow warnings, then "too few peaks ... expected at least 3 cycles", the outlier unnamed."""
+    from vian_jax.motion import reference as R, reference_cli
+    from vian_jax.motion.keypoints import load_keypoints
+
+    plain = _horse_csv(tmp_path)
+    col = _column(plain, "front_right_foot", "x")
+
+    def huge(rows):
+        rows[57][col] = "1e300"
+
+    clip = _horse_csv(tmp_path, huge)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no overflow anywhere
+        kp = load_keypoints(clip)
+    assert [str(o) for o in kp.outliers] == ["FR (front_right_foot) frame 57 (x=1e+300, y=%.4g)" % kp.outliers[0].y]
+    assert kp.interpolated[57, 2] and np.isfinite(kp.xy[57, 2]).all()  # a one-frame gap, filled
+    out = tmp_path / "ref.npz"
+    assert reference_cli.main([str(clip), "--out", str(out)]) == 0, capfd.readouterr().err
+    text = capfd.readouterr()
+    assert "implausible coordinates read as missing (1): FR (front_right_foot) frame 57" in text.out
+    assert "overflow" not in text.err and "RuntimeWarning" not in text.err, text.err
+    assert float(R.load_reference(out).period) > 0
+
+
+def test_a_likelihood_outside_0_1_is_named(tmp_path):
+    from vian_jax.motion.keypoints import KeypointsError, load_keypoints
+
+    clip_plain = _horse_csv(tmp_path)
+    col = _column(clip_plain, "rear_left_foot", "likelihood")
+
+    def five(rows):
+        rows[12][col] = "5.0"
+
+    with pytest.raises(KeypointsError, match=r"likelihood 5 of RL \(rear_left_foot\) at frame 12 is outside \[0, 1\]"):
+        load_keypoints(_horse_csv(tmp_path, five))
+
+
+def _reference_error(capfd, argv) -> str:
+    from vian_jax.motion import reference_cli
+
+    rc = reference_cli.main(argv)
+    out, err = capfd.readouterr()
+    assert rc == cli.ERROR_EXIT and out == "", (rc, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("[vian_jax] error: ") and "Traceback" not in err, err
+    assert "HDF5 error back trace" not in err and "HDF5-DIAG" not in err, err
+    return lines[0]
+
+
+@pytest.mark.parametrize("option, expected", [
+    (["--grid", "0"], "--grid 0: expected at least 4 samples per cycle"),
+    (["--grid", "1", "--aperiodic"], "--grid 1: expected at least 2 samples per clip"),
+    (["--likelihood-cutoff", "5"], "--likelihood-cutoff 5: expected a likelihood in [0, 1]"),
+    (["--max-gap", "-1"], "--max-gap -1: expected a number of frames >= 0"),
+    (["--period", "0"], "--period 0: expected a number > 0"),
+])
+def test_reference_options_are_checked_before_any_work(tmp_path, capfd, option, expected):
+    line = _reference_error(capfd, ["horse_walk", "--out", str(tmp_path / "r.npz"), *option])
+    assert expected in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_reference_out_keeps_the_name_given_or_refuses_it(tmp_path, capfd):
+    """Before: --out o/x.txt wrote o/x.txt.npz."""
+    line = _reference_error(capfd, ["horse_walk", "--out", str(tmp_path / "o" / "x.txt")])
+    assert f"--out {tmp_path / 'o' / 'x.txt'}: expected a .npz file name" in line and "x.npz" in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_truncated_h5_says_it_is_cut_short(tmp_path, capfd):
+    """Before: "cannot read as a DeepLabCut HDF5 file: HDF5 error back trace"."""
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("tables")
+    from vian_jax import examples
+    from vian_jax.motion.keypoints import read_dlc
+
+    table = read_dlc(examples.example_path("horse_walk"))
+    cols = pd.MultiIndex.from_tuples([("DLC", *c[1:]) for c in table.columns], names=["scorer", "bodyparts", "coords"])
+    h5 = tmp_path / "walkDLC_resnet50.h5"
+    pd.DataFrame(table.values, columns=cols).to_hdf(h5, key="df_with_missing", mode="w")
+    size = h5.stat().st_size
+    h5.write_bytes(h5.read_bytes()[: size // 2])
+    line = _reference_error(capfd, [str(h5), "--fps", "30", "--out", str(tmp_path / "r.npz")])
+    assert f"{h5}: cannot read as a DeepLabCut HDF5 file: the file is cut short ({size // 2} of its {size} bytes" in line, line

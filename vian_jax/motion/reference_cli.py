@@ -2,8 +2,8 @@
 
 The motion adaptor's command line (also `vian-reference`): reads the clip, builds the gait or
 aperiodic reference (vian_jax.motion.reference), writes the .npz and, with --figures, the figures of
-vian_jax.motion.plots. Every path and option problem is one line on stderr before any work (exit 2); a
-clip that cannot be turned into a reference is one line too (exit 1).
+vian_jax.motion.plots. Every path and option problem is one `[vian_jax] error: ...` line on stderr before
+any work; a clip that cannot be turned into a reference is one such line too (exit code 2 for both).
 """
 
 from __future__ import annotations
@@ -43,6 +43,24 @@ def _check_writable(path: Path, option: str, *, folder: bool) -> None:
             pass
     except OSError as e:
         raise OSError(f"{option} {path}: cannot write there ({e.strerror or e})") from None
+
+
+def _check_options(args: argparse.Namespace, aperiodic: bool) -> None:
+    """OSError (one line naming the option) for a value no reference is built with, or an --out
+    that would not be written under the name given."""
+    least = 2 if aperiodic else 4
+    if args.grid is not None and args.grid < least:
+        raise OSError(f"--grid {args.grid}: expected at least {least} samples per {'clip' if aperiodic else 'cycle'}")
+    if not 0.0 <= args.likelihood_cutoff <= 1.0:
+        raise OSError(f"--likelihood-cutoff {args.likelihood_cutoff:g}: expected a likelihood in [0, 1]")
+    if args.max_gap < 0:
+        raise OSError(f"--max-gap {args.max_gap}: expected a number of frames >= 0")
+    for option, value in (("--period", args.period), ("--image-height", args.image_height)):
+        if value is not None and not value > 0:
+            raise OSError(f"{option} {value:g}: expected a number > 0")
+    if Path(args.out).suffix != ".npz":
+        raise OSError(f"--out {args.out}: expected a .npz file name (the reference is a NumPy archive),"
+                      f" e.g. --out {Path(args.out).with_suffix('.npz')}")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -100,16 +118,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         path = Path(args.input).expanduser()
         if not path.exists():
-            print(f"error: {args.input}: no such file, and not a built-in clip ({', '.join(names)})", file=sys.stderr)
+            print(f"[vian_jax] error: {args.input}: no such file, and not a built-in clip ({', '.join(names)})", file=sys.stderr)
             return 2
     try:  # every path and option problem before any work
+        _check_options(args, aperiodic)
         check_file(path)
         mapping = parse_mapping(args.mapping, "--mapping")
         _check_writable(Path(args.out), "--out", folder=False)
         if args.figures:
             _check_writable(Path(args.figures), "--figures", folder=True)
     except (KeypointsError, OSError) as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"[vian_jax] error: {e}", file=sys.stderr)
         return 2
     try:
         kp = load_keypoints(
@@ -122,7 +141,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             ref, details = build_aperiodic_reference(kp, grid=args.grid, return_details=True)
         else:
             ref, details = build_reference(
-                kp, use_x11=not args.no_x11, period=args.period, grid=args.grid or DEFAULT_GRID, contact=args.contact,
+                kp, use_x11=not args.no_x11, period=args.period, grid=DEFAULT_GRID if args.grid is None else args.grid,
+                contact=args.contact,
                 ground=args.ground, return_details=True,
             )
             kp.check_gait_period(float(ref.period))
@@ -130,8 +150,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not aperiodic and args.index == "time":
             ref = time_reference(ref, details)
     except (KeypointsError, PeriodError, ReferenceBuildError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        print(f"[vian_jax] error: {e}", file=sys.stderr)
+        return 2
     out = save_reference(ref, args.out)
     print(describe(ref))
     print(f"  wrote {out}")

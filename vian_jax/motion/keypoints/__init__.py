@@ -19,8 +19,10 @@ from vian_jax.motion.keypoints.body import (
 )
 from vian_jax.motion.keypoints.clean import (
     Gap,
+    Outlier,
     Swap,
     apply_likelihood_cutoff,
+    drop_outliers,
     fix_pair_swaps,
     flip_y,
     interpolate_gaps,
@@ -53,6 +55,7 @@ __all__ = [
     "Keypoints",
     "KeypointsError",
     "KeypointsWarning",
+    "Outlier",
     "ROLES",
     "Swap",
     "apply_likelihood_cutoff",
@@ -60,6 +63,7 @@ __all__ = [
     "body_frame",
     "body_origin",
     "draw_keypoints",
+    "drop_outliers",
     "facing_direction",
     "fix_pair_swaps",
     "flip_y",

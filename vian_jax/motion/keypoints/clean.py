@@ -1,7 +1,7 @@
 """Cleaning steps for keypoint tracks, one pure function each (numpy in, numpy out).
 
 Arrays: `xy` (T, K, 2) pixel coordinates, `likelihood` (T, K). A point is missing when either
-coordinate is NaN. `load_keypoints` applies, in this order: `apply_likelihood_cutoff`,
+coordinate is NaN. `load_keypoints` applies, in this order: `drop_outliers`, `apply_likelihood_cutoff`,
 `mask_non_finite`, `fix_pair_swaps`, `interpolate_gaps`, `flip_y`.
 """
 
@@ -34,6 +34,45 @@ class Swap:
     roles: tuple[str, str]
     start: int
     stop: int
+
+
+@dataclass(frozen=True)
+class Outlier:
+    """A point whose coordinates no image holds (`drop_outliers`): its role, the file's frame number, x and y."""
+
+    role: str
+    frame: int
+    x: float
+    y: float
+
+    def __str__(self) -> str:
+        return f"{self.role} frame {self.frame} (x={self.x:.4g}, y={self.y:.4g})"
+
+
+#: A coordinate farther from the clip's median than this many times its spread (the interquartile
+#: range of that axis over every point of the clip, at least 1 px) is no position in the image.
+OUTLIER_SPREAD = 50.0
+
+
+def drop_outliers(xy: np.ndarray, frames: Sequence[int], roles: Sequence[str]) -> tuple[np.ndarray, tuple[Outlier, ...]]:
+    """Points with an infinite coordinate, or one `OUTLIER_SPREAD` spreads from the clip's median
+    (a 1e300 written by a broken export), become missing (NaN) before any arithmetic reaches them
+    (it would overflow); returns (a copy, the points dropped). `frames`: the file's frame number of
+    each row."""
+    out = np.array(xy, dtype=np.float64, copy=True)
+    bad = np.isinf(out).any(axis=-1)
+    finite = np.where(np.isfinite(out), out, np.nan)
+    for axis in range(out.shape[-1]):
+        values = finite[..., axis]
+        if not np.isfinite(values).any():
+            continue
+        q1, median, q3 = np.nanpercentile(values, [25, 50, 75])
+        limit = OUTLIER_SPREAD * max(q3 - q1, 1.0)
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad |= np.abs(values - median) > limit
+    found = tuple(Outlier(str(roles[k]), int(frames[t]), float(xy[t, k, 0]), float(xy[t, k, 1])) for t, k in np.argwhere(bad))
+    out[bad] = np.nan
+    return out, found
 
 
 def apply_likelihood_cutoff(xy: np.ndarray, likelihood: np.ndarray, cutoff: float) -> np.ndarray:

@@ -11,8 +11,10 @@ import numpy as np
 
 from vian_jax.motion.keypoints.clean import (
     Gap,
+    Outlier,
     Swap,
     apply_likelihood_cutoff,
+    drop_outliers,
     fix_pair_swaps,
     flip_y,
     interpolate_gaps,
@@ -72,6 +74,8 @@ class Keypoints:
     """Runs of missing frames left unfilled (longer than max_gap, or at the clip's ends)."""
     swaps: tuple[Swap, ...] = ()
     """Left/right label swaps that were undone."""
+    outliers: tuple[Outlier, ...] = ()
+    """Points whose coordinates no image holds (clean.drop_outliers), read as missing."""
     mapping_name: str = "custom"
     """The built-in mapping used (or "custom")."""
     likelihood_cutoff: float = 0.6
@@ -143,6 +147,9 @@ class Keypoints:
         ]
         if self.skipped_lines:
             lines.append("  skipped rows (cell count): line " + ", ".join(map(str, self.skipped_lines)))
+        if self.outliers:
+            shown = ", ".join(str(o) for o in self.outliers[:10]) + (", ..." if len(self.outliers) > 10 else "")
+            lines.append(f"  implausible coordinates read as missing ({len(self.outliers)}): {shown}")
         if self.gaps:
             lines.append("  unfilled gaps: " + ", ".join(f"{g.role}[{g.start}:{g.stop}]" for g in self.gaps))
         if self.swaps:
@@ -151,6 +158,19 @@ class Keypoints:
                 + ", ".join(f"{g.roles[0]}/{g.roles[1]}[{g.start}:{g.stop}]" for g in self.swaps)
             )
         return "\n".join(lines)
+
+
+def _check_likelihoods(likelihood: np.ndarray, frames: Sequence[int], parts: Sequence[str], src: str) -> None:
+    """KeypointsError naming the first likelihood outside [0, 1] (part, frame): the file's columns are
+    not DeepLabCut's x, y, likelihood (a likelihood is a probability; missing ones are NaN)."""
+    with np.errstate(invalid="ignore"):
+        bad = np.argwhere(np.isfinite(likelihood) & ((likelihood < 0) | (likelihood > 1)))
+    if len(bad):
+        t, k = bad[0]
+        raise KeypointsError(
+            f"{src}: likelihood {likelihood[t, k]:g} of {parts[k]} at frame {int(frames[t])} is outside [0, 1]"
+            f" ({len(bad)} such values); expected DeepLabCut's probabilities in the columns x, y, likelihood"
+        )
 
 
 def load_keypoints(
@@ -243,9 +263,12 @@ def load_keypoints(
             ) from None
 
     series = [table.series(ind, chosen[r]) for r in ROLES]
+    raw_lik = np.stack([s[1] for s in series], axis=1)
+    _check_likelihoods(raw_lik, table.frames, [f"{r} ({chosen[r]})" for r in ROLES], src)
+    raw_xy, outliers = drop_outliers(np.stack([s[0] for s in series], axis=1), table.frames,
+                                     [f"{r} ({chosen[r]})" for r in ROLES])
     xy_raw, lik, in_file = _on_frame_grid(
-        table, np.stack([s[0] for s in series], axis=1), np.stack([s[1] for s in series], axis=1),
-        min_frames=min_frames, max_gap=max_gap, max_missing=max_missing,
+        table, raw_xy, raw_lik, min_frames=min_frames, max_gap=max_gap, max_missing=max_missing,
     )
 
     xy = mask_non_finite(apply_likelihood_cutoff(xy_raw, lik, likelihood_cutoff))
@@ -281,6 +304,7 @@ def load_keypoints(
         interpolated=filled,
         gaps=gaps,
         swaps=swaps,
+        outliers=outliers,
         mapping_name=name,
         likelihood_cutoff=float(likelihood_cutoff),
         max_gap=int(max_gap),

@@ -319,6 +319,23 @@ def _hdf5_signature_at(path: Path) -> bool:
     return False
 
 
+def _hdf5_reason(err: Exception) -> str:
+    """One phrase for a PyTables error: for HDF5's own back trace (its first line says only "HDF5
+    error back trace") the innermost reason, a cut-short file in words."""
+    import re
+
+    text = str(err).strip()
+    cut = re.search(r"truncated file: eof = (\d+).*stored_eof = (\d+)", text)
+    if cut:
+        return f"the file is cut short ({cut[1]} of its {cut[2]} bytes: a copy or download that did not finish?)"
+    if text.startswith("HDF5 error back trace"):
+        reasons = [line.strip() for line in text.splitlines()
+                   if line.startswith("    ") and not line.strip().startswith("File ")]
+        if reasons:
+            return f"damaged HDF5 file ({reasons[-1]})"
+    return text.splitlines()[0] if text else type(err).__name__
+
+
 def _read_h5(path: Path) -> DlcTable:
     if not _hdf5_signature_at(path):
         with path.open("rb") as f:
@@ -351,8 +368,7 @@ def _read_h5(path: Path) -> DlcTable:
     except KeypointsError:
         raise
     except Exception as e:  # PyTables raises many types for damaged HDF5 files
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise KeypointsError(f"{path}: cannot read as a DeepLabCut HDF5 file: {first}") from None
+        raise KeypointsError(f"{path}: cannot read as a DeepLabCut HDF5 file: {_hdf5_reason(e)}") from None
     cols = df.columns
     nlev = getattr(cols, "nlevels", 1)
     if nlev not in (3, 4):
