@@ -329,3 +329,34 @@ def test_a_truncated_h5_says_it_is_cut_short(tmp_path, capfd):
     h5.write_bytes(h5.read_bytes()[: size // 2])
     line = _reference_error(capfd, [str(h5), "--fps", "30", "--out", str(tmp_path / "r.npz")])
     assert f"{h5}: cannot read as a DeepLabCut HDF5 file: the file is cut short ({size // 2} of its {size} bytes" in line, line
+
+
+# ---------------------------------------------------------------------------------------------
+# Optional extras
+
+
+def test_export_without_the_deploy_extra_gives_the_install_line(tmp_path, monkeypatch, capfd):
+    """Before: a bare `from jax2onnx import to_onnx` traceback. (sys.modules[name] = None is how Python
+    itself marks a module that cannot be imported: the import raises ModuleNotFoundError naming it.)"""
+    from vian_jax.learn import export
+
+    (tmp_path / "config.yaml").write_text("")  # a run folder, for the argument check; nothing of it is read
+    monkeypatch.setitem(sys.modules, "jax2onnx", None)
+    with pytest.raises(SystemExit) as exit_info:
+        export.main([str(tmp_path)])
+    out, err = capfd.readouterr()
+    line = _one_error_line(exit_info.value.code, out + err, "jax2onnx", "pip install -e '.[deploy]'")
+    assert "the deploy extra" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml"]
+
+
+def test_every_extra_named_in_the_hints_is_in_pyproject():
+    import tomllib
+
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    extras = pyproject["project"]["optional-dependencies"]
+    for extra, modules in cli.EXTRAS.items():
+        assert extra in extras, extra
+        assert cli.install_hint(ModuleNotFoundError(f"No module named {modules[0]!r}", name=modules[0])).endswith(
+            f"pip install -e '.[{extra}]' (or pip install 'vian_jax[{extra}]')")
+    assert cli.install_hint(ModuleNotFoundError("No module named 'numpyy'", name="numpyy")) == ""

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from smoke_run import smoke_run_dir
+from smoke_run import smoke_run_dir, smoke_run_output
 
 pytestmark = pytest.mark.slow
 
@@ -90,16 +90,20 @@ def test_push_and_payload_act_on_the_trunk(run_dir):
     assert heavy.model.body_mass[heavy.trunk_id] == pytest.approx(light.body_mass[heavy.trunk_id] + 3.0)
 
 
-def _play_headless(run_dir, out):
-    """`python -m vian_jax.play RUN_DIR --seconds 0.5 --video` with no display: (its output, the video's
-    first frame), checked: 25 frames of 640 x 480, not blank; or (output, None) after checking the one
-    "no OpenGL context" line where no GL context could be made."""
-    proc = _cli("vian_jax.play", str(run_dir), "--seconds", "0.5", "--video", "--out", str(out),
-                env_extra={"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "DISPLAY": ""})
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    if not out.exists():
-        lines = [line for line in proc.stdout.splitlines() if "no OpenGL context" in line]
-        assert len(lines) == 1, proc.stdout
+def _play_headless(run_dir, out, *args: str, gl: str | None = None):
+    """`python -m vian_jax.play RUN_DIR --seconds 0.5 --out OUT` as on a machine without a display, MUJOCO_GL
+    unset (or `gl`): (its output, the video's first frame), checked: 25 frames of 640 x 480, not blank,
+    no GLFW lines; or (output, None) after checking the one `[vian_jax] error:` line, exit code 2 and
+    no file, where no GL context could be made."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")}
+    env.update({"JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1", **({"MUJOCO_GL": gl} if gl else {})})
+    proc = subprocess.run([sys.executable, "-m", "vian_jax.play", str(run_dir), "--seconds", "0.5", "--out", str(out), *args],
+                          capture_output=True, text=True, timeout=600, env=env)
+    assert "GLFW" not in proc.stdout + proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    if proc.returncode != 0:
+        lines = [line for line in proc.stderr.splitlines() if line.startswith("[vian_jax] error: play: no video")]
+        assert proc.returncode == 2 and len(lines) == 1 and not out.exists(), (proc.returncode, proc.stderr[-3000:])
+        assert f"MUJOCO_GL={gl or 'egl'}" in lines[0], lines[0]
         return proc, None
     import cv2
 
@@ -111,7 +115,22 @@ def _play_headless(run_dir, out):
 
 
 def test_play_headless_writes_a_video_or_says_why(run_dir, tmp_path):
+    """Before: without a display and MUJOCO_GL, play wrote no video, exited 0 and printed GLFW's errors;
+    it renders through EGL now, as training does. Where EGL works (the CI machine), the video is written."""
     _play_headless(run_dir, tmp_path / "play.mp4")
+
+
+def test_play_with_a_backend_that_fails_is_one_line_and_non_zero(run_dir, tmp_path):
+    """MUJOCO_GL=osmesa where libOSMesa is missing: one error line naming the backend, exit code 2 (the
+    suggestion it used to print, osmesa, fails too); where OSMesa is installed, the video."""
+    _play_headless(run_dir, tmp_path / "play.mp4", gl="osmesa")
+
+
+def test_headless_training_prints_no_glfw_errors(tmp_path_factory):
+    """Before: "DISPLAY environment variable is missing", "GLFW library is not initialized", then the video
+    rendered in a child process with EGL."""
+    err = smoke_run_output(tmp_path_factory, stream="stderr")
+    assert "GLFW" not in err, err[-3000:]
 
 
 def test_terrain_steps_reach_the_full_collision_model():

@@ -48,12 +48,28 @@ class _RootInfoFilter(logging.Filter):
         return record.levelno >= logging.WARNING or not any(source in path for source in ROOT_INFO_SOURCES)
 
 
+def has_display() -> bool:
+    """Whether a window can be opened here (an X11 or Wayland display is set)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def default_gl() -> None:
+    """Where no display exists and MUJOCO_GL is unset, MuJoCo renders through EGL (as training's
+    video does) instead of GLFW, which needs a display and prints "DISPLAY environment variable is
+    missing" and "GLFW library is not initialized" before failing. MuJoCo reads MUJOCO_GL when first
+    imported, so this runs before that (in :func:`quiet_third_party`)."""
+    if not has_display() and "mujoco" not in sys.modules:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+
+
 def quiet_third_party() -> None:
     """Silences the third-party start-up lines named above; idempotent, call it first in an entry point.
 
-    Imports ``mujoco.mjx`` once with its standard output captured and prints back every captured
-    line except :data:`WARP_LINES`, so that the later imports find it loaded.
+    Picks MuJoCo's headless OpenGL backend first (:func:`default_gl`), then imports ``mujoco.mjx``
+    once with its standard output captured and prints back every captured line except
+    :data:`WARP_LINES`, so that the later imports find it loaded.
     """
+    default_gl()
     for name in QUIET_LOGGERS:
         logger = logging.getLogger(name)
         if logger.level < logging.WARNING:
@@ -201,9 +217,26 @@ def cli_errors(*kinds: type[BaseException]):
         _exit_line("error", err, ERROR_EXIT)
 
 
+#: The optional extras (pyproject.toml's [project.optional-dependencies]) and the modules each brings.
+EXTRAS: dict[str, tuple[str, ...]] = {
+    "deploy": ("jax2onnx", "onnx", "onnxruntime"), "h5": ("tables", "pandas"), "tb": ("tensorboard",),
+    "formats": ("movement",),
+}
+
+
+def install_hint(err: ImportError) -> str:
+    """"<module> comes with the <extra> extra: pip install -e '.[<extra>]'" for a module of :data:`EXTRAS`, else ""."""
+    name = (getattr(err, "name", None) or "").split(".")[0]
+    extra = next((extra for extra, modules in EXTRAS.items() if name in modules), None)
+    if extra is None:
+        return ""
+    return f"{name} comes with the {extra} extra: pip install -e '.[{extra}]' (or pip install 'vian_jax[{extra}]')"
+
+
 def _exit_line(what: str, err: BaseException, code: int) -> None:
     if os.environ.get(DEBUG_ENV) == "1":
         raise err
-    text = "; ".join(str(x) for x in (err, *getattr(err, "__notes__", ())) if str(x))
+    hint = install_hint(err) if isinstance(err, ImportError) else ""
+    text = "; ".join(str(x) for x in (err, *getattr(err, "__notes__", ()), hint) if str(x))
     print(f"[vian_jax] {what}{': ' + text if text else ''}", file=sys.stderr, flush=True)
     sys.exit(code)

@@ -243,8 +243,13 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if not (Path(args.run_dir) / "config.yaml").exists():
         parser.error(f"{args.run_dir}: no config.yaml (not a vian_jax run folder)")
-    for path in export_run(args.run_dir):
-        print(f"[vian_jax] wrote {path}")
+    from vian_jax import cli
+
+    with cli.cli_errors(ValueError, OSError, ImportError):  # a missing deploy extra: its install line
+        import jax2onnx  # noqa: F401  (before the run is loaded: the ONNX exporter is the deploy extra)
+
+        for path in export_run(args.run_dir):
+            print(f"[vian_jax] wrote {path}")
 
 
 if __name__ == "__main__":

@@ -18,8 +18,9 @@ left (``PLAY_SIDE_OFFSET``), following its trunk:
 
 Where a display exists, ``mujoco.viewer`` shows it live (``--video`` forces a file instead).
 Headless, it renders RUN_DIR/play.mp4 (one frame per control period, the camera on the middle of
-the robot and its reference, from the front right) with MuJoCo's offscreen renderer (set
-MUJOCO_GL=egl or osmesa); where no OpenGL context can be made it says so in one line and exits 0.
+the robot and its reference, from the front right) with MuJoCo's offscreen renderer, through EGL
+unless MUJOCO_GL says otherwise (as training's video); where no OpenGL context can be made it
+stops with one ``[vian_jax] error:`` line naming the backend tried, exit code 2, and writes no file.
 ``--seconds`` replaces the task's length.
 """
 
@@ -94,11 +95,15 @@ def _camera(walk, cam) -> None:
     cam.lookat[:] = walk.data.xpos[walk.trunk_id] + 0.5 * np.asarray(PLAY_SIDE_OFFSET)
 
 
+class NoOpenGLError(RuntimeError):
+    """No OpenGL context for MuJoCo's offscreen renderer (the message names the backend and what it needs)."""
+
+
 def play_video(run_dir: str | Path, seconds: float | None = None, out: str | Path | None = None,
-               size: tuple[int, int] = (640, 480)) -> Path | None:
+               size: tuple[int, int] = (640, 480)) -> Path:
     """Renders the play to an mp4 (default RUN_DIR/play.mp4), one frame per control period, for
-    ``seconds`` (default the task's: a gait 10 s, a flip its C-engine trial); None (and one line)
-    where no OpenGL context exists."""
+    ``seconds`` (default the task's: a gait 10 s, a flip its C-engine trial); NoOpenGLError where
+    no OpenGL context can be made (nothing written)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import cv2
     import mujoco
@@ -107,9 +112,13 @@ def play_video(run_dir: str | Path, seconds: float | None = None, out: str | Pat
     walk, markers, steps = player(run_dir, seconds)
     try:
         renderer = mujoco.Renderer(walk.model, size[1], size[0])
-    except Exception as err:  # noqa: BLE001 - no GL here: say so, do not fail
-        print(f"[vian_jax] play: no video, no OpenGL context ({type(err).__name__}: {err}); set MUJOCO_GL=egl or osmesa")
-        return None
+    except Exception as err:  # noqa: BLE001 - MuJoCo's GL back ends fail in many ways
+        backend = os.environ.get("MUJOCO_GL", "glfw")
+        raise NoOpenGLError(
+            f"play: no video, no OpenGL context with MUJOCO_GL={backend} ({type(err).__name__}: {' '.join(str(err).split())[:200]});"
+            " egl needs an NVIDIA or Mesa EGL driver (libEGL), osmesa needs libOSMesa; with a display, leave MUJOCO_GL"
+            " unset to watch it in mujoco.viewer"
+        ) from None
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.distance, cam.elevation, cam.azimuth = 1.8, -12.0, 135.0
@@ -163,10 +172,13 @@ def main(argv: list[str] | None = None) -> None:
         player_task(run_dir)
     except (KeyError, ValueError) as err:
         parser.error(str(err.args[0]))
-    if os.environ.get("DISPLAY") and not args.video:
-        play_viewer(run_dir, args.seconds)
-    else:
-        play_video(run_dir, args.seconds, args.out)
+    from vian_jax import cli
+
+    with cli.cli_errors(NoOpenGLError, ImportError, OSError):
+        if cli.has_display() and not args.video:
+            play_viewer(run_dir, args.seconds)
+        else:
+            play_video(run_dir, args.seconds, args.out)
 
 
 if __name__ == "__main__":
