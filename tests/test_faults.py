@@ -360,3 +360,45 @@ def test_every_extra_named_in_the_hints_is_in_pyproject():
         assert cli.install_hint(ModuleNotFoundError(f"No module named {modules[0]!r}", name=modules[0])).endswith(
             f"pip install -e '.[{extra}]' (or pip install 'vian_jax[{extra}]')")
     assert cli.install_hint(ModuleNotFoundError("No module named 'numpyy'", name="numpyy")) == ""
+
+
+# ---------------------------------------------------------------------------------------------
+# Messages a first run reads
+
+
+def test_a_complete_mapping_guess_asks_to_replace_nothing():
+    from vian_jax.motion.keypoints import mapping_overrides
+
+    full = {"head": "poll", "rump": "croup", "FR": "RF", "FL": "LF", "RR": "RH", "RL": "LH"}
+    assert "replace each" not in mapping_overrides(full)
+    partial = mapping_overrides({k: v for k, v in full.items() if k != "RL"})
+    assert "(replace each ?)" in partial and "mapping.RL=?" in partial
+
+
+def test_the_smoke_note_lists_the_video_only_when_one_was_made():
+    from vian_jax import config as config_lib
+
+    with_video = cli.smoke_note(config_lib.compose(["preset=smoke"]))
+    without = cli.smoke_note(config_lib.compose(["preset=smoke", "video=false"]))
+    assert "trials, video)" in with_video and "video" not in without.split("It cannot")[0]
+
+
+def test_the_results_table_stays_aligned_for_a_long_clip_name():
+    from vian_jax.learn import evaluate
+
+    results = {"task": "gait", "variant": "rl_folded", "clip": "videos/walk1DLC_resnet50_horsesJan1shuffle1_100000.h5",
+               "success_rate": 1.0, "mean_speed": 0.5, "mean_stamp_consistency": 0.9,
+               "mean_movement_consistency": 0.95, "num_trials": 20}
+    head, row = evaluate.format_table(results).splitlines()
+    assert len(head) == len(row)
+    for name in ("success", "trials"):
+        end = head.index(name) + len(name)
+        assert row[end - 1] != " " and (end == len(row) or row[end] == " "), (head, row)  # right-aligned under it
+
+
+def test_a_labelled_data_clip_names_its_run_folder_after_the_video():
+    from vian_jax import config as config_lib
+
+    assert config_lib.clip_stem("proj/labeled-data/walk1/CollectedData_anna.csv") == "walk1"
+    assert config_lib.clip_stem("videos/walk1DLC_resnet50.h5") == "walk1DLC_resnet50"
+    assert config_lib.clip_stem("horse_walk") == "horse_walk"

@@ -196,9 +196,10 @@ def smoke_note(cfg: Any) -> str:
     from vian_jax.learn import tasks
 
     e = cfg.eval
+    video = ", video" if cfg.video else ""  # video=false skips it
     note = (
         f"[vian_jax] preset=smoke: every stage ran end to end (reference, compile, {cfg.ppo.num_timesteps} PPO steps,"
-        f" export, evaluation over {e.num_trials} trials, video). It cannot train a policy, so success 0.00 is expected"
+        f" export, evaluation over {e.num_trials} trials{video}). It cannot train a policy, so success 0.00 is expected"
     )
     note += tasks.get(cfg.task).smoke_note(cfg)  # the task's reason its short trials cannot succeed
     return note + ". Without the preset a run trains tens of millions of steps (a GPU job) and evaluates 20 randomized trials."

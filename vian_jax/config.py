@@ -242,8 +242,12 @@ class TrainConfig:
 
 
 def clip_stem(clip: str) -> str:
-    """Short name of a clip for run folder names."""
-    return Path(str(clip)).stem
+    """Short name of a clip for run folder names: the file's stem; for DeepLabCut's labelled data
+    (`labeled-data/<video>/CollectedData_<scorer>.csv`), the video's name, its folder."""
+    path = Path(str(clip))
+    if path.stem.startswith("CollectedData_") and path.parent.name:
+        return path.parent.name
+    return path.stem
 
 
 def default_run_dir(cfg: TrainConfig) -> str:

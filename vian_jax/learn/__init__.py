@@ -2,8 +2,9 @@
 
 * `tasks`: the task registry (`tasks.REGISTRY`, `tasks.make`), one `Task` per task.
 * `runs`: a run folder's parts (config, clip, reference, env, policy), below every command.
-* `train` (``python -m vian_jax.train``), with `ppo` (Brax PPO), `distributed`, `rundir` (the
-  folder's lock and atomic writes), `timing` and `training_plots`.
+* `train` (``python -m vian_jax.train``), with `ppo` (Brax PPO), `checkpoints` (its orbax
+  checkpoints with their checksum manifests), `selection` (the policy kept), `distributed`, `rundir`
+  (the folder's lock and atomic writes), `timing` and `training_plots`.
 * `evaluate` (``python -m vian_jax.evaluate``), with `rollout` (the batched trials), `backflip_eval`
   and `sim2sim` (the deployed controller in the MuJoCo C engine).
 * `policy` and `export` (the parameters, the NumPy and ONNX policies, the controller's file set),
@@ -14,7 +15,7 @@ This stage reads the simulation and the motion; neither of them reads it.
 
 from vian_jax._lazy import lazy_attributes
 
-MODULES = ("tasks", "runs", "train", "ppo", "distributed", "rundir", "timing", "training_plots", "evaluate",
+MODULES = ("tasks", "runs", "train", "ppo", "checkpoints", "distributed", "rundir", "timing", "training_plots", "evaluate",
            "rollout", "backflip_eval", "sim2sim", "policy", "export", "video", "play", "selection", "sweep")
 NAMES = {"Task": "tasks", "run": "train"}
 __getattr__, __dir__ = lazy_attributes(__name__, MODULES, NAMES)

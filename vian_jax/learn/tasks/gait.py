@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import functools
 
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -121,9 +120,13 @@ def evaluate_gait(env, policy, ev, num_trials: int | None = None, randomization_
 
 def format_table(results: dict) -> str:
     """The printed table of a gait eval.json: the paper's four measures."""
-    head = f"{'variant':<8} {'clip':<12} {'success':>8} {'speed m/s':>10} {'stamp':>7} {'movement':>9} {'trials':>7}"
+    from vian_jax.config import clip_stem
+
+    clip = clip_stem(results["clip"])
+    width = max(12, len(clip))  # a long clip name widens its column: the table stays aligned
+    head = f"{'variant':<9} {'clip':<{width}} {'success':>8} {'speed m/s':>10} {'stamp':>7} {'movement':>9} {'trials':>7}"
     row = (
-        f"{results['variant']:<8} {Path(str(results['clip'])).stem:<12} {results['success_rate']:>8.2f}"
+        f"{results['variant']:<9} {clip:<{width}} {results['success_rate']:>8.2f}"
         f" {results['mean_speed']:>10.3f} {results['mean_stamp_consistency']:>7.3f}"
         f" {results['mean_movement_consistency']:>9.3f} {results['num_trials']:>7d}"
     )

@@ -229,7 +229,7 @@ def mapping_overrides(guess: Mapping[str, str]) -> str:
     pairs = ",".join(f"{r}={p}" for r, p in full.items())
     unsure = [r for r in ROLES if r not in guess]
     return (
-        f"A guess from the file's names, to check (replace each '?'): python -m vian_jax.train: {hydra}; "
+        f"A guess from the file's names, to check{' (replace each ?)' if unsure else ''}: python -m vian_jax.train: {hydra}; "
         f"python -m vian_jax.reference: --mapping {_quote(pairs) if ' ' in pairs else pairs}"
         + (f" (no guess for {unsure})" if unsure else "")
     )
