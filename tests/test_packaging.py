@@ -2,8 +2,10 @@
 installed into a fresh virtual environment, makes and steps an env from a folder outside the
 repository, and its console script answers.
 
-The virtual environment sees the installed dependencies (``--system-site-packages``) and gets the
-wheel alone (``--no-deps``), so nothing but the build backend is downloaded. The build runs on a
+The virtual environment sees the dependencies installed for the Python that runs the tests (the
+site-packages folders it imports from, whether that Python is a virtual environment of its own or
+the system's: `--system-site-packages` would reach only the base installation's) and gets the wheel
+alone (``--no-deps``), so nothing but the build backend is downloaded. The build runs on a
 copy of the repository's files (tracked and untracked, without git-ignored ones, as a fresh clone
 with the working tree's changes), so that it writes no build folder into the checkout.
 """
@@ -90,11 +92,36 @@ def test_wheel_holds_the_model_examples_and_conf(wheel):
     assert not expected - names, f"missing from {wheel.name}: {sorted(expected - names)}"
 
 
-def test_installed_wheel_makes_and_steps_an_env(wheel, tmp_path):
-    venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", venv], cwd=tmp_path)
+def _dependency_sites() -> list[str]:
+    """The site-packages folders this interpreter imports from (a virtual environment's, the system's,
+    the user's, any a .pth file adds), the checkout's excepted."""
+    sites = []
+    for entry in dict.fromkeys(sys.path):
+        path = Path(entry or ".").resolve()
+        if path.name in ("site-packages", "dist-packages") and path.is_dir() and not path.is_relative_to(REPO):
+            sites.append(str(path))
+    return sites
+
+
+def _venv_with_the_test_dependencies(venv: Path, cwd: Path) -> Path:
+    """A fresh virtual environment whose Python imports, after its own packages, those of the Python running
+    the tests (a .pth file adding each of `_dependency_sites` as a site folder, its own .pth files read as in
+    any site folder); returns its python."""
+    _run([sys.executable, "-m", "venv", "--without-pip", venv], cwd=cwd)
     python = venv / "bin" / "python"
-    # The system site holds pip (and, on a developer's machine, an editable vian_jax, which
+    own = _run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=cwd).stdout.strip()
+    lines = [f"import site; site.addsitedir({site!r})" for site in _dependency_sites()]
+    assert lines, sys.path
+    (Path(own) / "_vian_jax_test_dependencies.pth").write_text("\n".join(lines) + "\n")
+    return python
+
+
+def test_installed_wheel_makes_and_steps_an_env(wheel, tmp_path):
+    """Before: the venv was made with `--system-site-packages` from `sys.executable`; run from a virtual
+    environment, that reaches the base Python's packages, not the environment's (No module named 'jax')."""
+    venv = tmp_path / "venv"
+    python = _venv_with_the_test_dependencies(venv, tmp_path)
+    # The test's site holds pip (and, on a developer's machine, an editable vian_jax, which
     # --ignore-installed leaves alone: the venv's own copy comes first on sys.path).
     _run([python, "-m", "pip", "install", "-q", "--no-deps", "--no-index", "--ignore-installed", wheel], cwd=tmp_path)
     outside = tmp_path / "elsewhere"
