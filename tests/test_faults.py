@@ -85,6 +85,29 @@ def test_a_checkpoint_without_its_manifest_is_incomplete(tmp_path):
     assert step == 2 and len(lines) == 1 and f"{checkpoints.MANIFEST_FILE}: missing" in lines[0], lines
 
 
+@pytest.mark.parametrize("damage", ["data cut in half", "empty _METADATA"])
+def test_what_orbax_itself_notices_is_named_too_with_or_without_a_manifest(tmp_path, damage):
+    """A cut-short file and an empty metadata file were set aside correctly before manifests: they still are,
+    and without the manifest orbax's own failure is named as before."""
+    for manifest in (True, False):
+        folder = tmp_path / str(manifest) / "checkpoints"
+        _save_steps(folder, steps=(1, 2))
+        newest = folder / "2"
+        if not manifest:
+            for step in (1, 2):
+                (folder / str(step) / checkpoints.MANIFEST_FILE).unlink()
+        if damage == "data cut in half":  # every file of default/d/ (orbax does not read them all)
+            for target in sorted((newest / "default" / "d").iterdir()):
+                target.write_bytes(target.read_bytes()[: target.stat().st_size // 2])
+        else:
+            target = newest / "default" / "_METADATA"
+            target.write_text("")
+        lines = []
+        step, _ = checkpoints.Checkpointer(folder).restore_latest(TEMPLATE, log=lines.append)
+        skipped = [line for line in lines if "skipped" in line]
+        assert step == 1 and len(skipped) == 1 and f"{newest} skipped: {newest}/default/" in skipped[0], lines
+
+
 @pytest.mark.parametrize("damage", ["removed file", "added file", "manifest not JSON"])
 def test_other_mismatches_with_the_manifest_are_named(tmp_path, damage):
     _save_steps(tmp_path / "checkpoints", steps=(1, 2))
@@ -199,6 +222,13 @@ def _one_error_line(code: int, text: str, *expected: str) -> str:
     ("run_dir=/proc/x", ["run_dir=/proc/x: cannot make this folder"]),
     ("run_dir=AFILE", ["a file, not a folder"]),
     ("resume=NOWHERE", ["no such folder"]),
+    # (these were one line before too: kept so)
+    ("fps=-30", ["fps=-30.0: expected a frame rate > 0"]),
+    ("ppo.num_envs=0", ["ppo.num_envs=0: expected a number > 0"]),
+    ("ppo.num_envs=7", ["must be a multiple of ppo.num_envs=7: e.g. ppo.num_envs="]),
+    ("reference.index=foo", ["reference.index='foo': expected one of ('cycle', 'time')"]),
+    ("mapping.hed=nose", ["mapping: unknown roles ['hed']"]),
+    ("clip=NOWHERE/walk.csv", ["walk.csv': no such file, and not a built-in clip"]),
 ])
 def test_bad_settings_are_one_line_exit_2_and_leave_nothing(tmp_path, capfd, override, expected):
     (tmp_path / "afile").write_text("")

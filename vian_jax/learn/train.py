@@ -487,7 +487,9 @@ def _check_command_line(args: list[str]) -> None:
     if node.get("resume"):  # the run's own config.yaml is checked when loaded
         config_lib.validate(config_lib.TrainConfig(resume=str(node.resume)), check_paths=True)
         return
-    resolved_env(config_lib.to_object(node))  # every field's value, the env's included
+    cfg = config_lib.to_object(node)
+    config_lib.validate(cfg, check_paths=True)  # the clip too
+    resolved_env(cfg)  # every field's value, the env's included
     if node.get("run_dir"):
         config_lib.check_run_dir(node.run_dir)
 
