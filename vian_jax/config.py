@@ -455,7 +455,7 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
 FREE_DICTS = ("env", "mapping")
 
 
-def schema_keys(cls: type = None, prefix: str = "") -> list[str]:
+def schema_keys(cls: type | None = None, prefix: str = "") -> list[str]:
     """Every dotted field name of `TrainConfig` (nested dataclasses expanded; `env` and `mapping` as one key each)."""
     import typing
 

@@ -478,7 +478,7 @@ def _check_command_line(args: list[str]) -> None:
     names no field, a value `config.validate` or the env refuses, a run folder (`run_dir=`, `resume=`)
     that cannot be made or does not exist. All before Hydra makes the run folder.
     With Hydra's flags (`-m` sweeps, `--cfg`, ...) only the `+key` check runs: Hydra composes those itself."""
-    overrides = [a for a in args if not a.startswith("hydra.")]
+    overrides = [a for a in args if not a.lstrip("+~").startswith(("hydra.", "hydra/"))]  # Hydra's own settings
     if any(a.startswith("-") for a in args):
         for override in overrides:
             config_lib.check_added_key(override)
