@@ -363,8 +363,10 @@ def test_error_missing_body_part_lists_file_parts(tmp_path):
         load_keypoints(path, "vian")
     with pytest.raises(KeypointsError, match="unknown mapping 'zebra'"):
         load_keypoints(path, "zebra")
-    with pytest.raises(KeypointsError, match=r"mapping lacks roles \['RL'\]"):
-        load_keypoints(path, {r: p for r, p in zip(ROLES[:5], parts)})
+    with pytest.raises(KeypointsError, match=r"mapping maps no hind foot \(RR or RL\)"):
+        load_keypoints(path, {r: p for r, p in zip(ROLES[:4], parts)})
+    with pytest.raises(KeypointsError, match=r"mapping lacks roles \['rump'\]"):
+        load_keypoints(path, {r: p for r, p in zip(ROLES, parts) if r != "rump"})
 
 
 def test_error_too_few_frames(tmp_path):

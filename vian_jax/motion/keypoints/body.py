@@ -18,11 +18,14 @@ direction from the median of x_head - x_rump over the clip and, for a left-facin
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vian_jax.motion.keypoints.core import Keypoints
 from vian_jax.motion.keypoints.errors import KeypointsError
+
+if TYPE_CHECKING:
+    from vian_jax.motion.keypoints.core import Keypoints
 
 
 def body_angle(head_xy: np.ndarray, rump_xy: np.ndarray) -> np.ndarray:

@@ -20,7 +20,10 @@ from vian_jax.motion.keypoints.clean import (
 )
 from vian_jax.motion.keypoints.dlc import choose_individual, DlcTable, read_dlc, read_sidecar
 from vian_jax.motion.keypoints.errors import KeypointsError, KeypointsWarning
-from vian_jax.motion.keypoints.mapping import resolve_mapping, ROLES
+from vian_jax.motion.keypoints import checks
+from vian_jax.motion.keypoints.frames import choose_frames, parse_frames
+from vian_jax.motion.keypoints.mapping import far_side_roles, resolve_mapping, ROLES
+from vian_jax.motion.keypoints.nearside import build_far_side
 
 #: Left/right pairs (indices into ROLES) whose labels pose estimators swap: fore and hind feet.
 FOOT_PAIRS: tuple[tuple[int, int], ...] = ((2, 3), (4, 5))
@@ -89,6 +92,23 @@ class Keypoints:
     """Lines of the file left out for a wrong cell count (``skip_bad_rows``)."""
     fps_source: str = "the fps argument"
     """Where the fps came from (the argument or the sidecar file), for messages."""
+    frames_how: str = "all"
+    """How the frames were chosen: "auto" (the longest stretch showing the gait), "given"
+    (``frames=START:STOP``) or "all"."""
+    left_out: tuple[str, ...] = ()
+    """The file's frames not used, one line per stretch with its reason (frames_how auto or given)."""
+    file_frames: tuple[int, int] = (0, 0)
+    """The file's first and last frame number (`first_frame` is the first one used)."""
+    inferred: tuple[str, ...] = ()
+    """Feet built from their near-side partner half a cycle apart (not seen; `nearside`)."""
+    inferred_note: str = ""
+    """How they were built (period, symmetry), for the report."""
+    unread_columns: tuple[str, ...] = ()
+    """Columns of a flat table that hold no body-part coordinate."""
+    layout: str = "DeepLabCut"
+    """The file's layout (DeepLabCut, flat table, or the tool read through movement)."""
+    notes: tuple[str, ...] = ()
+    """Warnings of the mapping checks (`vian_jax.motion.keypoints.checks`), for the report."""
 
     @property
     def n_frames(self) -> int:
@@ -136,7 +156,21 @@ class Keypoints:
         lines = [
             f"{self.source}: {self.n_frames} frames ({span}) at {self.fps:g} fps"
             + (f", individual {self.individual}" if self.individual else "")
-            + f", mapping {self.mapping_name}",
+            + f", mapping {self.mapping_name}" + (f", {self.layout}" if self.layout != "DeepLabCut" else ""),
+        ]
+        if self.frames_how != "all":
+            how = "chosen automatically (animal in view, body axis steady, moving one way)" if self.frames_how == "auto" else "frames=START:STOP"
+            lines.append(
+                f"  frames used: {self.first_frame}..{self.first_frame + self.n_frames - 1} of the file's "
+                f"{self.file_frames[0]}..{self.file_frames[1]}, {how}"
+                + ("; left out: " + "; ".join(self.left_out) if self.left_out else "")
+            )
+        if self.inferred:
+            lines.append(f"  {self.inferred_note}")
+        if self.unread_columns:
+            lines.append("  columns not read (no body-part coordinate): " + ", ".join(self.unread_columns))
+        lines += [f"  {n}" for n in self.notes]
+        lines += [
             "  missing after cleaning: " + ", ".join(f"{r} {mf[r]:.1%}" for r in ROLES),
             f"  interpolated points: {int(self.interpolated.sum())} (gaps <= {self.max_gap} frames); "
             f"likelihood cutoff {self.likelihood_cutoff:g}",
@@ -167,8 +201,16 @@ def load_keypoints(
     max_missing: float = 0.5,
     skip_bad_rows: bool = False,
     source_software: str | None = None,
+    frames: str | tuple[int | None, int | None] | None = None,
+    period: float | None = None,
 ) -> Keypoints:
-    """Read a DeepLabCut file (CSV or H5; single-animal, multi-animal or labelled data) and clean it.
+    """Read a DeepLabCut file (CSV or H5; single-animal, multi-animal or labelled data) or a flat
+    keypoint table (CSV), clean it, keep the frames worth using and check the mapping.
+
+    A mapping may give the near-side feet only (one fore, one hind): the far-side feet are built
+    from them half a cycle apart, for symmetric gaits (`Keypoints.inferred`). One body part for two
+    roles, head and rump exchanged, and fore and hind exchanged are errors; a left/right swap that
+    starts mid-clip is undone with a warning (`vian_jax.motion.keypoints.checks`).
 
     Rows sit at their frame numbers (the index of a video-analysis file, the number ending a
     labelled image's name); frames between them that the file lacks are gaps (NaN, likelihood 0),
@@ -194,12 +236,19 @@ def load_keypoints(
             become gaps, and a warning lists their lines); default: such a row is an error.
         source_software: read through the `movement` package (``pip install "vian_jax[formats]"``),
             e.g. "SLEAP", "LightningPose", "DeepLabCut"; default: .slp / .nwb files go there,
-            DeepLabCut .csv / .h5 are read here (`read_dlc`).
+            DeepLabCut .csv / .h5 and flat CSV tables are read here (`read_dlc`).
+        frames: the frames to use: "START:STOP" (the video's frame numbers, STOP not included),
+            "all", or None / "auto": the longest stretch with the animal in view, its body axis
+            steady and moving one way (`vian_jax.motion.keypoints.frames`); the report names
+            the frames left out and why.
+        period: gait period [s] used to build far-side feet a mapping leaves out (near-side-only
+            clips, `vian_jax.motion.keypoints.nearside`); default: measured from the near feet.
 
     Raises:
         KeypointsError: the message names the file and the problem (unknown format, a row of the
             wrong length, frame numbers out of order, duplicated columns, missing body part,
-            unknown individual, no or implausible fps, too few frames, a role missing in most frames).
+            unknown individual, no or implausible fps, too few frames, a role missing in most frames,
+            a mapping the motion contradicts, an asymmetric gait with only the near side mapped).
     """
     path = Path(path)
     src = str(path)
@@ -242,7 +291,8 @@ def load_keypoints(
                 f"{side_path}: 'image_size' must be [width, height], got {side['image_size']!r}"
             ) from None
 
-    series = [table.series(ind, chosen[r]) for r in ROLES]
+    mapped = np.array([r in chosen for r in ROLES])
+    series = [table.series(ind, chosen[r]) if r in chosen else _absent(table) for r in ROLES]
     xy_raw, lik, in_file = _on_frame_grid(
         table, np.stack([s[0] for s in series], axis=1), np.stack([s[1] for s in series], axis=1),
         min_frames=min_frames, max_gap=max_gap, max_missing=max_missing,
@@ -261,13 +311,39 @@ def load_keypoints(
         y_ref = float(image_height)
 
     swaps: tuple[Swap, ...] = ()
-    if fix_swaps:
-        head_rump = np.linalg.norm(xy[:, 0] - xy[:, 1], axis=-1)
-        length = float(np.nanmedian(head_rump)) if np.isfinite(head_rump).any() else 0.0
-        if length > 0:
-            xy, swaps = fix_pair_swaps(xy, FOOT_PAIRS, min_px=0.1 * length, roles=ROLES)
-    xy, filled, gaps = interpolate_gaps(xy, max_gap, roles=ROLES)
+    notes: tuple[str, ...] = ()
+    pairs = tuple(p for p in FOOT_PAIRS if mapped[list(p)].all())
+    head_rump = np.linalg.norm(xy[:, 0] - xy[:, 1], axis=-1)
+    length = float(np.nanmedian(head_rump)) if np.isfinite(head_rump).any() else 0.0
+    if fix_swaps and length > 0:
+        xy, swaps = fix_pair_swaps(xy, pairs, min_px=0.1 * length, roles=ROLES)
+        xy, lasting, notes = checks.undo_lasting_swaps(xy, pairs, checks.SWAP_MIN_FRACTION * length, ROLES)
+        swaps = tuple(sorted(swaps + lasting, key=lambda g: (g.start, g.roles)))
+    xy, filled, _ = interpolate_gaps(xy, max_gap, roles=ROLES)
     xy = flip_y(xy, y_ref)
+
+    first, n_grid = int(table.frames[0]), xy.shape[0]
+    choice = choose_frames(xy, mapped, fps, first, parse_frames(frames), src, ROLES)
+    sl = slice(choice.start, choice.stop)
+    xy, lik, filled, in_file = xy[sl], lik[sl], filled[sl], in_file[sl]
+    _, _, gaps = interpolate_gaps(xy, max_gap, roles=ROLES)
+    gaps = tuple(g for g in gaps if mapped[ROLES.index(g.role)])
+    swaps = tuple(Swap(g.roles, g.start - choice.start, g.stop - choice.start) for g in swaps
+                  if g.stop > choice.start and g.start < choice.stop)
+    if xy.shape[0] < min_frames:
+        raise KeypointsError(
+            f"{src}: too few frames: {xy.shape[0]} used (expected at least {min_frames}); left out: "
+            + "; ".join(choice.left_out)
+        )
+    _check_missing(xy, mapped, chosen, src, max_missing, likelihood_cutoff, max_gap, choice)
+    feet = [k for k in range(2, 6) if mapped[k]]
+    checks.check_head_rump(xy, feet, chosen, src)
+    checks.check_fore_hind(xy, [ROLES[k] for k in feet], chosen, src, ROLES)
+    far = far_side_roles(list(chosen))
+    inferred_note = ""
+    if far:
+        xy, built = build_far_side(xy, far, fps, src, period)
+        inferred_note = built.describe()
 
     kp = Keypoints(
         xy=xy,
@@ -284,21 +360,23 @@ def load_keypoints(
         mapping_name=name,
         likelihood_cutoff=float(likelihood_cutoff),
         max_gap=int(max_gap),
-        index=table.index,
-        first_frame=int(table.frames[0]),
+        index=tuple(lab for lab, f in zip(table.index, table.frames) if choice.start <= f - first < choice.stop),
+        first_frame=first + choice.start,
         in_file=in_file,
         labelled=table.labelled,
         skipped_lines=table.skipped_lines,
         fps_source=fps_source,
+        frames_how=choice.how,
+        left_out=choice.left_out,
+        file_frames=(first, first + n_grid - 1),
+        inferred=far,
+        inferred_note=inferred_note,
+        unread_columns=table.unread_columns,
+        layout=table.layout,
+        notes=notes,
     )
-    bad = {r: f for r, f in kp.missing_fraction.items() if f > max_missing}
-    if bad:
-        detail = ", ".join(f"{r} ({chosen[r]}) missing in {f:.0%} of frames" for r, f in bad.items())
-        raise KeypointsError(
-            f"{src}: {detail} after cleaning (likelihood cutoff {likelihood_cutoff}, gaps up to "
-            f"{max_gap} frames filled); expected at most {max_missing:.0%}. Check the mapping, or "
-            "lower likelihood_cutoff"
-        )
+    for message in notes:
+        warnings.warn(f"{src}: {message}", KeypointsWarning, stacklevel=2)
     if table.skipped_lines:
         warnings.warn(
             f"{src}: skipped {len(table.skipped_lines)} row(s) whose cell count differs from the header "
@@ -314,6 +392,29 @@ def load_keypoints(
             stacklevel=2,
         )
     return kp
+
+
+def _absent(table: DlcTable) -> tuple[np.ndarray, np.ndarray]:
+    """(xy, likelihood) of a role the mapping leaves out: NaN, likelihood 0, on every row."""
+    n = table.values.shape[0]
+    return np.full((n, 2), np.nan), np.zeros(n)
+
+
+def _check_missing(
+    xy: np.ndarray, mapped: np.ndarray, chosen: Mapping[str, str], src: str, max_missing: float,
+    cutoff: float, max_gap: int, choice,
+) -> None:
+    """A mapped role missing in more than `max_missing` of the frames used is an error."""
+    miss = ~np.isfinite(xy).all(axis=-1)
+    bad = {r: float(miss[:, k].mean()) for k, r in enumerate(ROLES) if mapped[k] and miss[:, k].mean() > max_missing}
+    if bad:
+        detail = ", ".join(f"{r} ({chosen[r]}) missing in {f:.0%} of frames" for r, f in bad.items())
+        used = "" if choice.how == "auto" else f" of frames {choice.how}"
+        raise KeypointsError(
+            f"{src}: {detail}{used} after cleaning (likelihood cutoff {cutoff}, gaps up to "
+            f"{max_gap} frames filled); expected at most {max_missing:.0%}. Check the mapping, or "
+            "lower likelihood_cutoff"
+        )
 
 
 def read_table(path: Path, *, skip_bad_rows: bool = False, source_software: str | None = None) -> DlcTable:

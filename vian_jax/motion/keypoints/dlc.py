@@ -1,6 +1,6 @@
 """Reading and writing the table formats that DeepLabCut writes.
 
-Three layouts are read, as CSV (pure Python, no pandas needed) or as HDF5 (`pandas.read_hdf`, which
+Three DeepLabCut layouts are read, as CSV (pure Python, no pandas needed) or as HDF5 (`pandas.read_hdf`, which
 needs PyTables: ``pip install "vian_jax[h5]"``):
 
 - single animal, video analysis: header rows ``scorer / bodyparts / coords`` with coords
@@ -9,6 +9,9 @@ needs PyTables: ``pip install "vian_jax[h5]"``):
 - labelled data (``CollectedData_<scorer>.csv``): coords ``x, y`` only, empty cells for unlabelled
   points, an index of image paths in one column (``labeled-data/video/img001.png``) or in three
   (``labeled-data, video, img001.png``).
+
+A CSV whose first row is a flat table's header (``nose_x, nose_y, ...``, SLEAP's ``nose.x, ...``)
+goes to `vian_jax.motion.keypoints.flat`.
 
 `write_dlc_csv` writes the first two layouts, `write_labelled_csv` the third, plus an optional JSON sidecar (fps, image size and any
 metadata) that `load_keypoints` reads.
@@ -60,6 +63,10 @@ class DlcTable:
     """Where each row is in the file: its line (CSV) or its 1-based row (HDF5), for messages."""
     skipped_lines: tuple[int, ...] = ()
     """CSV lines skipped for a wrong cell count (``skip_bad_rows``)."""
+    unread_columns: tuple[str, ...] = ()
+    """Columns of a flat table that hold no body-part coordinate (e.g. SLEAP's instance.score)."""
+    layout: str = "DeepLabCut"
+    """The file's layout: "DeepLabCut" (header rows), "flat table" (one header row) or the tool read by movement."""
 
     @property
     def individuals(self) -> tuple[str, ...]:
@@ -144,20 +151,19 @@ def _parse_float(cell: str, path: Path, row: int, col: int) -> float:
 
 
 def _read_csv(path: Path, skip_bad_rows: bool = False) -> DlcTable:
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as f:
-            reader = csv.reader(f)
-            numbered = [(reader.line_num, r) for r in reader]
-    except UnicodeDecodeError:
-        raise KeypointsError(f"{path}: not a text CSV file (expected DeepLabCut output)") from None
-    numbered = [(n, r) for n, r in numbered if any(c.strip() for c in r)]
+    from vian_jax.motion.keypoints import flat
+
+    numbered = flat.read_rows(path)
     rows = [r for _, r in numbered]
+    if rows and rows[0][0].strip().lower() != "scorer" and flat.looks_flat(rows[0]):
+        return flat.read_flat_csv(path, numbered)
     if not rows or rows[0][0].strip().lower() != "scorer":
         first = rows[0][:3] if rows else []
         raise KeypointsError(
             f"{path}: unknown format: the first cell is {first[0] if first else '(empty file)'!r}; "
             "expected a DeepLabCut CSV whose header rows start with 'scorer', then optionally "
-            "'individuals', then 'bodyparts' and 'coords'"
+            "'individuals', then 'bodyparts' and 'coords', or a flat table with one header row of "
+            "<part>_x, <part>_y [, <part>_likelihood] (or <part>.x, <part>.y [, <part>.score]) columns"
         )
     levels: dict[str, list[str]] = {}
     n_header = 0

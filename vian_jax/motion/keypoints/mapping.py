@@ -10,6 +10,10 @@ file is used. Built-in mappings:
   right side (horsemen's usage). Head is the Nose (else Eye), rump the Ischium, the point of the
   buttock (else Hip, the point of the hip).
 
+A dict may leave out the far-side feet of a side view (near side only: head, rump, one fore and one
+hind foot); `vian_jax.motion.keypoints.nearside` builds them. One body part for two roles is an
+error.
+
 When none fits, `guess_mapping` proposes one from the file's own names and the error prints it in
 both command lines' syntax (`mapping_overrides`). `parse_mapping` reads what a command line gives:
 a built-in name, ``role=bodypart`` pairs, or a YAML/JSON file of role: bodypart.
@@ -127,17 +131,12 @@ def resolve_mapping(
             )
         name, spec = mapping, BUILTIN_MAPPINGS[mapping]
     elif isinstance(mapping, Mapping):
-        unknown = [k for k in mapping if k not in ROLES]
-        if unknown:
-            raise KeypointsError(f"{source}: mapping has unknown roles {unknown}; roles are {list(ROLES)}")
-        absent = [r for r in ROLES if r not in mapping]
-        if absent:
-            raise KeypointsError(f"{source}: mapping lacks roles {absent}; it needs all of {list(ROLES)}")
-        name, spec = "custom", {r: _candidates(mapping[r], source, r) for r in ROLES}
+        check_roles(mapping, f"{source}: mapping")
+        name, spec = "custom", {r: _candidates(mapping[r], source, r) for r in ROLES if r in mapping}
     else:
         raise KeypointsError(f"{source}: mapping must be None, a name or a dict, got {type(mapping).__name__}")
     out: dict[str, str] = {}
-    for r in ROLES:
+    for r in spec:
         bp = _find(spec[r], bodyparts)
         if bp is None:
             raise KeypointsError(
@@ -145,7 +144,48 @@ def resolve_mapping(
                 f"{name!r}); the file has body parts {bodyparts}"
             )
         out[r] = bp
+    _check_distinct(out, source)
     return name, out
+
+
+#: The other foot of each foot's left/right pair (a far-side foot is built from it).
+PARTNER: dict[str, str] = {"FR": "FL", "FL": "FR", "RR": "RL", "RL": "RR"}
+
+
+def far_side_roles(mapped: Sequence[str]) -> tuple[str, ...]:
+    """The feet a mapping leaves out (built from their partner half a cycle apart), in ROLES order."""
+    return tuple(f for f in FEET if f not in mapped)
+
+
+def check_roles(roles: Sequence[str] | Mapping[str, object], where: str) -> None:
+    """Raise unless `roles` are known and hold head, rump and, per left/right pair, at least one
+    foot: all four feet, or the near side only (one fore and one hind foot), whose far-side
+    feet `vian_jax.motion.keypoints.nearside` builds."""
+    roles = list(roles)
+    unknown = [k for k in roles if k not in ROLES]
+    if unknown:
+        raise KeypointsError(f"{where}: unknown roles {unknown}; roles are {list(ROLES)}")
+    absent = [r for r in ("head", "rump") if r not in roles]
+    if absent:
+        raise KeypointsError(f"{where} lacks roles {absent}; it needs head, rump and the feet {list(FEET)}")
+    for pair, what in ((("FR", "FL"), "fore"), (("RR", "RL"), "hind")):
+        if not any(f in roles for f in pair):
+            raise KeypointsError(
+                f"{where} maps no {what} foot ({pair[0]} or {pair[1]}); it needs all four feet, or for a "
+                "near-side-only clip one fore and one hind foot (e.g. FL and RL)"
+            )
+
+
+def _check_distinct(out: Mapping[str, str], source: str) -> None:
+    """One body part given to two roles is an error naming both."""
+    seen: dict[str, str] = {}
+    for role, bp in out.items():
+        if bp in seen:
+            raise KeypointsError(
+                f"{source}: body part {bp!r} is mapped to both {seen[bp]} and {role}; each role needs its own "
+                "body part (for a near-side-only clip leave the far-side feet out of the mapping)"
+            )
+        seen[bp] = role
 
 
 #: Words that mark a foot (or its tip) in body-part names.
@@ -268,13 +308,8 @@ def parse_mapping(value: object, where: str) -> str | dict[str, str | list[str]]
     if not isinstance(value, Mapping):
         raise KeypointsError(f"{where}: expected a name, role=bodypart pairs or a file, got {value!r}")
     out = {str(k): (v if isinstance(v, str) else [str(x) for x in v]) for k, v in value.items()}
-    unknown = [k for k in out if k not in ROLES]
-    if unknown:
-        raise KeypointsError(f"{where.rstrip('=')}: unknown roles {unknown}; roles are {list(ROLES)}")
-    absent = [r for r in ROLES if r not in out]
-    if absent:
-        raise KeypointsError(f"{where.rstrip('=')}: lacks roles {absent}; it needs all of {list(ROLES)}")
-    return {r: out[r] for r in ROLES}
+    check_roles(out, where.rstrip("="))
+    return {r: out[r] for r in ROLES if r in out}
 
 
 def _read_mapping_file(path: Path, where: str) -> dict:
