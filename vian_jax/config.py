@@ -172,6 +172,8 @@ class TrainConfig:
     """Leave out CSV rows whose cell count differs from the header (their frames become gaps)."""
     source_software: Optional[str] = None
     """Pose tool of the clip for the movement reader (SLEAP, LightningPose, ...); None: by suffix."""
+    frames: Optional[str] = None
+    """Video frames of the clip to use, START:STOP (STOP not included), or all; None: the longest stretch in view."""
     variant: str = "vian"
     """Ablation: vian (X-11 reference + RL), rl (raw reference in time + RL, the paper's baseline),
     rl_folded (raw reference folded into one cycle + RL), x11 (X-11 open loop, no RL)."""
@@ -347,11 +349,12 @@ def reference_index(cfg: TrainConfig) -> str:
 
 def to_object(node) -> TrainConfig:
     """An OmegaConf node (from Hydra) to a validated `TrainConfig`, its reference index resolved."""
-    from vian_jax.motion.keypoints import parse_mapping
+    from vian_jax.motion.keypoints import parse_frames, parse_mapping
 
     obj = OmegaConf.to_object(node)
     if not isinstance(obj, TrainConfig):
         obj = TrainConfig(**obj)
+    parse_frames(obj.frames, "frames=")
     obj = validate(dataclasses.replace(obj, mapping=parse_mapping(obj.mapping, "mapping=")))
     return dataclasses.replace(obj, reference=dataclasses.replace(obj.reference, index=reference_index(obj)))
 

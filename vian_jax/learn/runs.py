@@ -78,6 +78,8 @@ def load_clip(cfg: TrainConfig):
         image_height=cfg.image_height,
         skip_bad_rows=cfg.skip_bad_rows,
         source_software=cfg.source_software,
+        frames=cfg.frames,
+        period=cfg.period,
     )
 
 

@@ -32,6 +32,17 @@ def _meta(ref: Reference) -> dict:
     return dict(ref.meta)
 
 
+def inferred_feet(ref: Reference) -> set[str]:
+    """Feet of a near-side-only clip built from their partner (not seen), from the reference's mapping."""
+    return {f for f in FOOT_NAMES if f"{f}=inferred" in _meta(ref).get("mapping", "")}
+
+
+def _foot_labels(ref: Reference) -> list[str]:
+    """FOOT_NAMES, an inferred foot marked "FR (inferred)"."""
+    built = inferred_feet(ref)
+    return [f"{f} (inferred)" if f in built else f for f in FOOT_NAMES]
+
+
 def _title(ref: Reference, what: str) -> str:
     m = _meta(ref)
     src = Path(m.get("source", "?")).name
@@ -182,9 +193,10 @@ def cycle_figure(ref: Reference, details: ReferenceDetails) -> Figure:
     fig = _figure(12, 8)
     gs = fig.add_gridspec(3, 1, height_ratios=[2, 2, 1.2])
     ax_x, ax_z, ax_c = fig.add_subplot(gs[0]), fig.add_subplot(gs[1]), fig.add_subplot(gs[2])
+    labels, built = _foot_labels(ref), inferred_feet(ref)
     for i, name in enumerate(FOOT_NAMES):
         for ax, k in ((ax_x, 0), (ax_z, 1)):
-            ax.plot(ph, foot[:, i, k], color=f"C{i}", lw=1.6, label=name)
+            ax.plot(ph, foot[:, i, k], color=f"C{i}", lw=1.6, ls="--" if name in built else "-", label=labels[i])
             if details.cycle_std is not None:
                 s = details.cycle_std[:, i, k]
                 ax.fill_between(ph, foot[:, i, k] - s, foot[:, i, k] + s, color=f"C{i}", alpha=0.2, lw=0)
@@ -194,7 +206,7 @@ def cycle_figure(ref: Reference, details: ReferenceDetails) -> Figure:
     contact = np.asarray(ref.contact) > 0.5
     for i, name in enumerate(FOOT_NAMES):
         _shade_rows(ax_c, ph, contact[:, i], 3 - i, f"C{i}")
-    ax_c.set_yticks(range(4), FOOT_NAMES[::-1])
+    ax_c.set_yticks(range(4), labels[::-1])
     ax_c.set_ylim(-0.6, 3.6)
     ax_c.set_xlabel("gait phase (0: FR touch-down)")
     ax_c.set_title("stance (d_i = 1)", fontsize=9)
@@ -238,7 +250,7 @@ def gait_figure(ref: Reference, details: ReferenceDetails | None = None, cycles:
                 ax.plot(k + np.mod(g.touchdown[i] - g.touchdown[0], 1.0), row + 0.42, "v", color="k", ms=6)
             ax.plot(k + np.mod(td_x[i] - g.touchdown[0], 1.0), row + 0.42, "x", color="C3", ms=6)
         ax.text(cycles + 0.02, row, f"duty {g.duty[i]:.2f}\nphase {g.offsets[i]:.2f}", va="center", fontsize=8)
-    ax.set_yticks(range(4), FOOT_NAMES[::-1])
+    ax.set_yticks(range(4), _foot_labels(ref)[::-1])
     ax.set_ylim(-0.6, 3.8)
     ax.set_xlim(0, cycles)
     ax.set_xlabel("gait cycles (0: FR touch-down)")

@@ -940,6 +940,8 @@ def _as_track(track_or_keypoints: Any) -> tuple[Any, str, str]:
     if isinstance(track_or_keypoints, Keypoints):
         kp = track_or_keypoints
         mapping = kp.mapping_name + ": " + ", ".join(f"{r}={kp.mapping[r]}" for r in kp.mapping)
+        mapping += "".join(f", {r}=inferred" for r in kp.inferred)
+        mapping += f"; frames {kp.first_frame}..{kp.first_frame + kp.n_frames - 1} ({kp.frames_how})"
         return body_frame(kp), kp.source, mapping
     if isinstance(track_or_keypoints, BodyTrack):
         tr = track_or_keypoints

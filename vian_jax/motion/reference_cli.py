@@ -50,12 +50,13 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m vian_jax.reference",
         description="Motion adaptor: a keypoint file (or built-in clip) -> reference .npz and figures.",
     )
-    p.add_argument("input", metavar="INPUT", help="DeepLabCut CSV/H5 file (or, with --source-software, another "
-                   "tool's), or a built-in clip: horse_walk, dog_trot, backflip")
+    p.add_argument("input", metavar="INPUT", help="DeepLabCut CSV/H5 file, a flat CSV table (nose_x, nose_y, "
+                   "nose_likelihood, ... or SLEAP's nose.x, ...), another tool's file with --source-software, or a built-in clip: horse_walk, dog_trot, backflip")
     p.add_argument("--out", required=True, help="output reference file (.npz)")
     p.add_argument("--mapping", default=None, help="body parts for the roles: a built-in name (vian, "
                    "superanimal_quadruped, horse10), pairs head=nose,rump=croup,FR=...,FL=...,RR=...,RL=..., or a "
-                   ".yaml/.json file of role: bodypart (default: detect)")
+                   ".yaml/.json file of role: bodypart (default: detect); for a near-side-only clip of a walk, trot "
+                   "or pace give head, rump and one fore and one hind foot (the far-side feet are built from them)")
     p.add_argument("--individual", default=None, help="animal to read from a multi-animal file")
     p.add_argument("--fps", type=float, default=None, help="frame rate (default: the file's JSON sidecar)")
     p.add_argument("--likelihood-cutoff", type=float, default=0.6, help="points below it are missing (default 0.6)")
@@ -66,6 +67,9 @@ def _parser() -> argparse.ArgumentParser:
                    "from the header (their frames become gaps) instead of stopping")
     p.add_argument("--source-software", default=None, help="read through the movement package: SLEAP, "
                    "LightningPose, Anipose, NWB, DeepLabCut (default: .slp/.nwb there, DeepLabCut files here)")
+    p.add_argument("--frames", default=None, metavar="START:STOP", help="video frames to use, STOP not included "
+                   "(e.g. 190:540), 'all', or 'auto' (default: the longest stretch with the animal in view, its body "
+                   "axis steady, moving one way; the report names what was left out and why)")
     p.add_argument("--no-x11", action="store_true", help="the paper's RL ablation: raw trajectories, only scaled")
     p.add_argument("--aperiodic", action="store_true", help="build an aperiodic (key-frame) reference; implied for 'backflip'")
     p.add_argument("--figures", default=None, metavar="DIR", help="write PNG figures into DIR")
@@ -82,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m vian_jax.reference`` / ``vian-reference``: see ``--help``. Returns the exit status."""
-    from vian_jax.motion.keypoints import KeypointsError, load_keypoints, parse_mapping
+    from vian_jax.motion.keypoints import KeypointsError, load_keypoints, parse_frames, parse_mapping
     from vian_jax.motion.keypoints.dlc import check_file
     from vian_jax.motion.period import PeriodError
 
@@ -105,6 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:  # every path and option problem before any work
         check_file(path)
         mapping = parse_mapping(args.mapping, "--mapping")
+        parse_frames(args.frames, "--frames ")
         _check_writable(Path(args.out), "--out", folder=False)
         if args.figures:
             _check_writable(Path(args.figures), "--figures", folder=True)
@@ -115,7 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         kp = load_keypoints(
             path, mapping, individual=args.individual, fps=args.fps, likelihood_cutoff=args.likelihood_cutoff,
             max_gap=args.max_gap, image_height=args.image_height, skip_bad_rows=args.skip_bad_rows,
-            source_software=args.source_software,
+            source_software=args.source_software, frames=args.frames, period=args.period,
         )
         print(kp.summary())
         if aperiodic:

@@ -1,7 +1,9 @@
 """Keypoints from pose-estimator files (paper pipeline steps 1-2).
 
-Read DeepLabCut output (`load_keypoints`), map its body parts onto six roles (`ROLES`: head, rump
-and the feet FR, FL, RR, RL), clean the tracks (likelihood cut-off, NaN as missing, left/right swap
+Read DeepLabCut output or a flat keypoint table (`load_keypoints`), keep the frames worth using
+(`choose_frames`: ``frames=START:STOP`` or the longest stretch in view), map its body parts onto six roles (`ROLES`: head, rump
+and the feet FR, FL, RR, RL; the far-side feet of a near-side-only clip are built by
+`build_far_side`), check that the motion agrees with the mapping, clean the tracks (likelihood cut-off, NaN as missing, left/right swap
 repair, gap interpolation, y flipped to point up), and express the feet in the animal's body frame
 (`body_frame`, the paper's beta and x_body / y_body equations). `write_overlay` draws the result on
 the video; `write_dlc_csv` writes DeepLabCut-style CSVs (the example clips and the mocap projection
@@ -29,6 +31,8 @@ from vian_jax.motion.keypoints.clean import (
 from vian_jax.motion.keypoints.core import FOOT_PAIRS, FPS_RANGE, GAIT_PERIOD_RANGE_S, Keypoints, load_keypoints
 from vian_jax.motion.keypoints.dlc import DEFAULT_SCORER, DlcTable, read_dlc, read_sidecar, sidecar_path, write_dlc_csv
 from vian_jax.motion.keypoints.errors import KeypointsError, KeypointsWarning
+from vian_jax.motion.keypoints.frames import FrameChoice, choose_frames, parse_frames
+from vian_jax.motion.keypoints.nearside import build_far_side
 from vian_jax.motion.keypoints.mapping import (
     BUILTIN_MAPPINGS,
     FEET,
@@ -46,6 +50,7 @@ __all__ = [
     "DEFAULT_SCORER",
     "DlcTable",
     "FEET",
+    "FrameChoice",
     "FOOT_PAIRS",
     "FPS_RANGE",
     "GAIT_PERIOD_RANGE_S",
@@ -59,6 +64,8 @@ __all__ = [
     "body_angle",
     "body_frame",
     "body_origin",
+    "build_far_side",
+    "choose_frames",
     "draw_keypoints",
     "facing_direction",
     "fix_pair_swaps",
@@ -68,6 +75,7 @@ __all__ = [
     "load_keypoints",
     "mapping_overrides",
     "mask_non_finite",
+    "parse_frames",
     "parse_mapping",
     "read_dlc",
     "read_sidecar",
