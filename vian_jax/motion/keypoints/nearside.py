@@ -29,10 +29,11 @@ from vian_jax.motion.keypoints.errors import KeypointsError
 from vian_jax.motion.keypoints.mapping import PARTNER, ROLES
 
 #: A body motion whose half-cycle fold explains less than this fraction of what the full-cycle
-#: fold does is an asymmetric gait (refused). Side views of the dog mocap takes: pace and trot
-#: >= 0.6, canter 0.1 (docs/keypoints.md, "Near side only").
+#: fold does is an asymmetric gait (refused). Side views of the dog mocap takes: pace (walk00) 0.71,
+#: trot (walk04) 0.75, canter (run02) 0.00 (docs/keypoints.md, "Near side only").
 MIN_HALF_CYCLE_RATIO = 0.35
-#: Below this full-cycle coherence the body barely moves with the stride: symmetry is not judged.
+#: Below this full-cycle coherence the body barely moves with the stride: symmetry is not judged
+#: (the canter: 0.93; the trot 0.13, the mouse on a beam 0.10).
 MIN_BODY_COHERENCE = 0.15
 
 
@@ -51,7 +52,12 @@ class FarSide:
     def describe(self) -> str:
         pairs = ", ".join(f"{r} = {PARTNER[r]} half a cycle later" for r in self.built)
         how = "given" if self.period_given else "measured from the near feet"
-        return f"far-side feet inferred (not seen): {pairs} (period {self.period_s:.3f} s, {how})"
+        sym = (
+            f"half-cycle ratio {self.half_cycle_ratio:.2f}: symmetric"
+            if np.isfinite(self.half_cycle_ratio)
+            else "symmetry not judged: the body barely moves with the stride; valid for a walk, trot or pace only"
+        )
+        return f"far-side feet inferred (not seen): {pairs} (period {self.period_s:.3f} s, {how}; {sym})"
 
 
 def build_far_side(
