@@ -156,7 +156,8 @@ def _read_csv(path: Path, skip_bad_rows: bool = False) -> DlcTable:
     numbered = flat.read_rows(path)
     rows = [r for _, r in numbered]
     if rows and rows[0][0].strip().lower() != "scorer" and flat.looks_flat(rows[0]):
-        return flat.read_flat_csv(path, numbered)
+        fields = flat.read_flat_csv(path, numbered)
+        return DlcTable(**fields, frames=frame_numbers(fields["index"], fields["row_lines"], path, "line"))
     if not rows or rows[0][0].strip().lower() != "scorer":
         first = rows[0][:3] if rows else []
         raise KeypointsError(

@@ -10,8 +10,8 @@ Many trackers and hand-made exports write this layout instead of DeepLabCut's he
 A frame column (`FRAME_COLUMNS`) places the rows in time; without one, row k is frame k. A track
 column (`TRACK_COLUMNS`) names the animal of each row: several tracks become individuals
 (``individual=`` picks one). A ``video`` column may name one video only. Every other column is
-listed in `DlcTable.unread_columns` (and in the load report): nothing is dropped unseen. The table
-becomes the same `DlcTable` the DeepLabCut reader gives, so cleaning is the same.
+listed in `DlcTable.unread_columns` (and in the load report): nothing is dropped unseen. `read_dlc`
+makes the table the same `DlcTable` the DeepLabCut reader gives, so cleaning is the same.
 """
 
 from __future__ import annotations
@@ -89,16 +89,14 @@ def _body_part_columns(header: list[str], skip: set[int], path: Path) -> tuple[d
     return parts, unread
 
 
-def read_flat_csv(path: Path, rows: list[tuple[int, list[str]]]):
-    """A flat table (see the module docstring) as a `DlcTable`; `rows` are the file's non-empty
-    (line number, cells), the header first.
+def read_flat_csv(path: Path, rows: list[tuple[int, list[str]]]) -> dict:
+    """A flat table (see the module docstring) as the fields of a `DlcTable` (all but ``frames``,
+    which `read_dlc` checks); `rows` are the file's non-empty (line number, cells), the header first.
 
     Raises:
         KeypointsError: no body part with x and y columns, a row of the wrong length, a frame
             number that is not a whole number, the same track and frame twice, several videos.
     """
-    from vian_jax.motion.keypoints.dlc import DlcTable, frame_numbers
-
     (_, header), data = rows[0], rows[1:]
     header = [c.strip() for c in header]
     i_frame = _find_column(header, FRAME_COLUMNS)
@@ -155,14 +153,13 @@ def read_flat_csv(path: Path, rows: list[tuple[int, list[str]]]):
     line_of = {int(p): n for (n, _), p in zip(data, pos)}
     lines = tuple(line_of[i] for i in range(grid.size))
     index = tuple(str(int(f)) for f in grid)
-    return DlcTable(
+    return dict(
         source=str(path),
         scorer="",
         columns=tuple(columns),
         values=values,
         index=index,
         labelled=not any(c == "likelihood" for _, _, c in columns),
-        frames=frame_numbers(index, lines, path, "line"),
         row_lines=lines,
         unread_columns=tuple(unread),
         layout="flat table",

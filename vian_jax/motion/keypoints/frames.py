@@ -7,10 +7,10 @@ picks the frames (after cleaning, on the clip's frame grid):
 - ``"START:STOP"``: the video's frames START to STOP - 1 (the file's own frame numbers; either end
   may be left out: ``":400"``, ``"190:"``);
 - ``"all"``: every frame of the file;
-- ``None`` / ``"auto"``: the longest stretch in which (1) the animal is in view: more than half of
-  the mapped roles present (likelihood at least the cut-off, short gaps filled; a foot may be lost
-  for a while, the reference fills it from the mean cycle), the stretch starting and ending with
-  head and rump present, (2) the body axis
+- ``None`` / ``"auto"``: the longest stretch in which (1) the animal is in view: head, rump and at
+  least one mapped foot present (likelihood at least the cut-off), losses up to `MAX_BODY_GAP_S`
+  bridged (feet lost for a while are filled by the reference from the mean cycle), the stretch
+  starting and ending with head and rump present, (2) the body axis
   does not flip: the head-rump line neither turns by more than 90 degrees from one frame to the next
   (head and rump labels exchanged) nor shrinks below `MIN_AXIS_FRACTION` of the body length (the
   animal turns around, seen end-on), and (3) the animal moves steadily one way: its body does not
@@ -34,6 +34,9 @@ MIN_AXIS_FRACTION = 0.3
 MAX_BACKWARD_SPEED = 0.5
 #: Window of the smoothed body speed [s].
 SPEED_WINDOW_S = 0.5
+#: Head, rump or every foot lost for at most this long [s] still counts as in view (the reference
+#: bridges the body's gaps and fills the feet's from the mean cycle).
+MAX_BODY_GAP_S = 0.5
 #: Left-out stretches named in a report, at most.
 MAX_REASONS = 8
 
@@ -131,12 +134,14 @@ def choose_frames(
 def frame_states(xy: np.ndarray, mapped: np.ndarray, fps: float) -> np.ndarray:
     """(T,) per frame: 0 usable, 1 not in view, 2 body axis flips, 3 moving against the clip's direction."""
     T = xy.shape[0]
-    seen = np.isfinite(xy[:, mapped]).all(axis=-1)
-    body = np.isfinite(xy[:, :2]).all(axis=(1, 2))
-    state = np.where(seen.sum(axis=1) * 2 > mapped.sum(), _IN_VIEW, _OUT)
-    present = body & (state == _IN_VIEW)
+    bridge = int(round(MAX_BODY_GAP_S * fps))
+    body = _bridged(np.isfinite(xy[:, :2]).all(axis=(1, 2)), bridge)
+    feet = np.flatnonzero(mapped[2:]) + 2
+    a_foot = _bridged(np.isfinite(xy[:, feet]).all(axis=-1).any(axis=1), bridge)
+    present = body & a_foot
+    state = np.where(present, _IN_VIEW, _OUT)
     if not present.any():
-        return np.full(T, _OUT)
+        return state
     d = xy[:, 0] - xy[:, 1]
     length = np.linalg.norm(d, axis=-1)
     body = float(np.nanmedian(length[present]))
@@ -152,6 +157,15 @@ def frame_states(xy: np.ndarray, mapped: np.ndarray, fps: float) -> np.ndarray:
     if main != 0:
         state[(state == _IN_VIEW) & (v * main < -MAX_BACKWARD_SPEED)] = _BACK
     return state
+
+
+def _bridged(mask: np.ndarray, max_gap: int) -> np.ndarray:
+    """`mask` with interior runs of at most `max_gap` False frames set True."""
+    out = mask.copy()
+    for a, b in _runs(~mask):
+        if a > 0 and b < mask.size and b - a <= max_gap:
+            out[a:b] = True
+    return out
 
 
 def _smoothed_speed(x: np.ndarray, present: np.ndarray, w: int) -> np.ndarray:
