@@ -205,7 +205,11 @@ def test_right_to_left_clip_is_mirrored_not_refused(tmp_path):
 
 def test_frames_option_on_both_command_lines(tmp_path, capsys):
     path, _ = _in_and_out(tmp_path)
-    assert config_lib.compose([f"clip={path}", "frames=40:60"]).frames == "40:60"
+    from vian_jax.learn import runs
+
+    cfg = config_lib.compose([f"clip={path}", "frames=40:60"])
+    assert cfg.frames == "40:60" and "frames: 40:60" in config_lib.to_yaml(cfg).splitlines()  # recorded in config.yaml
+    assert (runs.load_clip(cfg).first_frame, runs.load_clip(cfg).n_frames) == (40, 20)
     with pytest.raises(KeypointsError, match="frames='40-60': expected START:STOP"):
         config_lib.compose([f"clip={path}", "frames=40-60"])
     assert reference_main([str(path), "--out", str(tmp_path / "r.npz"), "--frames", "4O:60"]) == 2
