@@ -284,4 +284,7 @@ def _why_unreadable(step_dir: Path, err: Exception) -> str:
         cut = [p for p in step_dir.rglob("*") if p.is_file() and p.stat().st_size == int(short[2])]
         if len(cut) == 1:
             return f"{cut[0]}: cut short ({short[1]})"
+    ranged = re.search(r'(Error reading Byte range \S+ \S+) of local file "([^"]+)"', " ".join(texts))
+    if ranged:  # tensorstore could not read a range of one file (cut short, or damaged): name that file
+        return f"{ranged[2]}: unreadable ({ranged[1]})"
     return f"{type(err).__name__}: {texts[0][:300]}"
