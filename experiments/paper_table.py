@@ -142,7 +142,7 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = Fal
         runs.use_compilation_cache(cfg.compilation_cache)  # runs of one clip and network share the compiled rollout
         t0 = time.perf_counter()
         # never over the run's own eval.json: eval_paper_table.json, or eval_<overrides>.json
-        out = evaluate.results_path(run_dir, overrides) if overrides else run_dir / "eval_paper_table.json"
+        out = runs.results_path(run_dir, overrides) if overrides else run_dir / "eval_paper_table.json"
         res = evaluate.evaluate(run_dir, cfg=cfg, out=out, overrides=overrides)
         results.append(_row_result(cfg, res, time.perf_counter() - t0, run_dir))
     return results

@@ -1,4 +1,4 @@
-"""Backflip task (vian_jax/sim/envs/backflip.py) and its evaluation (vian_jax/learn/backflip_eval.py), on CPU.
+"""Backflip task (vian_jax/sim/envs/backflip.py) and its evaluation (vian_jax/learn/tasks/backflip.py), on CPU.
 
 Two MJX envs, shared through module-scoped fixtures: one without randomization on a hand-made reference
 with round timings (compiled here), one with the paper's randomization on the built-in clip (the session's
@@ -325,7 +325,7 @@ def test_auto_reset_restarts_the_clock(plain):
 
 
 def test_trial_metrics_by_hand():
-    from vian_jax.learn import backflip_eval as be
+    from vian_jax.learn.tasks import backflip as be
 
     steps, trials = 10, 2
     traj = {k: np.zeros((steps, trials), np.float32) for k in be.TRACE_KEYS}
@@ -354,7 +354,7 @@ def test_trial_metrics_by_hand():
 
 
 def test_open_loop_plan_flips_in_the_c_engine():
-    from vian_jax.learn import backflip_eval as be
+    from vian_jax.learn.tasks import backflip as be
 
     r = be.open_loop_check()
     assert r["roles"] == ("stand", "crouch", "push", "tuck", "reach", "land", "finish")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from vian_jax import config as config_lib, examples
-from vian_jax.learn import train
+from vian_jax.learn import runs
 from vian_jax.motion import reference as R, reference_cli
 from vian_jax.motion.keypoints import KeypointsError
 
@@ -43,13 +43,13 @@ def test_hydra_mapping_and_clip_settings_reach_the_reference_and_config_yaml(ren
          "image_height=800", "skip_bad_rows=true", f"run_dir={tmp_path / 'run'}"]
     )
     assert cfg.mapping == MAPPING and cfg.period == 1.05 and cfg.skip_bad_rows is True
-    kp = train.load_clip(cfg)
+    kp = runs.load_clip(cfg)
     assert kp.mapping == MAPPING and kp.likelihood_cutoff == 0.5 and kp.max_gap == 4 and kp.y_flip_ref == 800
-    ref = train.build_reference(cfg)
+    ref = runs.build_reference(cfg)
     assert float(ref.period) == pytest.approx(1.05, rel=1e-6)
     # Recorded in config.yaml (as train writes it: the env's every field), so resume / evaluate rebuild the same reference.
     path = tmp_path / "config.yaml"
-    recorded = config_lib.replace(cfg, env=train.resolved_env(cfg))
+    recorded = config_lib.replace(cfg, env=runs.resolved_env(cfg))
     path.write_text(config_lib.to_yaml(recorded))
     assert config_lib.from_yaml(path) == recorded
 
@@ -69,10 +69,10 @@ def test_hydra_mapping_file_name_and_dict_syntax(tmp_path):
 
 def test_hydra_guess_from_the_error_pastes_back(renamed_clip):
     with pytest.raises(KeypointsError) as e:
-        train.load_clip(config_lib.compose([f"clip={renamed_clip}"]))
+        runs.load_clip(config_lib.compose([f"clip={renamed_clip}"]))
     guess = str(e.value).split("python -m vian_jax.train: ")[1].split(";")[0].split()
     assert guess == HYDRA_MAPPING
-    assert train.load_clip(config_lib.compose([f"clip={renamed_clip}", *guess])).mapping == MAPPING
+    assert runs.load_clip(config_lib.compose([f"clip={renamed_clip}", *guess])).mapping == MAPPING
 
 
 def test_reference_cli_mapping_pairs_and_settings(renamed_clip, tmp_path, capsys):
@@ -162,10 +162,10 @@ def test_contact_ground_and_index_from_both_command_lines(tmp_path, capsys):
     cfg = config_lib.compose(["reference.contact=height", f"run_dir={tmp_path / 'run'}"])
     assert cfg.reference.contact == "height"
     path = tmp_path / "config.yaml"
-    recorded = config_lib.replace(cfg, env=train.resolved_env(cfg))  # as train writes it
+    recorded = config_lib.replace(cfg, env=runs.resolved_env(cfg))  # as train writes it
     path.write_text(config_lib.to_yaml(recorded))
     assert "contact: height" in path.read_text() and config_lib.from_yaml(path) == recorded
-    assert dict(train.build_reference(cfg).meta)["contact"] == "height"
-    assert dict(train.build_reference(config_lib.compose([])).meta)["contact"] == "speed"
+    assert dict(runs.build_reference(cfg).meta)["contact"] == "height"
+    assert dict(runs.build_reference(config_lib.compose([])).meta)["contact"] == "speed"
     with pytest.raises(ValueError, match=r"reference.contact='gamma': expected speed or height"):
         config_lib.compose(["reference.contact=gamma"])

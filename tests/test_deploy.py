@@ -33,13 +33,13 @@ def rollout(run_dir):
 
     from vian_jax import config as config_lib
     from vian_jax._compat import ensure_brax_compat
-    from vian_jax.learn import export, train
+    from vian_jax.learn import policy as policy_lib, runs
     from vian_jax.motion.reference import load_reference
 
     ensure_brax_compat()
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
-    env = train.make_env(cfg, load_reference(run_dir / "reference.npz"), randomize=False)
-    policy = export.make_jax_policy(export.load_params(run_dir / "policy", env, cfg), env, cfg, deterministic=True)
+    env = runs.make_env(cfg, load_reference(run_dir / "reference.npz"), randomize=False)
+    policy = policy_lib.make_jax_policy(policy_lib.load_params(run_dir / "policy", env, cfg), env, cfg, deterministic=True)
 
     @jax.jit
     def run(key):
@@ -182,14 +182,14 @@ def test_onnx_export_of_both_action_distributions(tmp_path, distribution):
     from brax.training.acme import running_statistics
 
     from vian_jax.config import PPOConfig, TrainConfig
-    from vian_jax.learn import export
+    from vian_jax.learn import export, policy as policy_lib
 
     class FastEnv(Fast):
         dt = 0.02
 
     env = FastEnv()
     cfg = TrainConfig(ppo=PPOConfig(policy_hidden=[16, 8], value_hidden=[8], policy_distribution=distribution, init_noise_std=0.3))
-    _, (norm, policy, value) = export._template(env, cfg)
+    _, (norm, policy, value) = policy_lib._template(env, cfg)
     policy = jax.tree.map(lambda x: x + 0.3 * jax.random.normal(jax.random.PRNGKey(3), x.shape), policy)
     obs = np.asarray(jax.random.normal(jax.random.PRNGKey(1), (64, env.observation_size)) * 3.0)
     params = (running_statistics.update(norm, obs), policy, value)
@@ -219,13 +219,13 @@ def flip_rollout(flip_run_dir):
 
     from vian_jax import config as config_lib
     from vian_jax._compat import ensure_brax_compat
-    from vian_jax.learn import export, train
+    from vian_jax.learn import policy as policy_lib, runs
     from vian_jax.motion.reference import load_reference
 
     ensure_brax_compat()
     cfg = config_lib.from_yaml(flip_run_dir / "config.yaml")
-    env = train.make_env(cfg, load_reference(flip_run_dir / "reference.npz"), randomize=False)
-    policy = export.make_jax_policy(export.load_params(flip_run_dir / "policy", env, cfg), env, cfg, deterministic=True)
+    env = runs.make_env(cfg, load_reference(flip_run_dir / "reference.npz"), randomize=False)
+    policy = policy_lib.make_jax_policy(policy_lib.load_params(flip_run_dir / "policy", env, cfg), env, cfg, deterministic=True)
 
     @jax.jit
     def run(key):

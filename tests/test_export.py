@@ -8,6 +8,7 @@ from brax.training.acme import running_statistics
 
 from vian_jax.config import PPOConfig, TrainConfig
 from vian_jax.learn import export
+from vian_jax.learn import policy as policy_lib
 
 
 class FastEnv(Fast):
@@ -21,14 +22,14 @@ def test_numpy_policy_matches_jax(tmp_path, distribution):
     env = FastEnv()
     cfg = TrainConfig(ppo=PPOConfig(policy_hidden=[16, 8], value_hidden=[8], policy_distribution=distribution,
                                     init_noise_std=0.3))
-    net, (norm, policy, value) = export._template(env, cfg)
+    net, (norm, policy, value) = policy_lib._template(env, cfg)
     policy = jax.tree.map(lambda x: x + 0.3 * jax.random.normal(jax.random.PRNGKey(3), x.shape), policy)
     obs = jax.random.normal(jax.random.PRNGKey(1), (64, env.observation_size)) * 3.0
     norm = running_statistics.update(norm, obs)
     params = (norm, policy, value)
-    export.save_params(tmp_path / "policy", params, env)
-    loaded = export.load_params(tmp_path / "policy", env, cfg)
-    want, _ = export.make_jax_policy(loaded, env, cfg, deterministic=True)(obs, jax.random.PRNGKey(2))
+    policy_lib.save_params(tmp_path / "policy", params, env)
+    loaded = policy_lib.load_params(tmp_path / "policy", env, cfg)
+    want, _ = policy_lib.make_jax_policy(loaded, env, cfg, deterministic=True)(obs, jax.random.PRNGKey(2))
     export.export_numpy_policy(tmp_path, params, env, cfg)
     got = export.NumpyPolicy(tmp_path / "policy_export.npz")(np.asarray(obs))
     want = np.asarray(want) if distribution == "tanh_normal" else np.clip(np.asarray(want), -1, 1)

@@ -25,7 +25,7 @@ def _python(code: str, tmp_path) -> str:
 
 
 def test_help_shows_every_field_with_its_docstring(tmp_path):
-    out = _python("from vian_jax import train; train.main(['gait=dog', '--help'])", tmp_path)
+    out = _python("from vian_jax.learn import train; train.main(['gait=dog', '--help'])", tmp_path)
     assert "Powered by Hydra" not in out and "env: {}" not in out
     assert "clip=dog_trot" in out, "values are not the composed ones"
     assert "ppo.num_timesteps=60000000\n      Environment steps to train for." in out

@@ -28,15 +28,12 @@ import json
 import jax
 import jax.numpy as jnp
 import vian_jax
-import vian_jax.train  # the command's short name is the stage module itself
 from vian_jax import config, examples
-from vian_jax.learn import train
-
-assert vian_jax.train is train
+from vian_jax.learn import runs
 
 cfg = config.compose(["gait=horse", "preset=smoke"])
-reference = train.build_reference(cfg)
-env = train.make_env(cfg, reference, randomize=False)
+reference = runs.build_reference(cfg)
+env = runs.make_env(cfg, reference, randomize=False)
 state = jax.jit(env.reset)(jax.random.PRNGKey(0))
 step = jax.jit(env.step)
 for _ in range(3):

@@ -227,13 +227,13 @@ def test_reference_index_follows_the_variant_unless_given():
             config_lib.compose(bad)
 
 
-def test_run_folders_without_the_field_load_as_cycle(tmp_path):
-    text = config_lib.to_yaml(config_lib.compose(["variant=rl", "env.sim_dt=0.005"]))
+def test_a_run_folder_without_the_reference_field_is_refused(tmp_path):
+    text = config_lib.to_yaml(config_lib.compose(["variant=rl", "env.sim_dt=0.005", "env.scene=flat"]))
     old = "\n".join(line for line in text.splitlines() if not line.startswith(("reference:", "  index:", "  contact:")))
     assert "index" not in old
     (tmp_path / "config.yaml").write_text(old)
-    cfg = config_lib.from_yaml(tmp_path / "config.yaml")
-    assert cfg.variant == "rl" and cfg.reference.index == "cycle"  # what variant=rl trained on then
+    with pytest.raises(ValueError, match=r"config.yaml: no field 'reference': a run folder written by an older version"):
+        config_lib.from_yaml(tmp_path / "config.yaml")
     (tmp_path / "config.yaml").write_text(text)
     assert config_lib.from_yaml(tmp_path / "config.yaml").reference.index == "time"
 

@@ -356,10 +356,10 @@ def test_checkpointer_moves_nothing_when_no_checkpoint_restores(tmp_path):
 
 
 def test_resume_extends_num_timesteps_in_whole_epochs_and_keeps_the_rest(tmp_path):
-    from vian_jax.learn import train
+    from vian_jax.learn import runs, train
 
     stored = config_lib.compose(["gait=horse", "preset=smoke", f"run_dir={tmp_path}"])  # epochs of 1024 env steps
-    (tmp_path / "config.yaml").write_text(config_lib.to_yaml(config_lib.replace(stored, env=train.resolved_env(stored))))
+    (tmp_path / "config.yaml").write_text(config_lib.to_yaml(config_lib.replace(stored, env=runs.resolved_env(stored))))
     (tmp_path / "checkpoints" / "2048").mkdir(parents=True)
     defaults = config_lib.TrainConfig()  # what the command line composes (the default preset), overrides applied
     given = config_lib.replace(defaults, resume=str(tmp_path), ppo=config_lib.replace(defaults.ppo, num_timesteps=5000),

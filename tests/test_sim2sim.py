@@ -24,7 +24,7 @@ def _cli(module: str, *args: str, env_extra: dict | None = None) -> subprocess.C
 
 def test_c_engine_evaluation_end_to_end(run_dir):
     from vian_jax import cli
-    from vian_jax.learn.evaluate import results_path
+    from vian_jax.learn.runs import results_path
 
     overrides = ["engine=mujoco", "eval.time_limit=1.0"]
     proc = _cli("vian_jax.evaluate", str(run_dir), *overrides, "--trials", "2")
@@ -43,7 +43,7 @@ def test_c_engine_evaluation_end_to_end(run_dir):
     assert not (run_dir / "eval.json").read_text() == path.read_text()  # the MJX evaluation stays
     # the run trained on the default ground, Table I's steps: the C engine walks the full model with them, randomized
     from vian_jax import config as config_lib
-    from vian_jax import sim2sim
+    from vian_jax.learn import sim2sim
 
     assert results["engine"]["scene"] == "steps"
     assert sim2sim._randomization(config_lib.from_yaml(run_dir / "config.yaml")).on("terrain_steps")
@@ -138,7 +138,7 @@ def flip_run_dir(tmp_path_factory):
 def test_backflip_c_engine_evaluation_end_to_end(flip_run_dir):
     """The backflip protocol (vian_jax/learn/backflip_eval.py) through the controller in the C engine: the MJX
     evaluation's measures and trial length, from the CLI."""
-    from vian_jax.learn.evaluate import results_path
+    from vian_jax.learn.runs import results_path
 
     proc = _cli("vian_jax.evaluate", str(flip_run_dir), "engine=mujoco", "--trials", "2")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]

@@ -189,8 +189,8 @@ SHARED = ("_compat", "_lazy", "cli", "config", "conf", "examples")
 
 
 def stage_of(module: str, graph: dict[str, set[str]], package: str = PACKAGE) -> int | None:
-    """The index in STAGES of a module's stage: its folder's; for another top-level module (a command's
-    short name such as vian_jax.train) the latest stage it imports; None for the package and SHARED."""
+    """The index in STAGES of a module's stage: its folder's; for another top-level module the latest
+    stage it imports; None for the package and SHARED."""
     parts = module.split(".")
     if len(parts) == 1 or parts[1] in SHARED:
         return None
@@ -245,21 +245,59 @@ def test_each_stage_folder_names_what_it_offers():
             assert getattr(pkg, name) is not None, f"vian_jax.{stage}.{name}"
 
 
-#: The commands' and old imports' short names at the top (`python -m vian_jax.train`), and their stage modules.
-SHORT_NAMES = {"train": "learn.train", "evaluate": "learn.evaluate", "video": "learn.video", "export": "learn.export",
-               "play": "learn.play", "sim2sim": "learn.sim2sim", "backflip_eval": "learn.backflip_eval",
-               "reference": "motion.reference", "deploy": "sim.deploy"}
+#: The commands' modules at the top (`python -m vian_jax.train`) and the stage module whose `main` each calls.
+COMMANDS = {"train": "learn.train", "evaluate": "learn.evaluate", "video": "learn.video", "export": "learn.export",
+            "play": "learn.play", "backflip_eval": "learn.backflip_eval", "reference": "motion.reference_cli"}
 
 
-def test_a_short_name_is_its_stage_module():
-    """`from vian_jax.train import run` and `monkeypatch.setattr(vian_jax.train, ...)` reach the stage
-    module itself, not a copy; no other top-level module is left besides SHARED."""
-    import importlib
+def test_a_command_module_only_calls_its_stage_main():
+    """A top-level command module is a docstring and one `if __name__ == "__main__":` block that imports
+    its stage module's `main` (and the CLI helpers) and calls it; imported, it defines nothing. No other
+    top-level module is left besides SHARED."""
+    files = module_files()
+    for short, target in COMMANDS.items():
+        path = files[f"{PACKAGE}.{short}"]
+        body = ast.parse(path.read_text(), str(path)).body
+        assert isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant), f"{path.name}: a docstring first"
+        assert len(body) == 2 and isinstance(body[1], ast.If) and _is_main_guard(body[1].test), (
+            f"{path.name}: expected only a docstring and the `if __name__ == \"__main__\":` block")
+        imported = {n.module for n in ast.walk(body[1]) if isinstance(n, ast.ImportFrom)}
+        assert f"{PACKAGE}.{target}" in imported and imported <= {f"{PACKAGE}.{target}", PACKAGE}, (path.name, imported)
+    top = {m.split(".")[1] for m in files if m.count(".") >= 1}
+    assert top == {*STAGES, *SHARED, *COMMANDS}, sorted(top ^ {*STAGES, *SHARED, *COMMANDS})
 
-    for short, target in SHORT_NAMES.items():
-        assert importlib.import_module(f"{PACKAGE}.{short}") is importlib.import_module(f"{PACKAGE}.{target}"), short
-    top = {m.split(".")[1] for m in module_files() if m.count(".") >= 1}
-    assert top == {*STAGES, *SHARED, *SHORT_NAMES}, sorted(top - {*STAGES, *SHARED, *SHORT_NAMES})
+
+def _module_swaps(path: Path) -> list[str]:
+    """Lines of a module that put something into, or take something out of, `sys.modules`."""
+    def is_sys_modules(node: ast.expr) -> bool:
+        return isinstance(node, ast.Attribute) and node.attr == "modules" and isinstance(node.value, ast.Name) \
+            and node.value.id == "sys"
+
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        targets = []
+        if isinstance(node, (ast.Assign, ast.AugAssign, ast.AnnAssign, ast.Delete)):
+            targets = node.targets if isinstance(node, (ast.Assign, ast.Delete)) else [node.target]
+        swapped = any(isinstance(t, ast.Subscript) and is_sys_modules(t.value) for t in targets)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and is_sys_modules(node.func.value):
+            swapped = swapped or node.func.attr in ("update", "setdefault", "pop", "popitem", "clear")
+        if swapped:
+            found.append((node.lineno, f"{path.name}:{node.lineno}: {ast.unparse(node)}"))
+    return [line for _, line in sorted(found)]
+
+
+def test_no_module_swaps_itself_into_sys_modules():
+    """A name is one module: none of the package's modules replaces an entry of `sys.modules` (an old
+    name that is another module once imported)."""
+    found = [hit for path in module_files().values() for hit in _module_swaps(path)]
+    assert not found, "modules that change sys.modules:\n" + "\n".join(found)
+
+
+def test_the_swap_finder_sees_the_old_shapes(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text("import sys\nsys.modules[__name__] = other\nsys.modules.update(a=b)\ndel sys.modules['x']\n"
+                    "fine = 'jax' in sys.modules\nalso_fine = sys.modules.get('jax')\n")
+    assert [h.split(": ", 1)[0] for h in _module_swaps(path)] == ["m.py:2", "m.py:3", "m.py:4"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -344,7 +382,7 @@ def test_a_registry_line_is_all_the_factories_need(monkeypatch):
 
 
 @pytest.mark.parametrize("modules", [("vian_jax.learn.runs",),
-                                     ("vian_jax.motion", "vian_jax.sim", "vian_jax.learn", "vian_jax.config", "vian_jax.deploy")],
+                                     ("vian_jax.motion", "vian_jax.sim", "vian_jax.learn", "vian_jax.config", "vian_jax.sim.deploy")],
                          ids=["runs", "stage-folders"])
 def test_the_run_folder_module_loads_neither_jax_nor_mujoco(modules):
     """vian_jax.learn.runs sits under every command; importing it, and the stage folders (whose

@@ -85,14 +85,14 @@ def test_the_evaluation_compiled_during_training_fits_the_trained_policy(smoke_r
 def test_exported_numpy_policy_matches_jax(smoke_run):
     import jax
 
-    from vian_jax.learn import export, train
+    from vian_jax.learn import export, policy as policy_lib, runs
     from vian_jax.motion.reference import load_reference
 
     run_dir, _ = smoke_run
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
-    env = train.make_env(cfg, load_reference(run_dir / "reference.npz"))
-    params = export.load_params(run_dir / "policy", env, cfg)
-    jax_policy = export.make_jax_policy(params, env, cfg, deterministic=True)
+    env = runs.make_env(cfg, load_reference(run_dir / "reference.npz"))
+    params = policy_lib.load_params(run_dir / "policy", env, cfg)
+    jax_policy = policy_lib.make_jax_policy(params, env, cfg, deterministic=True)
     obs = jax.jit(env.reset)(jax.random.PRNGKey(0)).obs
     want, _ = jax_policy(obs, jax.random.PRNGKey(1))
     state_obs = obs["state"] if isinstance(obs, dict) else obs
@@ -166,12 +166,12 @@ def test_unknown_env_field_is_a_clear_error_before_anything_is_written(tmp_path)
 
 
 def test_notebook_config_equals_cli_config(smoke_run):
-    from vian_jax.learn import train
+    from vian_jax.learn import runs
 
     run_dir, _ = smoke_run
     stored = config_lib.from_yaml(run_dir / "config.yaml")
     composed = config_lib.compose([*GAIT_ARGS, "preset=smoke", f"run_dir={run_dir}"])
-    assert config_lib.replace(composed, env=train.resolved_env(composed)) == stored
+    assert config_lib.replace(composed, env=runs.resolved_env(composed)) == stored
 
 
 def test_config_yaml_records_the_full_env_config(tmp_path):
@@ -180,7 +180,7 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
 
     import yaml
 
-    from vian_jax.learn import tasks, train
+    from vian_jax.learn import runs, tasks, train
     from vian_jax.sim.envs import base
 
     overrides = {"sim_dt": 0.004, "reward": {"scales": {"motion": 2.0}}}
@@ -197,60 +197,35 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
         loaded = config_lib.from_yaml(run_dir / "config.yaml")
     expected = base.apply_overrides(tasks.default_config("gait"), overrides, "test")
     assert base.apply_overrides(tasks.default_config("gait"), loaded.env, "test") == expected
-    assert train.make_env(loaded, None, randomize=False).n_substeps == 5
+    assert runs.make_env(loaded, None, randomize=False).n_substeps == 5
 
 
-@pytest.mark.parametrize("overrides, env", [([], {}), (["env.steering.gain=1"], {"steering": {"gain": 1}})])
-def test_run_folder_without_the_full_env_config_warns(tmp_path, overrides, env):
-    import warnings
+@pytest.mark.parametrize("drop, field", [("env", "env.sim_dt"), ("scene", "env.scene"), ("reference", "reference")])
+def test_a_run_folder_of_an_older_version_is_refused_in_one_line(tmp_path, drop, field):
+    """A config.yaml without the fields every run folder records now (the env's full configuration, its
+    scene, the reference's indexing) is refused by name, by the loader and by `python -m vian_jax.evaluate`."""
+    import yaml
 
-    path = tmp_path / "config.yaml"
-    path.write_text(config_lib.to_yaml(config_lib.compose(["gait=horse", *overrides])))  # as before commit bf7d3a0
-    shown = str(env).replace("{", r"\{").replace("}", r"\}")
-    with pytest.warns(UserWarning, match=rf"config.yaml: field 'env' records only the overrides {shown}, .*env.sim_dt=0.004"):
-        loaded = config_lib.from_yaml(path)
-    assert loaded.env == {**env, "scene": "flat"}  # such a run trained on flat ground: it keeps it
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # the physics step given: nothing to warn about
-        assert config_lib.from_yaml(path, ["env.sim_dt=0.004"]).env == {**env, "scene": "flat", "sim_dt": 0.004}
-
-
-def _flat_era_env() -> dict:
-    """The `env` a gait run's config.yaml recorded before the steps default (from commit bf7d3a0 on): every
-    field, with scene flat and terrain_steps false, the only two that the steps default changed."""
-    from vian_jax import train
-
-    env = train.resolved_env(config_lib.compose(["gait=horse", "env.scene=flat", "env.randomization.terrain_steps=false"]))
-    assert env == {**train.resolved_env(config_lib.compose(["gait=horse"])), "scene": "flat",
-                   "randomization": {**env["randomization"], "terrain_steps": False}}
-    return env
-
-
-@pytest.mark.parametrize("record", ["overrides only (before bf7d3a0)", "full env, flat era"])
-def test_a_run_folder_from_before_the_steps_default_keeps_its_flat_ground(tmp_path, record):
-    """An old gait run evaluates as it trained, on flat ground without the terrain steps, in MJX and in the C
-    engine, and not in this version's steps scene; `env.scene=steps env.randomization.terrain_steps=true` puts it on
-    the randomized steps. A config.yaml without the scene field (overrides only) takes flat, not the new default."""
-    import warnings
-
-    from vian_jax import sim2sim, train
+    from vian_jax.learn import runs
 
     cfg = config_lib.compose(["gait=horse", f"run_dir={tmp_path}"])
-    env = {"steering": {"gain": 1}} if record.startswith("overrides") else _flat_era_env()
+    stored = yaml.safe_load(config_lib.to_yaml(config_lib.replace(cfg, env=runs.resolved_env(cfg))))
+    if drop == "env":
+        stored["env"] = {"steering": {"gain": 1}}  # the overrides alone
+    elif drop == "scene":
+        del stored["env"]["scene"]
+    else:
+        del stored["reference"]
     path = tmp_path / "config.yaml"
-    path.write_text(config_lib.to_yaml(config_lib.replace(cfg, env=env)))
-    assert ("scene" in path.read_text()) == (not record.startswith("overrides"))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the overrides-only record warns about the physics step (tested above)
-        loaded = config_lib.from_yaml(path)
-        on_steps = config_lib.from_yaml(path, ["env.scene=steps", "env.randomization.terrain_steps=true"])
-    mjx_env = train.make_env(loaded, None)
-    assert mjx_env.config.scene == "flat" and mjx_env.step_geom_ids.size == 0
-    assert mjx_env.config.randomization.terrain_steps is False
-    c_engine = sim2sim.env_config(loaded)
-    assert c_engine.scene == "flat" and c_engine.randomization.terrain_steps is False
-    assert train.make_env(on_steps, None).config.randomization.terrain_steps is True
-    assert sim2sim.env_config(on_steps).scene == "steps"
+    path.write_text(yaml.safe_dump(stored))
+    message = rf"{path}: no field '{field}': a run folder written by an older version of vian_jax"
+    with pytest.raises(ValueError, match=message):
+        config_lib.from_yaml(path)
+    proc = subprocess.run([sys.executable, "-m", "vian_jax.evaluate", str(tmp_path)], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    last = proc.stderr.strip().splitlines()[-1]
+    assert proc.returncode == 1 and last.startswith(f"[vian_jax] error: {path}: no field '{field}'"), proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr and last.endswith("train it again with this version")
 
 
 def test_env_scene_flat_alone_is_flat_ground_and_the_default_is_the_steps(tmp_path):
@@ -259,7 +234,7 @@ def test_env_scene_flat_alone_is_flat_ground_and_the_default_is_the_steps(tmp_pa
     config.yaml records terrain_steps null (it follows the scene, also on evaluation overrides)."""
     import yaml
 
-    from vian_jax import sim2sim, train
+    from vian_jax.learn import runs, sim2sim, train
 
     for overrides, scene, row in ((["env.scene=flat"], "flat", False), ([], "steps", True)):
         cfg = config_lib.compose(["gait=horse", *overrides, f"run_dir={tmp_path / scene}"])
@@ -267,7 +242,7 @@ def test_env_scene_flat_alone_is_flat_ground_and_the_default_is_the_steps(tmp_pa
         run_dir.mkdir()
         (run_dir / "config.yaml").write_text(config_lib.to_yaml(cfg))  # as train.run writes it
         loaded = config_lib.from_yaml(run_dir / "config.yaml")
-        env = train.make_env(loaded, None)
+        env = runs.make_env(loaded, None)
         assert env.config.scene == scene and env.config.randomization.terrain_steps is row
         assert (env.step_geom_ids.size > 0) == row and (env.randomization_fn is not None)
         assert sim2sim.env_config(loaded).randomization.terrain_steps is row
@@ -275,16 +250,16 @@ def test_env_scene_flat_alone_is_flat_ground_and_the_default_is_the_steps(tmp_pa
         assert stored["scene"] == scene and stored["randomization"]["terrain_steps"] is None
         if scene == "steps":  # a steps run evaluated on flat ground: env.scene=flat alone there too
             flat = config_lib.from_yaml(run_dir / "config.yaml", ["env.scene=flat"])
-            assert train.make_env(flat, None).config.randomization.terrain_steps is False
+            assert runs.make_env(flat, None).config.randomization.terrain_steps is False
 
 
 def test_env_overrides_need_no_plus_and_update_reward_weights():
     """`env.a.b=v` works on the command line (no Hydra `+`), and a reward weight keeps the others."""
-    from vian_jax.learn import tasks, train
+    from vian_jax.learn import runs, tasks
 
     cfg = config_lib.compose(["task=backflip", "env.reward.reference_clock=plan", "env.reward.scales.rotation=0.5"])
     assert cfg.env == {"reward": {"reference_clock": "plan", "scales": {"rotation": 0.5}}}
-    env = train.make_env(cfg, None, randomize=False)
+    env = runs.make_env(cfg, None, randomize=False)
     scales = env.config.reward.scales
     defaults = tasks.default_config("backflip").reward.scales
     assert scales == {**defaults, "rotation": 0.5} and env.config.reward.reference_clock == "plan"
@@ -311,11 +286,12 @@ def test_two_videos_in_a_process_without_gl(smoke_run, tmp_path):
     run_dir, _ = smoke_run
     script = (
         "import sys; import mujoco\n"
-        "from vian_jax import config, train, video\n"
+        "from vian_jax import config\n"
+        "from vian_jax.learn import runs, video\n"
         "from vian_jax.motion.reference import load_reference\n"
         "run = __import__('pathlib').Path(sys.argv[1])\n"
         "cfg = config.from_yaml(run / 'config.yaml'); ref = load_reference(run / 'reference.npz')\n"
-        "env = train.make_env(cfg, ref)\n"
+        "env = runs.make_env(cfg, ref)\n"
         "for name in ('a.mp4', 'b.mp4'):\n"
         "    assert video.rollout_video(run, cfg=cfg, env=env, reference=ref, out_name=name) is not None, name\n"
     )

@@ -8,8 +8,9 @@ The folders follow the pipeline, each stage reading only those before it:
   evaluation (MJX and the MuJoCo C engine), export, video.
 
 Beside them: `config` (the one configuration object) and `conf/` (its Hydra defaults), `cli`,
-`examples` (the built-in clips) and the A1's MJCF files. The commands keep their short names:
-``python -m vian_jax.train|evaluate|reference|video|export|play|backflip_eval``.
+`examples` (the built-in clips) and the A1's MJCF files. The commands
+``python -m vian_jax.train|evaluate|reference|video|export|play|backflip_eval`` are modules here
+that only call their stage module's `main` (importing one does nothing).
 """
 
 from pathlib import Path

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import math
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -383,28 +382,19 @@ def to_yaml(cfg: TrainConfig) -> str:
 def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
     """Loads a run folder's stored `config.yaml`, with `key=value` overrides on top; unknown keys are an error.
 
-    Run folders written before commit bf7d3a0 (2026-12-12) record only the `env` overrides, not the
-    environment's full configuration; their env takes this version's defaults, and a warning says so
-    (unless `overrides` set `env.sim_dt`, the default that changed then), except the scene: a stored
-    `env` without `scene` keeps the flat ground every run had before the gaits' steps default.
+    The file must record every field that a run folder records since the environment's full
+    configuration is written there (`reference`, and `env` with its physics step and scene); a file
+    from an older version of vian_jax is refused (ValueError naming the file and the missing field):
+    train the run again with this version.
     """
     stored = OmegaConf.load(path)
     env = stored.get("env")
-    env = OmegaConf.to_container(env) if isinstance(env, DictConfig) else {}
-    if "sim_dt" not in env and not any(o.startswith("env.sim_dt=") for o in overrides):
-        from vian_jax.sim.robot import constants
-
-        warnings.warn(
-            f"{path}: field 'env' records only the overrides {env}, not the "
-            f"environment's full configuration (a run folder from before 2026-12-12 19:18 UTC); its environment takes this version's "
-            f"defaults, e.g. the physics step sim_dt={constants.SIM_DT} s. Runs made before then trained at 0.004 s: "
-            "pass env.sim_dt=0.004 to evaluate one as trained; to resume one, add 'sim_dt: 0.004' under 'env:' in that file.",
-            stacklevel=2,
-        )
-    if "reference" not in stored:  # a run folder from before reference.index: folded cycles
-        stored.reference = {"index": "cycle"}
-    if "scene" not in env:  # a stored env without its scene trained before the gaits' steps default: flat ground
-        stored.env = {**env, "scene": "flat"}
+    missing = [name for name, present in (("reference", "reference" in stored),
+                                          ("env.sim_dt", isinstance(env, DictConfig) and "sim_dt" in env),
+                                          ("env.scene", isinstance(env, DictConfig) and "scene" in env)) if not present]
+    if missing:
+        raise ValueError(f"{path}: no field {missing[0]!r}: a run folder written by an older version of vian_jax"
+                         " (it does not record the environment's full configuration); train it again with this version")
     node = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored, OmegaConf.from_dotlist(list(overrides)))
     return to_object(node)
 

@@ -1,19 +1,12 @@
-"""``python -m vian_jax.play``: the C-engine player.
+"""``python -m vian_jax.play RUN_DIR``: the C-engine player (its code: `vian_jax.learn.play`).
 
-Its code is `vian_jax.learn.play`; this module keeps the old name working, for the command line
-and for imports (``from vian_jax.play import play_video``): imported, it is that module itself.
+Only the command: importing this module does nothing; import `vian_jax.learn.play` for its functions.
 """
 
-import sys
-
-if __name__ == "__main__":  # the command: the libraries' start-up lines are silenced before its imports run
+if __name__ == "__main__":  # the libraries' start-up lines are silenced before the command's imports run
     from vian_jax import cli
 
     cli.quiet_third_party()
     from vian_jax.learn.play import main
 
     main()
-else:
-    from vian_jax.learn import play as _module
-
-    sys.modules[__name__] = _module

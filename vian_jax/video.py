@@ -1,19 +1,12 @@
-"""``python -m vian_jax.video``: the rollout video command.
+"""``python -m vian_jax.video RUN_DIR``: the rollout video command (its code: `vian_jax.learn.video`).
 
-Its code is `vian_jax.learn.video`; this module keeps the old name working, for the command line
-and for imports (``from vian_jax.video import rollout_video``): imported, it is that module itself.
+Only the command: importing this module does nothing; import `vian_jax.learn.video` for its functions.
 """
 
-import sys
-
-if __name__ == "__main__":  # the command: the libraries' start-up lines are silenced before its imports run
+if __name__ == "__main__":  # the libraries' start-up lines are silenced before the command's imports run
     from vian_jax import cli
 
     cli.quiet_third_party()
     from vian_jax.learn.video import main
 
     main()
-else:
-    from vian_jax.learn import video as _module
-
-    sys.modules[__name__] = _module

@@ -1,8 +1,7 @@
-"""The backflip's evaluation by its earlier name, and `python -m vian_jax.backflip_eval RUN_DIR | --open-loop`.
+"""`python -m vian_jax.backflip_eval RUN_DIR | --open-loop`: a backflip run's evaluation and the open-loop check.
 
-The protocol, its measures and the open-loop check live in vian_jax.learn.tasks.backflip (the backflip
-task); this module offers them under the names they had here, plus :func:`evaluate_run` for a run
-folder and the command line:
+The protocol, its measures and the open-loop check are the backflip task's (vian_jax.learn.tasks.backflip);
+this module is :func:`evaluate_run` for a run folder and the command line:
 
 ``python -m vian_jax.backflip_eval RUN_DIR`` evaluates a trained run (writes RUN_DIR/eval.json, as
 ``python -m vian_jax.evaluate RUN_DIR`` does); ``python -m vian_jax.backflip_eval --open-loop``
@@ -16,15 +15,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from vian_jax.learn.tasks.backflip import (  # noqa: F401
-    TRACE_KEYS,
-    evaluate_backflip,
-    format_backflip_table,
-    open_loop_check,
-    rollout_backflip,
-    summarize_backflip,
-    trial_metrics,
-)
+from vian_jax.learn.tasks.backflip import format_backflip_table, open_loop_check
 
 _FILE = "vian_jax/learn/backflip_eval.py"
 

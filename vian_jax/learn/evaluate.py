@@ -22,22 +22,10 @@ from pathlib import Path
 
 from vian_jax.config import TrainConfig
 from vian_jax.learn import runs
-from vian_jax.learn.runs import env_eval_overrides, load_policy, results_path, zero_policy  # noqa: F401  (defined here before)
 
 # Importing this module loads neither JAX nor MJX (the task registry is read when a function needs it):
 # `main` silences the libraries' start-up lines first, and a worker process of the C-engine evaluation,
 # which imports the command's module again, starts quiet.
-_MOVED = {"rollout": "vian_jax.learn.rollout", "gait_trace": "vian_jax.learn.tasks.gait",
-          "summarize": "vian_jax.learn.tasks.gait", "trial_metrics": "vian_jax.learn.tasks.gait"}
-
-
-def __getattr__(name: str):
-    """The names defined here before they moved (`_MOVED`), from their modules."""
-    if name in _MOVED:
-        import importlib
-
-        return getattr(importlib.import_module(_MOVED[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, reference=None, num_trials: int | None = None,
@@ -64,7 +52,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
                **task.evaluate(eval_env, policy, cfg, num_trials)}
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
+    Path(out or runs.results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
     return results
 
 
@@ -107,7 +95,7 @@ def main(argv: list[str] | None = None) -> None:
         engine, config_overrides = sim2sim.split_engine(args.overrides)  # engine=mujoco: the C engine
         cfg = runs.load_config(run_dir, config_overrides)
         runs.use_compilation_cache(cfg.compilation_cache)  # a second evaluation loads its compiled rollout
-        out = Path(args.out) if args.out else results_path(run_dir, args.overrides)
+        out = Path(args.out) if args.out else runs.results_path(run_dir, args.overrides)
         run = sim2sim.evaluate if engine == "mujoco" else evaluate
         results = run(run_dir, cfg=cfg, num_trials=args.trials, out=out, overrides=config_overrides)
     print(format_table(results))

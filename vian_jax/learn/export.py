@@ -2,7 +2,7 @@
 
 * `policy/params.msgpack` + `policy/network.json`: the Brax PPO parameters (normalizer, policy,
   value) for `vian_jax.learn.evaluate` and for continuing work in JAX (written and read by
-  `vian_jax.learn.policy`, whose functions this module also offers under their old names).
+  `vian_jax.learn.policy`).
 * `policy_export.npz` + `policy_export.json`: a NumPy-only deterministic policy for the robot's
   computer (no JAX needed): observation normalization, the MLP weights, and the layout of the
   observation and action vectors. `NumpyPolicy(path)(obs)` returns the action in [-1, 1]; the
@@ -20,7 +20,7 @@ import numpy as np
 
 from vian_jax.config import TrainConfig
 from vian_jax.sim.deploy import DEPLOY_FILE, DEPLOY_VERSION
-from vian_jax.learn.policy import _template, load_params, make_jax_policy, obs_size_of, save_params  # noqa: F401  (their home before)
+from vian_jax.learn.policy import load_params, make_jax_policy, obs_size_of
 
 EXPORT_VERSION = 1
 

@@ -27,8 +27,7 @@ import numpy as np
 
 from vian_jax import config as config_lib
 from vian_jax.learn import rundir
-from vian_jax.learn.runs import (  # noqa: F401  (also offered here, where they were defined before)
-    build_reference, load_clip, make_env, make_randomization_fn, resolved_env, use_compilation_cache)
+from vian_jax.learn.runs import build_reference, make_env, make_randomization_fn, resolved_env, use_compilation_cache
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
 from vian_jax.learn.timing import PhaseTimes
