@@ -124,14 +124,13 @@ def _row_result(cfg, res: dict, wall: float, run_dir: Path) -> dict:
 def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = False) -> list[dict]:
     """Evaluates each run folder again (its config.yaml plus `overrides`), or with `stored` reads its
     eval.json; one result per folder."""
-    from vian_jax import config as config_lib
     from vian_jax.learn import evaluate, runs
 
     results = []
     for run_dir in run_dirs:
         if not (run_dir / "config.yaml").is_file():
             raise FileNotFoundError(f"paper_table.py --from-runs: {run_dir}/config.yaml not found (not a run folder)")
-        cfg = config_lib.from_yaml(run_dir / "config.yaml", overrides)
+        cfg = runs.load_config(run_dir, overrides)
         if cfg.task != "gait":
             raise ValueError(f"paper_table.py --from-runs: {run_dir} is task={cfg.task}: Table II has gaits only")
         if stored:

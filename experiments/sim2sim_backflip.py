@@ -47,13 +47,12 @@ def main() -> None:
                         help="configuration overrides for every row, e.g. eval.randomize=false (the nominal robot)")
     args = parser.parse_args()
 
-    from vian_jax import config as config_lib
     from vian_jax._compat import ensure_brax_compat
-    from vian_jax.learn import sim2sim
+    from vian_jax.learn import runs, sim2sim
 
     ensure_brax_compat()
     run_dir = Path(args.run_dir)
-    cfg = config_lib.from_yaml(run_dir / "config.yaml", list(args.set))
+    cfg = runs.load_config(run_dir, list(args.set))
     if cfg.task != "backflip":
         raise SystemExit(f"{run_dir}: task {cfg.task!r}; expected a task=backflip run")
     base = sim2sim.Perturbation()
@@ -63,7 +62,7 @@ def main() -> None:
         ("no shin collisions", cfg, sim2sim.PHYSICS_DT, dataclasses.replace(base, collision_off=("calf",))),
         ("feet-only collisions", cfg, sim2sim.PHYSICS_DT,
          dataclasses.replace(base, collision_off=("trunk", "hip", "thigh", "calf"))),
-        ("no latency", config_lib.from_yaml(run_dir / "config.yaml", [*args.set, "env.randomization.latency=false"]),
+        ("no latency", runs.load_config(run_dir, [*args.set, "env.randomization.latency=false"]),
          sim2sim.PHYSICS_DT, base),
     ]
     rows = []

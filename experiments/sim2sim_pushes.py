@@ -27,13 +27,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
 
-    from vian_jax import config as config_lib
     from vian_jax._compat import ensure_brax_compat
-    from vian_jax.learn import sim2sim
+    from vian_jax.learn import runs, sim2sim
 
     ensure_brax_compat()
     run_dir = Path(args.run_dir)
-    cfg = config_lib.from_yaml(run_dir / "config.yaml")
+    cfg = runs.load_config(run_dir)
     perts = ([sim2sim.Perturbation(push_force=f, push_time=args.push_time) for f in args.forces]
              + [sim2sim.Perturbation(slippery_friction=mu) for mu in args.slippery]
              + [sim2sim.Perturbation(payload=kg) for kg in args.payload])

@@ -49,9 +49,9 @@ def test_hydra_mapping_and_clip_settings_reach_the_reference_and_config_yaml(ren
     assert float(ref.period) == pytest.approx(1.05, rel=1e-6)
     # Recorded in config.yaml (as train writes it: the env's every field), so resume / evaluate rebuild the same reference.
     path = tmp_path / "config.yaml"
-    recorded = config_lib.replace(cfg, env=runs.resolved_env(cfg))
+    recorded = runs.prepare(cfg)
     path.write_text(config_lib.to_yaml(recorded))
-    assert config_lib.from_yaml(path) == recorded
+    assert runs.load_config(tmp_path) == recorded
 
 
 def test_hydra_mapping_file_name_and_dict_syntax(tmp_path):
@@ -162,9 +162,9 @@ def test_contact_ground_and_index_from_both_command_lines(tmp_path, capsys):
     cfg = config_lib.compose(["reference.contact=height", f"run_dir={tmp_path / 'run'}"])
     assert cfg.reference.contact == "height"
     path = tmp_path / "config.yaml"
-    recorded = config_lib.replace(cfg, env=runs.resolved_env(cfg))  # as train writes it
+    recorded = runs.prepare(cfg)  # as train writes it
     path.write_text(config_lib.to_yaml(recorded))
-    assert "contact: height" in path.read_text() and config_lib.from_yaml(path) == recorded
+    assert "contact: height" in path.read_text() and runs.load_config(tmp_path) == recorded
     assert dict(runs.build_reference(cfg).meta)["contact"] == "height"
     assert dict(runs.build_reference(config_lib.compose([])).meta)["contact"] == "speed"
     with pytest.raises(ValueError, match=r"reference.contact='gamma': expected speed or height"):

@@ -381,6 +381,68 @@ def test_a_registry_line_is_all_the_factories_need(monkeypatch):
         tasks.default_config("hop")
 
 
+# --------------------------------------------------------------------------------------------
+# The env config: resolved once (vian_jax.learn.runs.resolved_env), passed on as the task's object.
+
+#: The functions that may apply a mapping of fields to an env config: the applier itself, the env
+#: factory's keyword overrides, and the one place that reads a run's `env` fields.
+ENV_MERGERS = {"sim.envs.base": {"apply_overrides"}, "learn.tasks": {"make"}, "learn.runs": {"resolved_env"}}
+
+
+def _env_merges(path: Path, allowed: set[str] = frozenset()) -> list[str]:
+    """Lines outside the functions `allowed` that merge fields onto an env config: a call of
+    `apply_overrides` (or a `_merge` helper), or a read of an `env` attribute as a mapping
+    (`dict(cfg.env)`, `{**cfg.env}`, `cfg.env.items()`, `cfg.env["sim_dt"]`)."""
+
+    def is_env(node: ast.expr) -> bool:
+        return isinstance(node, ast.Attribute) and node.attr == "env"
+
+    def merges(node: ast.AST) -> bool:
+        if isinstance(node, ast.Call):
+            name = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+            if name in ("apply_overrides", "_merge"):
+                return True
+            if name == "dict" and any(is_env(a) for a in node.args):
+                return True
+            if isinstance(node.func, ast.Attribute) and is_env(node.func.value) and name in ("items", "keys", "values", "get"):
+                return True
+        if isinstance(node, ast.Dict) and any(k is None and is_env(v) for k, v in zip(node.keys, node.values)):
+            return True
+        return isinstance(node, ast.Subscript) and is_env(node.value)
+
+    found = []
+
+    def visit(node: ast.AST, function: str | None) -> None:
+        for child in ast.iter_child_nodes(node):
+            inner = child.name if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)) and function is None else function
+            if merges(child) and inner not in allowed:
+                found.append((child.lineno, f"{path.name}:{child.lineno}: {ast.unparse(child)}"))
+            visit(child, inner)
+
+    visit(ast.parse(path.read_text(), str(path)), None)
+    return [line for _, line in sorted(found)]
+
+
+def test_no_module_merges_the_env_fields_again():
+    """A run's `env` is applied to its task's config dataclass in one function (runs.resolved_env);
+    everything after it (the env factory, the evaluation's env, the C engine, the --help page) takes
+    that object."""
+    found = [hit for mod, path in module_files().items()
+             for hit in _env_merges(path, ENV_MERGERS.get(mod.removeprefix(PACKAGE + "."), set()))]
+    assert not found, "env fields merged outside vian_jax.learn.runs.resolved_env:\n" + "\n".join(found)
+
+
+def test_the_merge_finder_sees_the_old_shapes(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text("def make_env(cfg):\n    return base.apply_overrides(default, dict(cfg.env), 'env')\n"
+                    "def eval_env(cfg, extra):\n    return _merge(dict(cfg.env), extra)\n"
+                    "x = {**cfg.env, 'scene': 'flat'}\ny = cfg.env['sim_dt']\nz = cfg.env.get('scene')\n"
+                    "def resolved_env(cfg):\n    return base.apply_overrides(default, dict(cfg.env), 'env')\n"
+                    "fine = make(cfg.task, config=cfg.env)\nalso_fine = env.config.scene\n")
+    assert [h.split(": ", 1)[0] for h in _env_merges(path, {"resolved_env"})] == [
+        "m.py:2", "m.py:2", "m.py:4", "m.py:4", "m.py:5", "m.py:6", "m.py:7"]
+
+
 @pytest.mark.parametrize("modules", [("vian_jax.learn.runs",),
                                      ("vian_jax.motion", "vian_jax.sim", "vian_jax.learn", "vian_jax.config", "vian_jax.sim.deploy")],
                          ids=["runs", "stage-folders"])

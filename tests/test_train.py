@@ -169,9 +169,9 @@ def test_notebook_config_equals_cli_config(smoke_run):
     from vian_jax.learn import runs
 
     run_dir, _ = smoke_run
-    stored = config_lib.from_yaml(run_dir / "config.yaml")
+    stored = runs.load_config(run_dir)
     composed = config_lib.compose([*GAIT_ARGS, "preset=smoke", f"run_dir={run_dir}"])
-    assert config_lib.replace(composed, env=runs.resolved_env(composed)) == stored
+    assert runs.prepare(composed) == stored
 
 
 def test_config_yaml_records_the_full_env_config(tmp_path):
@@ -194,9 +194,8 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
     assert stored["randomization"]["latency_range"] == [0.0, 0.04] and stored["steering"]["gain"] == 0.5
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a full record raises no warning
-        loaded = config_lib.from_yaml(run_dir / "config.yaml")
-    expected = base.apply_overrides(tasks.default_config("gait"), overrides, "test")
-    assert base.apply_overrides(tasks.default_config("gait"), loaded.env, "test") == expected
+        loaded = runs.load_config(run_dir)
+    assert loaded.env == base.apply_overrides(tasks.default_config("gait"), overrides, "test")
     assert runs.make_env(loaded, None, randomize=False).n_substeps == 5
 
 

@@ -141,12 +141,14 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     """The page of `python -m vian_jax.train [overrides] --help`: groups, then every field of the
     run's configuration and of its task's environment, each with its value as composed from
     ``overrides`` and its docstring."""
+    from omegaconf import OmegaConf
+
     from vian_jax import config as config_lib
     from vian_jax.learn import runs, tasks
 
     cfg = config_lib.compose(list(overrides))
     values = dataclasses.asdict(cfg)
-    env_values = runs.resolved_env(cfg)
+    env_values = OmegaConf.to_container(OmegaConf.structured(runs.resolved_env(cfg)))  # plain YAML values
     rows = [row for row in field_rows(config_lib.TrainConfig, values) if row[0] != "env"]
     env_cls = type(tasks.default_config(cfg.task))
     shown = " ".join(overrides) or "none"

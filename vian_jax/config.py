@@ -180,8 +180,10 @@ class TrainConfig:
     """Training seed."""
     randomize: bool = True
     """Domain randomization (paper Table I) during training."""
-    env: dict[str, Any] = field(default_factory=dict)
-    """Overrides of the task's environment config (see vian_jax.sim.envs)."""
+    env: Any = field(default_factory=dict)
+    """The task's environment config: composed, the fields given (`env.KEY=VALUE`; config.yaml records
+    them all); once the run is prepared (vian_jax.learn.runs.prepare), the task's config dataclass
+    itself (vian_jax.sim.envs: GaitConfig, BackflipConfig)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
     eval: EvalConfig = field(default_factory=EvalConfig)

@@ -4,8 +4,9 @@ What a run is made of, from its configuration (`TrainConfig`, RUN_DIR/config.yam
 
 * its clip (`load_clip`, `clip_path`) and the reference built from it (`build_reference`), stored
   as RUN_DIR/reference.npz (`load_reference`);
-* its environment: the task's env with the run's `env` overrides (`resolved_env`, `make_env`,
-  `make_randomization_fn`; the evaluation's own settings: `eval_env`);
+* its environment: the run's `env` resolved once into the task's config dataclass
+  (`resolved_env`, where the run is prepared: `load_config`, training), then the env built from
+  that object (`make_env`, `make_randomization_fn`; the evaluation's env, as its task sets it: `eval_env`);
 * its trained policy, RUN_DIR/policy/ (`load_policy`; the zero policy for variant x11);
 * where an evaluation's results go (`results_path`);
 * the compiled programs its commands reuse: JAX's persistent compilation cache in the run's
@@ -18,6 +19,7 @@ export, play, sim2sim) and imports none of them; importing it loads neither JAX 
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -25,13 +27,15 @@ from vian_jax import config as config_lib
 from vian_jax.config import TrainConfig
 from vian_jax.examples import clip_path
 
-__all__ = ["build_reference", "clip_path", "env_eval_overrides", "eval_env", "load_clip", "load_config", "load_policy",
-           "load_reference", "make_env", "make_randomization_fn", "resolved_env", "results_path", "use_compilation_cache", "zero_policy"]
+__all__ = ["build_reference", "clip_path", "eval_env", "load_clip", "load_config", "load_policy", "load_reference",
+           "make_env", "make_randomization_fn", "prepare", "resolved_env", "results_path", "use_compilation_cache",
+           "zero_policy"]
 
 
 def load_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """RUN_DIR/config.yaml as a checked `TrainConfig`, with `key=value` `overrides` applied."""
-    return config_lib.from_yaml(Path(run_dir) / "config.yaml", list(overrides))
+    """RUN_DIR/config.yaml as a checked `TrainConfig`, with `key=value` `overrides` applied and its
+    `env` resolved (:func:`prepare`)."""
+    return prepare(config_lib.from_yaml(Path(run_dir) / "config.yaml", list(overrides)))
 
 
 def load_reference(run_dir: str | Path):
@@ -81,44 +85,46 @@ def load_clip(cfg: TrainConfig):
     )
 
 
-def _merge(base: dict, extra: dict) -> dict:
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
+def resolved_env(cfg: TrainConfig):
+    """The run's environment configuration: its task's config dataclass (`Task.config_class`).
 
-
-def resolved_env(cfg: TrainConfig) -> dict:
-    """Every field of the task's environment config, with the run's `env` overrides applied.
-
-    Plain YAML values (tuples become lists); `cfg.randomize` is not applied (it stays its own
-    switch). A new run's config.yaml records this instead of the overrides alone, so that the run
-    keeps its physics step, rewards and ranges when a later version changes a default. An unknown
-    field is a ValueError naming it (the CLI prints it as one error line).
+    `cfg.env` itself where it is one already (a prepared run: :func:`prepare`); else `cfg.env` holds
+    fields (the command line's `env.KEY=VALUE`, or the full record of a config.yaml) and they are
+    applied to the task's defaults here, the one place that reads them. `cfg.randomize` is not
+    applied (it stays its own switch). An unknown field is a ValueError naming it (the CLI prints
+    it as one error line); another task's config object is a TypeError.
     """
-    from omegaconf import OmegaConf
-
     from vian_jax.learn import tasks
     from vian_jax.sim.envs import base
 
-    env_cfg = tasks.default_config(cfg.task)
-    if cfg.env:
-        try:
-            env_cfg = base.apply_overrides(env_cfg, dict(cfg.env), f"env ({cfg.task} task)")
-        except KeyError as err:  # apply_overrides' KeyError: a bad input, not a bug
-            raise ValueError(err.args[0]) from None
-    return OmegaConf.to_container(OmegaConf.structured(env_cfg))
+    config_class = tasks.get(cfg.task).config_class
+    if isinstance(cfg.env, config_class):
+        return cfg.env
+    if dataclasses.is_dataclass(cfg.env):
+        raise TypeError(f"vian_jax/learn/runs.py resolved_env: task={cfg.task} expects env as a {config_class.__name__},"
+                        f" got a {type(cfg.env).__name__}")
+    try:  # apply_overrides' KeyError is a bad input, not a bug
+        return base.apply_overrides(config_class(), dict(cfg.env or {}), f"env ({cfg.task} task)")
+    except KeyError as err:
+        raise ValueError(err.args[0]) from None
 
 
-def make_env(cfg: TrainConfig, reference, randomize: bool | None = None, **extra):
-    """The task's environment with the run's overrides; `randomize` (default cfg.randomize) switches every DR row."""
+def prepare(cfg: TrainConfig) -> TrainConfig:
+    """`cfg` with its `env` resolved into the task's config object (:func:`resolved_env`), as a run
+    passes it on: to the env, the evaluation, export and video. config.yaml records every field
+    of that object (`vian_jax.config.to_yaml`), so that a run keeps its physics step, rewards and
+    ranges when a later version changes a default."""
+    return config_lib.replace(cfg, env=resolved_env(cfg))
+
+
+def make_env(cfg: TrainConfig, reference, randomize: bool | None = None):
+    """The task's environment for the run's env config; `randomize` (default cfg.randomize) switches every DR row."""
     from vian_jax.learn import tasks
 
-    randomize = cfg.randomize if randomize is None else randomize
-    overrides = _merge(dict(cfg.env), extra)
-    if not randomize:
-        overrides = _merge(overrides, {"randomization": {"enabled": False}})
-    return tasks.make(cfg.task, reference=reference, **overrides)
+    env_cfg = resolved_env(cfg)
+    if not (cfg.randomize if randomize is None else randomize):
+        env_cfg = dataclasses.replace(env_cfg, randomization=dataclasses.replace(env_cfg.randomization, enabled=False))
+    return tasks.make(cfg.task, reference=reference, config=env_cfg)
 
 
 def make_randomization_fn(env):
@@ -126,24 +132,16 @@ def make_randomization_fn(env):
     return env.randomization_fn
 
 
-def env_eval_overrides(env, ev) -> dict:
-    """Environment settings for evaluation: the evaluation's corridor, where the env has one."""
-    return _eval_overrides(getattr(env, "config", None), ev)
-
-
-def _eval_overrides(env_cfg, ev) -> dict:
-    return {"corridor_half_width": ev.corridor} if hasattr(env_cfg, "corridor_half_width") else {}
-
-
 def eval_env(cfg: TrainConfig, reference, randomize: bool | None = None, env=None):
-    """The env the run is evaluated in: its training env with the evaluation's corridor (where the
-    task has one), randomized per `randomize` (default cfg.eval.randomize). `env`, the training env
-    when the caller has it, is only read for which settings apply."""
+    """The env the run is evaluated in: the run's env config as its task's evaluation sets it
+    (`Task.eval_env_config`, e.g. the gait's corridor from `cfg.eval`), randomized per `randomize`
+    (default cfg.eval.randomize). `env`, the training env where the caller has it, is not needed:
+    the evaluation's env follows from `cfg` alone."""
     from vian_jax.learn import tasks
 
-    env_cfg = tasks.default_config(cfg.task) if env is None else getattr(env, "config", None)
+    env_cfg = tasks.get(cfg.task).eval_env_config(resolved_env(cfg), cfg.eval)
     randomize = cfg.eval.randomize if randomize is None else randomize
-    return make_env(cfg, reference, randomize=randomize, **_eval_overrides(env_cfg, cfg.eval))
+    return make_env(config_lib.replace(cfg, env=env_cfg), reference, randomize=randomize)
 
 
 def zero_policy(action_size: int):

@@ -248,12 +248,11 @@ class Walk:
 
 
 def env_config(cfg: TrainConfig):
-    """The run's environment configuration (its stored ``env`` applied to the task's defaults), its
-    randomization rows decided for its scene as the MJX env decides them (terrain_steps null: on with steps)."""
-    from vian_jax.learn import tasks
-    from vian_jax.sim.envs import base
+    """The run's environment configuration (`vian_jax.learn.runs.resolved_env`), its randomization rows
+    decided for its scene as the MJX env decides them (terrain_steps null: on with steps)."""
+    from vian_jax.learn import runs
 
-    ecfg = base.apply_overrides(tasks.default_config(cfg.task), dict(cfg.env), "env")
+    ecfg = runs.resolved_env(cfg)
     return dataclasses.replace(ecfg, randomization=ecfg.randomization.for_scene(ecfg.scene))
 
 

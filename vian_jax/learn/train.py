@@ -199,7 +199,7 @@ def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[T
         raise ValueError(f"resume={run_dir}: {err}") from None
     old_flat, new_flat = _flat(OmegaConf.structured(stored)), _flat(OmegaConf.structured(new))
     changes = [f"{k}: {old_flat[k]} -> {v}" for k, v in new_flat.items() if old_flat.get(k) != v]
-    return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir)), run_dir, changes
+    return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir), env=resolved_env(new)), run_dir, changes
 
 
 

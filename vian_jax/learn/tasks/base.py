@@ -15,6 +15,10 @@ def _no_note(cfg: Any) -> str:
     return ""
 
 
+def _same_env_config(env_cfg: Any, ev: Any) -> Any:
+    return env_cfg
+
+
 @dataclass(frozen=True)
 class CEngine:
     """A task's evaluation protocol in the MuJoCo C engine, through its deployed controller.
@@ -99,6 +103,9 @@ class Task:
     index_reference: Callable[[Any, Any, Any], Any] = _same_reference
     """``(reference, details, cfg) -> reference`` the env plays, after the figures are drawn
     (default: the same reference)."""
+    eval_env_config: Callable[[Any, Any], Any] = _same_env_config
+    """``(env_cfg, ev) -> env_cfg``: the env configuration the evaluation runs in, from the run's own
+    (an instance of :attr:`config_class`) and its `EvalConfig` ``ev`` (default: the run's own)."""
     summary: str = ""
     """One line for the `--help` page and the docs."""
     deploy_spec: Callable[[Any, Any], dict] | None = None

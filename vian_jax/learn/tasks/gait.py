@@ -19,6 +19,7 @@ phase or, with ``reference.index=time``, as the clip's own cycles in time.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 from pathlib import Path
@@ -302,8 +303,14 @@ def protocol(env, policy, cfg, num_trials: int | None = None) -> dict:
     return evaluate_gait(env, policy, cfg.eval, num_trials)
 
 
+def eval_env_config(env_cfg: GaitConfig, ev) -> GaitConfig:
+    """The run's env configuration with the evaluation's corridor: a trial ends where the trunk leaves
+    ``ev.corridor`` (`termination.corridor_half_width`)."""
+    return dataclasses.replace(env_cfg, termination=dataclasses.replace(env_cfg.termination, corridor_half_width=ev.corridor))
+
+
 TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_reference=build_reference,
-            index_reference=index_reference, evaluate=protocol, format_table=format_table,
+            index_reference=index_reference, evaluate=protocol, eval_env_config=eval_env_config, format_table=format_table,
             summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)",
             deploy_spec=deploy_spec, deploy_controller="Controller",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
