@@ -3,7 +3,7 @@
     python experiments/bench_gait_accuracy.py                       # every take, every setting
     python experiments/bench_gait_accuracy.py --takes dog_walk04 --settings clean,all --no-docs
 
-Each dog mocap take of ``../shared/data/dog_mocap`` whose steady segment
+Each dog mocap take of ``$VIAN_SHARED/data/dog_mocap``, docs/data.md whose steady segment
 (`vian_jax.examples.damage.steady_segment`) holds at least 3 gait cycles by the 3D ground truth,
 and the built-in gaits ``horse_walk`` and ``dog_trot``, is filmed by a virtual side-view camera and
 damaged with each named setting of `vian_jax.examples.damage.PRESETS` (clean projection, noise,
@@ -14,7 +14,7 @@ would bring it and run through the pipeline as a user would: ``load_keypoints`` 
 in cycles, relative to FR's touch-down as ``gait_summary`` defines phases), and refusals with their
 message. Targets: period within 2 %, duty factor within 0.05, phase within 0.03 cycle, no refusal.
 
-Writes ``docs/gait_accuracy.json`` and ``docs/gait_accuracy.md`` (unless ``--no-docs``; other paths
+Writes ``experiments/data/gait_accuracy.json`` and ``docs/gait_accuracy.md`` (unless ``--no-docs``; other paths
 with ``--json`` / ``--md``).
 """
 
@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
 import platform
 import subprocess
 import sys
@@ -34,9 +35,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-MOCAP = ROOT.parent / "shared" / "data" / "dog_mocap"
+#: The dog motion capture (docs/data.md): VIAN_SHARED/data/dog_mocap, by default beside the clone.
+MOCAP = Path(os.environ.get("VIAN_SHARED", ROOT.parent / "shared")) / "data" / "dog_mocap"
 DATE = "2026-12-17"
-#: Targets of issue 13.
+#: Targets of the gait analysis on damaged tracks (docs/gait_accuracy.md).
 TARGETS = {"period_pct": 2.0, "duty": 0.05, "phase": 0.03}
 MIN_CYCLES = 3.0
 #: The same benchmark before contact was decided frame by frame (the speed rule on the folded cycle;
@@ -376,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--fps", type=float, help="film every clip at this frame rate (default: the source's, 60 or 30)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (the CPU is shared: keep it small)")
-    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "gait_accuracy.json")
+    ap.add_argument("--json", type=Path, default=ROOT / "experiments" / "data" / "gait_accuracy.json")
     ap.add_argument("--md", type=Path, default=ROOT / "docs" / "gait_accuracy.md")
     ap.add_argument("--no-docs", action="store_true", help="print only; write neither file")
     ap.add_argument("--machine", default="2-core CPU machine")

@@ -1,9 +1,12 @@
-# The GPU validation run: train, evaluate and benchmark in one device call, results under $OUT.
+# Training runs and benchmarks on a GPU host in one go, results under $OUT (default /tmp/out).
 #
-#   bash experiments/device_run.sh PART...      (on the device; carry .whl .gl .pgbase)
+#   OUT=results bash experiments/device_run.sh PART...
 #
-# PART (run in the order given; each one is cut at its own time limit so one stuck part cannot
-# take the call's 600 s):
+# Run from a clone on any host with an NVIDIA GPU; experiments/device_env.sh (sourced first unless
+# the shell has done so) installs JAX's CUDA build and the package where they are missing.
+#
+# PART (run in the order given; each one is cut at its own time limit, PART_LIMIT, so that one stuck
+# part cannot hold up the others):
 #   horse, dog        python -m vian_jax.train gait=<g>: Table I with its terrain steps, the gaits' default
 #                     (~3.3 min each on an H100 on flat ground, before the steps default; add _flat for that)
 #   <kind>_<clip>     Table II's learned rows (docs/paper_table.md): kind vian (= the bare clip name),
@@ -12,7 +15,7 @@
 #                     folded into one cycle, what rl_<clip> trained before reference.index existed);
 #                     clip horse, dog, or the real-motion clips pace, trotreal, canter (real_clips/dog_pace.csv,
 #                     real_clips/dog_trot_real.csv, real_clips/dog_canter.csv from
-#                     experiments/mocap_clips.py --out real_clips; carry real_clips)
+#                     experiments/mocap_clips.py --out real_clips, in the clone's real_clips/)
 #   backflip          python -m vian_jax.train task=backflip               (~3.3 min)
 #   <part>_5ms        any training part with env.sim_dt=0.005 (the default since commit 8e3d1b0)
 #   <part>_4ms        any training part with env.sim_dt=0.004 (5 physics steps per control step, the default before 8e3d1b0)
@@ -34,7 +37,10 @@
 #   <part>_cold       any training part with an empty compilation cache of its own (a cold start even
 #                     when an earlier part of the call compiled the same programs)
 #   <part>_nocache    any training part with compilation_cache=null (JAX's persistent cache off)
-#   playground_ppo    Playground's Go1 Brax PPO, PG_STEPS steps (default 20 M; the throughput anchor, ~5 min)
+#   playground_ppo    MuJoCo Playground's Go1 Brax PPO, PG_STEPS steps (default 20 M; the throughput anchor, ~5 min),
+#                     with the baseline scripts in PLAYGROUND_DIR (default .pgbase: pg_go1.py, which trains
+#                     Playground's Go1JoystickFlatTerrain with its Brax PPO settings, and prep_pg.py, which strips
+#                     the Go1 XML's visual meshes; they need `pip install playground`)
 #   bench_env         experiments/bench_env.py at 8192 and 16384 envs, every row (~2.5 min; bench_* parts always run first)
 #   bench_env_5ms     the same with --env sim_dt=0.005 (the default since commit 8e3d1b0), rows gait gait_dr raw playground
 #   bench_env_4ms     the same with --env sim_dt=0.004 (5 physics steps per control step)
@@ -43,10 +49,8 @@
 #                     are on flat ground otherwise), its steps randomized in gait_dr: what the gaits train on
 #   bench_x11         experiments/bench_x11.py --no-x13 (~1 min)
 # Every training part writes $OUT/<part>.log and $OUT/run_<part>.tgz (run folder without checkpoints);
-# $OUT/walls.txt has each part's exit status and wall time. A device call lasts at most 600 s:
-# at most 2 training parts per call, e.g. `horse backflip bench_env`, then `rl_horse rl_dog`.
-# GPUS=N (a host of N GPUs): training parts run N at a time, one per GPU (CUDA_VISIBLE_DEVICES),
-# so at most 2 N training parts per call.
+# $OUT/walls.txt has each part's exit status and wall time.
+# GPUS=N (a host of N GPUs): training parts run N at a time, one per GPU (CUDA_VISIBLE_DEVICES).
 # PAR=N (one GPU): training parts run N at a time on the one GPU, each with 0.9/N of its memory
 # (one part compiles while another trains); for results, not for timings (they share the card).
 # PART_LIMIT=S cuts each training part at S seconds (default 300); TRAIN_EXTRA="k=v ..." adds overrides to
@@ -81,7 +85,7 @@ train_part() {  # train_part NAME OVERRIDES...
 bench_env_part() {  # bench_env_part NAME BENCH_ARGS...: experiments/bench_env.py (--batches 8192 16384 unless given)
     local name=$1
     shift
-    python3 .pgbase/prep_pg.py >/dev/null 2>&1  # Playground's Go1 XML without the visual meshes
+    python3 "${PLAYGROUND_DIR:-.pgbase}/prep_pg.py" >/dev/null 2>&1  # Playground's Go1 XML without the visual meshes
     timed "$name" 240 python3 experiments/bench_env.py --batches 8192 16384 --steps 50 --repeats 3 "$@" \
         --out "$OUT/$name.json"
 }
@@ -127,8 +131,7 @@ train_overrides() {  # train_overrides PART: the python -m vian_jax.train overri
     echo "${src[@]}" "${extra[@]}"
 }
 
-# bench_* parts go first, in the order given: they are short, and as the last part bench_env was
-# cut by the call's 600 s limit (2026-12-12 17:06 UTC runs)
+# bench_* parts go first, in the order given: they are short
 bench=() rest=() n_train=0
 for part in "$@"; do
     case $part in
@@ -141,9 +144,9 @@ done
 for part in "${bench[@]}" "${rest[@]}"; do
     case $part in
         playground_ppo)
-            python3 .pgbase/prep_pg.py >/dev/null 2>&1
-            PYTHONPATH=$PYTHONPATH:$PWD/.pgbase IMPL=jax timed playground_ppo 420 \
-                python3 .pgbase/pg_go1.py Go1JoystickFlatTerrain "${PG_STEPS:-20000000}" ;;
+            python3 "${PLAYGROUND_DIR:-.pgbase}/prep_pg.py" >/dev/null 2>&1
+            PYTHONPATH=${PYTHONPATH:-}:${PLAYGROUND_DIR:-$PWD/.pgbase} IMPL=jax timed playground_ppo 420 \
+                python3 "${PLAYGROUND_DIR:-.pgbase}/pg_go1.py" Go1JoystickFlatTerrain "${PG_STEPS:-20000000}" ;;
         bench_env) bench_env_part bench_env ;;
         bench_env_5ms) bench_env_part bench_env_5ms --rows gait gait_dr raw playground --env sim_dt=0.005 ;;
         bench_env_4ms) bench_env_part bench_env_4ms --rows gait gait_dr raw playground --env sim_dt=0.004 ;;

@@ -3,7 +3,7 @@
     python experiments/mocap_clips.py --out real_clips [--check]
 
 For each take in `CLIPS` (a pace, a trot and a canter of the same dog, from
-``../shared/data/dog_mocap``), its steady segment is filmed and damaged by
+``$VIAN_SHARED/data/dog_mocap``, docs/data.md), its steady segment is filmed and damaged by
 `vian_jax.examples.damage` as a user's clip would be (a panning camera, pixel noise, far-side feet
 occluded with low likelihood) and written to ``OUT/<name>.csv`` + sidecar (+ ``.truth.json``).
 The clips are derived from CC BY-NC data: keep them out of the repository (``/real_clips/`` is
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import re
 import subprocess
 import sys
@@ -23,7 +24,8 @@ from pathlib import Path
 from vian_jax.examples.damage import Damage, damage, load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
-MOCAP = ROOT.parent / "shared" / "data" / "dog_mocap"
+#: The dog motion capture (docs/data.md): VIAN_SHARED/data/dog_mocap, by default beside the clone.
+MOCAP = Path(os.environ.get("VIAN_SHARED", ROOT.parent / "shared")) / "data" / "dog_mocap"
 #: name -> (take, gait by the 3D truth). The takes' own names say "walk" and "run"; what the dog does
 #: in their steady segments is measured (docs/gait_accuracy.md, "Mocap takes").
 CLIPS: dict[str, tuple[str, str]] = {
@@ -76,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--check", action="store_true", help="also build each reference on the CPU")
     args = ap.parse_args(argv)
     if not args.mocap.is_dir():
-        ap.error(f"{args.mocap}: no dog mocap folder (shared/data/dog_mocap)")
+        ap.error(f"{args.mocap}: no dog mocap folder (set VIAN_SHARED or --mocap; docs/data.md)")
     refused = 0
     for name, path in write_clips(args.out, args.mocap).items():
         t = json.loads(path.with_suffix(".truth.json").read_text())

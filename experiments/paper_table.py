@@ -10,7 +10,7 @@ reference indexing (cycle or time; default: the variant's own, time for rl). Eac
 `python -m vian_jax.train` run (the same code path as the CLI); X11 rows play the X-11 reference
 open loop and are run once (no training, so no seed). Extra arguments are Hydra overrides applied to
 every run (e.g. `ppo.num_timesteps=30000000`, `preset=smoke` for a CPU check). Writes a markdown
-table beside the paper's numbers (paper_notes.md): per row the mean and the standard deviation over
+table beside the paper's numbers (docs/paper.md): per row the mean and the standard deviation over
 the seeds' runs, and a JSON file with every run's results by row ("vian:horse:time": [run, ...]).
 
 `--from-runs` trains nothing: it evaluates existing run folders again (each folder's config.yaml,

@@ -1,6 +1,6 @@
 """The camera and damage generator (vian_jax.examples.damage) and the accuracy benchmark's smoke run.
 
-The built-in gaits need no data; the parts that read the dog mocap skip without ../shared.
+The built-in gaits need no data; the parts that read the dog mocap (docs/data.md) skip without it.
 """
 
 from __future__ import annotations
@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import os
 import re
 from pathlib import Path
 
@@ -30,8 +31,8 @@ from vian_jax.examples.generate import GAITS
 from vian_jax.examples.mocap import PELVIS
 from vian_jax.motion.keypoints import body_frame, FEET, load_keypoints, read_dlc
 
-MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dog_mocap"
-needs_mocap = pytest.mark.skipif(not MOCAP.is_dir(), reason=f"dog mocap data not found at {MOCAP} (../shared absent)")
+MOCAP = Path(os.environ.get("VIAN_SHARED", Path(__file__).resolve().parents[2] / "shared")) / "data" / "dog_mocap"
+needs_mocap = pytest.mark.skipif(not MOCAP.is_dir(), reason=f"dog mocap data not found at {MOCAP} (set VIAN_SHARED; docs/data.md)")
 BENCH = Path(__file__).resolve().parents[1] / "experiments" / "bench_gait_accuracy.py"
 
 

@@ -1,7 +1,7 @@
-"""Gait analysis on real and damaged tracks (issue 13's findings): period, contact, phases, warnings.
+"""Gait analysis on real and damaged tracks (docs/gait_accuracy.md): period, contact, phases, warnings.
 
 - a real dog walk from motion capture, filmed from the side with pose-estimator noise, whose peak
-  spacing varies from stride to stride (skips without shared/data/dog_mocap);
+  spacing varies from stride to stride (skips without the dog mocap, docs/data.md);
 - a generated 445-frame horse walk with 35-40 % of the foot samples missing in runs and a camera that
   follows the horse (the ground line moves in the image);
 - the last 100 frames of the built-in horse walk.
@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import warnings
 from pathlib import Path
 
@@ -20,9 +21,9 @@ from vian_jax.examples import example_truth, load_example
 from vian_jax.motion import reference as R
 from vian_jax.motion.keypoints import body_frame, load_keypoints
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+SHARED = Path(os.environ.get("VIAN_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 MOCAP = SHARED / "data" / "dog_mocap"
-needs_mocap = pytest.mark.skipif(not MOCAP.is_dir(), reason=f"dog mocap data not found at {MOCAP} (shared folder absent)")
+needs_mocap = pytest.mark.skipif(not MOCAP.is_dir(), reason=f"dog mocap data not found at {MOCAP} (set VIAN_SHARED; docs/data.md)")
 
 
 def _circ(a, b) -> np.ndarray:

@@ -30,7 +30,7 @@ def _shared() -> Path:
 
 MOCAP = _shared() / "data" / "dog_mocap"
 needs_mocap = pytest.mark.skipif(
-    not MOCAP.is_dir(), reason="dog mocap data (shared/data/dog_mocap) not found; set VIAN_SHARED"
+    not MOCAP.is_dir(), reason="dog mocap data (VIAN_SHARED/data/dog_mocap) not found; set VIAN_SHARED (docs/data.md)"
 )
 #: Steady straight segments: walk03 frames 360-510 trot at ~1.8 m/s; walk00 frames 90-480 pace at ~1.1 m/s.
 TROT = ("dog_walk03_joint_pos.txt", (360, 510))

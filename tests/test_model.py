@@ -1,4 +1,4 @@
-"""The A1 MJCF scenes: structure against shared/docs/a1_facts.md, contact setup, standing under PD
+"""The A1 MJCF scenes: structure against docs/model.md ("The A1's numbers"), contact setup, standing under PD
 control in MuJoCo and MJX, the full-collision variant, and the terrain steps.
 
 Two MJX compiles (flat standing, steps); everything else runs in the MuJoCo C engine.

@@ -6,7 +6,7 @@ A steady segment of a mocap take is projected to a DeepLabCut-style CSV by
 contact). The result is compared with what the 3D data says (`mocap_truth`: stance from the toes'
 forward speed) and with the paper's contact rule applied directly to the 3D toe heights.
 
-Skips when shared/data/dog_mocap is absent.
+Skips when the dog mocap (VIAN_SHARED/data/dog_mocap, docs/data.md) is absent.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 <!--
   Unitree A1 kinematic tree, inertias, joints, position actuators and sensors, written for vian_jax
-  from the facts in shared/docs/a1_facts.md. Not loadable on its own: include it from a1.xml
+  from the facts in docs/model.md. Not loadable on its own: include it from a1.xml
   (MJX, feet-only contacts) or a1_full.xml (full collision), which define the default class "shape"
   (trunk box, hip cylinders, thigh/calf capsules) and the physics options.
   Joint and actuator order: FR, FL, RR, RL, each (hip abduction, thigh, calf).

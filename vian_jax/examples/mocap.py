@@ -1,7 +1,7 @@
 """A side-view keypoint track from real dog motion capture (test and evaluation data).
 
 The mocap takes (``dog_*_joint_pos.txt``, Zhang et al. 2018, as redistributed by
-google-research/motion_imitation; see shared/data/dog_mocap/README.md) hold 27 markers x (x, y, z)
+google-research/motion_imitation; see docs/data.md) hold 27 markers x (x, y, z)
 per frame at 60 fps, metres, Y up. `side_view_track` films one with a virtual camera beside the dog:
 head (or neck), pelvis and the four toes are projected onto the dog's sagittal plane (forward = the
 horizontal heading of the pelvis over the take, up = Y), converted to pixels by a panning pinhole

@@ -1,4 +1,4 @@
-"""Domain randomization of the A1 (paper Table I; ranges as read in shared/docs/paper_notes.md).
+"""Domain randomization of the A1 (paper Table I; its ranges as read in docs/paper.md).
 
 Two kinds of rows:
 

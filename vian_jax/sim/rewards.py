@@ -1,7 +1,7 @@
 """Reward terms of the paper (section "Consistency Reward"), one pure function per equation.
 
 Every function broadcasts over leading axes (batch, feet) and works under jit, vmap and grad.
-The reading of each equation follows shared/docs/paper_notes.md; the environments combine the
+The reading of each equation follows docs/paper.md; the environments combine the
 terms with weights from their configuration (vian_jax/sim/envs/gait.py).
 
 Besides the paper's terms this module holds two evaluation measures (not rewards) used by the
@@ -31,7 +31,7 @@ def yaw_rate(w_yaw: jax.Array) -> jax.Array:
 def body_posture(v_y: jax.Array, roll: jax.Array, yaw: jax.Array) -> jax.Array:
     """r_body = exp(-3 v_y^2) + exp(-3 (roll^2 + yaw^2)) (v_y [m/s], roll and yaw [rad]).
 
-    The paper writes (roll + yaw)^2, which leaves roll = -yaw unpunished; paper_notes.md reads it
+    The paper writes (roll + yaw)^2, which leaves roll = -yaw unpunished; docs/paper.md reads it
     as the sum of squares.
     """
     return jnp.exp(-3.0 * jnp.square(v_y)) + jnp.exp(-3.0 * (jnp.square(roll) + jnp.square(yaw)))
@@ -41,7 +41,7 @@ def stamp(d: jax.Array, p: jax.Array) -> jax.Array:
     """Stamp consistency r_s^i = -1 where the animal's foot is up (d = 0) and the robot's is down (p = 1).
 
     d: reference contact indicator, p: robot contact indicator, both 0/1 (or booleans) per foot;
-    values are thresholded at 0.5. Returns 0 everywhere else (paper_notes.md: the paper's
+    values are thresholded at 0.5. Returns 0 everywhere else (docs/paper.md: the paper's
     "d = 0 or p = 1" read literally would punish every stance step). The gait env sums it over feet
     (r_f = sum_i r_s^i).
     """

@@ -22,7 +22,7 @@ key frame becomes the target. After the last key frame the action sets the final
 The zero action plays the nominal plan open loop. Position actuators (kp 100 N m/rad, joint damping
 as kd, 33.5 N m) track the targets.
 
-beta: the animal's beta is positive head-up (paper_notes.md); the robot's is the same: the angle of
+beta: the animal's beta is positive head-up (docs/paper.md); the robot's is the same: the angle of
 the trunk's x axis above the horizon in the world x-z plane, atan2(x_z, x_x) (nose up > 0), unwrapped
 step by step so that a full backward turn reads +2 pi (:func:`unwrap_step`). The reference clock
 advances with the segments (video time t_k + s (t_{k+1} - t_k)), so beta_ref(t) is the animal's

@@ -1,6 +1,6 @@
 """Unitree A1 constants shared by the MJCF model, the kinematics and the environment.
 
-Numbers come from shared/docs/a1_facts.md and match assets/a1_mjcf/a1_body.xml (tests check that
+Numbers come from docs/model.md ("The A1's numbers") and match assets/a1_mjcf/a1_body.xml (tests check that
 the compiled model agrees with them). Units: metres, radians, seconds, kilograms, newton metres.
 Legs are always in the vendor's order FR, FL, RR, RL; joints per leg (hip abduction, thigh, calf).
 """

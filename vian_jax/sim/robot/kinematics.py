@@ -1,7 +1,7 @@
 """Analytic forward and inverse kinematics of the A1's legs in ``jax.numpy`` (the math lives in
 :mod:`vian_jax.sim.legs`, shared with the NumPy controller of :mod:`vian_jax.sim.deploy`).
 
-Conventions (shared/docs/a1_facts.md, assets/a1_mjcf/a1_body.xml): positions are of the foot
+Conventions (docs/model.md, assets/a1_mjcf/a1_body.xml): positions are of the foot
 sphere's centre (site ``{leg}_foot_site``) in the trunk body frame (x forward, y left, z up, origin at
 the trunk body's origin, not its centre of mass). Per leg the joint vector is ``q = (abduction, hip,
 knee)``; the chain is::
