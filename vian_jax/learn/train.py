@@ -199,7 +199,7 @@ def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[T
         raise ValueError(f"resume={run_dir}: {err}") from None
     old_flat, new_flat = _flat(OmegaConf.structured(stored)), _flat(OmegaConf.structured(new))
     changes = [f"{k}: {old_flat[k]} -> {v}" for k, v in new_flat.items() if old_flat.get(k) != v]
-    return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir), env=resolved_env(new)), run_dir, changes
+    return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir)), run_dir, changes
 
 
 
@@ -349,7 +349,7 @@ class LaterEvaluation(_Later):
 
 def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
-    from vian_jax.learn import distributed, evaluate as eval_lib, export, ppo
+    from vian_jax.learn import distributed, evaluate as eval_lib, export, policy as policy_lib, ppo
     from vian_jax.motion.reference import load_reference, save_reference
 
     t0 = time.perf_counter()
@@ -413,7 +413,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
                 times.add(name, result.timings[f"{name}_s"])
         times.add("figures", waited)
         with times.phase("save"):
-            export.save_params(run_dir / "policy", result.params, env)
+            policy_lib.save_params(run_dir / "policy", result.params, env)
         with times.phase("plots"):
             from vian_jax.learn import training_plots
 
