@@ -10,7 +10,7 @@ reference indexing (cycle or time; default: the variant's own, time for rl). Eac
 `python -m vian_jax.train` run (the same code path as the CLI); X11 rows play the X-11 reference
 open loop and are run once (no training, so no seed). Extra arguments are Hydra overrides applied to
 every run (e.g. `ppo.num_timesteps=30000000`, `preset=smoke` for a CPU check). Writes a markdown
-table beside the paper's numbers (paper_notes.md): per row the mean and the standard deviation over
+table beside the paper's numbers (docs/paper.md): per row the mean and the standard deviation over
 the seeds' runs, and a JSON file with every run's results by row ("vian:horse:time": [run, ...]).
 
 `--from-runs` trains nothing: it evaluates existing run folders again (each folder's config.yaml,
@@ -124,14 +124,13 @@ def _row_result(cfg, res: dict, wall: float, run_dir: Path) -> dict:
 def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = False) -> list[dict]:
     """Evaluates each run folder again (its config.yaml plus `overrides`), or with `stored` reads its
     eval.json; one result per folder."""
-    from vian_jax import config as config_lib
     from vian_jax.learn import evaluate, runs
 
     results = []
     for run_dir in run_dirs:
         if not (run_dir / "config.yaml").is_file():
             raise FileNotFoundError(f"paper_table.py --from-runs: {run_dir}/config.yaml not found (not a run folder)")
-        cfg = config_lib.from_yaml(run_dir / "config.yaml", overrides)
+        cfg = runs.load_config(run_dir, overrides)
         if cfg.task != "gait":
             raise ValueError(f"paper_table.py --from-runs: {run_dir} is task={cfg.task}: Table II has gaits only")
         if stored:
@@ -142,7 +141,7 @@ def evaluate_runs(run_dirs: list[Path], overrides: list[str], stored: bool = Fal
         runs.use_compilation_cache(cfg.compilation_cache)  # runs of one clip and network share the compiled rollout
         t0 = time.perf_counter()
         # never over the run's own eval.json: eval_paper_table.json, or eval_<overrides>.json
-        out = evaluate.results_path(run_dir, overrides) if overrides else run_dir / "eval_paper_table.json"
+        out = runs.results_path(run_dir, overrides) if overrides else run_dir / "eval_paper_table.json"
         res = evaluate.evaluate(run_dir, cfg=cfg, out=out, overrides=overrides)
         results.append(_row_result(cfg, res, time.perf_counter() - t0, run_dir))
     return results

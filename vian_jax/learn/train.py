@@ -27,8 +27,7 @@ import numpy as np
 
 from vian_jax import config as config_lib
 from vian_jax.learn import rundir, timing
-from vian_jax.learn.runs import (  # noqa: F401  (also offered here, where they were defined before)
-    build_reference, load_clip, make_env, make_randomization_fn, resolved_env, use_compilation_cache)
+from vian_jax.learn.runs import build_reference, make_env, make_randomization_fn, resolved_env, use_compilation_cache
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
 from vian_jax.learn.timing import PhaseTimes
@@ -350,7 +349,7 @@ class LaterEvaluation(_Later):
 
 def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
-    from vian_jax.learn import distributed, evaluate as eval_lib, export, ppo
+    from vian_jax.learn import distributed, evaluate as eval_lib, export, policy as policy_lib, ppo
     from vian_jax.motion.reference import load_reference, save_reference
 
     t0 = time.perf_counter()
@@ -422,9 +421,9 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
                 times.add(name, result.timings[f"{name}_s"])
         times.add("figures", waited)
         with times.phase("save"):
-            export.save_params(run_dir / "policy", result.params, env)
+            policy_lib.save_params(run_dir / "policy", result.params, env)
             if selection is not None:
-                export.save_params(run_dir / "policy_last", result.last_params, env)
+                policy_lib.save_params(run_dir / "policy_last", result.last_params, env)
                 selection.record(run_dir, result.best, result.history[-1].epoch if result.history else result.best["epoch"])
         if selection is not None:
             kept = result.best
