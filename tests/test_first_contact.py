@@ -28,7 +28,7 @@ def test_help_shows_every_field_with_its_docstring(tmp_path):
     out = _python("from vian_jax.learn import train; train.main(['gait=dog', '--help'])", tmp_path)
     assert "Powered by Hydra" not in out and "env: {}" not in out
     assert "clip=dog_trot" in out, "values are not the composed ones"
-    assert "ppo.num_timesteps=60000000\n      Environment steps to train for." in out
+    assert "ppo.num_timesteps=30000000\n      Environment steps to train for." in out
     assert "env.sim_dt=" in out and "Physics step [s]" in out
     assert "env.randomization.mass_range=[0.8, 1.2]\n      Mass factor range [x default]." in out
     assert "variant: " in out and "preset: default, smoke" in out

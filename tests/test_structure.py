@@ -247,7 +247,8 @@ def test_each_stage_folder_names_what_it_offers():
 
 #: The commands' modules at the top (`python -m vian_jax.train`) and the stage module whose `main` each calls.
 COMMANDS = {"train": "learn.train", "evaluate": "learn.evaluate", "video": "learn.video", "export": "learn.export",
-            "play": "learn.play", "backflip_eval": "learn.backflip_eval", "reference": "motion.reference_cli"}
+            "play": "learn.play", "backflip_eval": "learn.backflip_eval", "reference": "motion.reference_cli",
+            "sweep": "learn.sweep"}
 
 
 def test_a_command_module_only_calls_its_stage_main():

@@ -4,7 +4,9 @@
 * `runs`: a run folder's parts (config, clip, reference, env, policy), below every command.
 * `train` (``python -m vian_jax.train``), with `ppo` (Brax PPO), `checkpoints` (its orbax
   checkpoints with their checksum manifests), `selection` (the policy kept), `distributed`, `rundir`
-  (the folder's lock and atomic writes), `timing` and `training_plots`.
+  (the folder's lock and atomic writes), `timing` and `training_plots`; `sweep` (``python -m
+  vian_jax.sweep``, and Hydra's multirun through hydra_plugins/vian_jax_launcher: several trainings at
+  once and their seed table).
 * `evaluate` (``python -m vian_jax.evaluate``), with `rollout` (the batched trials), `backflip_eval`
   and `sim2sim` (the deployed controller in the MuJoCo C engine).
 * `policy` and `export` (the parameters, the NumPy and ONNX policies, the controller's file set),
