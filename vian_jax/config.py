@@ -99,7 +99,7 @@ class PPOConfig:
     """Brax action distribution: tanh_normal (squashed, state-dependent std) or normal (learned std)."""
     init_noise_std: float = 1.0
     """Initial action noise std of the normal distribution (ignored by tanh_normal)."""
-    num_epochs: int = 50
+    num_epochs: int = 64
     """Training is split into about this many epochs (fewer when the training steps do not divide
     evenly: vian_jax.learn.ppo.layout); progress, logs and the policy selection after each."""
     checkpoint_every: int = 5

@@ -1,0 +1,87 @@
+"""Seed tables: the policy-selection schedule, the table of run folders, and Hydra's multirun through the
+project's launcher (two smoke trainings at once, then SWEEP_DIR/table.md)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from smoke_run import GAIT_ARGS
+
+from vian_jax.learn import sweep
+from vian_jax.learn.selection import selection_epochs
+
+
+def test_selection_epochs_count_back_from_the_last():
+    assert selection_epochs(62, 5, 0.5) == [32, 37, 42, 47, 52, 57, 62]
+    assert selection_epochs(10, 3, 0.0) == [1, 4, 7, 10]
+    assert selection_epochs(2, 5, 0.5) == [2]  # the last epoch is always scored
+    assert selection_epochs(62, 0, 0.5) == []  # off: the last policy is kept unscored
+
+
+def _run_folder(root: Path, name: str, *, seed: int, clip: str = "horse_walk", lr: float = 1e-3, mjx: float,
+                engine: float | None, seconds: float, epoch: int) -> Path:
+    run = root / name
+    run.mkdir(parents=True)
+    cfg = {"task": "gait", "clip": clip, "variant": "vian", "seed": seed, "run_dir": str(run),
+           "ppo": {"learning_rate": lr, "num_timesteps": 30_000_000}}
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg))
+    (run / "eval.json").write_text(json.dumps({"success_rate": mjx, "mean_speed": 0.5}))
+    if engine is not None:
+        (run / "eval_engine-mujoco.json").write_text(json.dumps({"success_rate": engine}))
+    (run / "timings.json").write_text(json.dumps({"to_evaluated_policy_s": seconds, "device": "1 x NVIDIA H200",
+                                                  "jax": "0.11.2", "commit": "abc1234"}))
+    (run / "selection.json").write_text(json.dumps({"kept": {"epoch": epoch}, "last_epoch": 62}))
+    return run
+
+
+def test_the_table_has_one_row_per_configuration_with_mean_min_and_max_over_seeds(tmp_path):
+    _run_folder(tmp_path, "a0", seed=0, mjx=0.9, engine=1.0, seconds=120, epoch=62)
+    _run_folder(tmp_path, "a1", seed=1, mjx=1.0, engine=0.95, seconds=130, epoch=57)
+    _run_folder(tmp_path, "a2", seed=2, mjx=0.95, engine=None, seconds=125, epoch=62)
+    _run_folder(tmp_path, "b0", seed=0, lr=3e-4, mjx=0.5, engine=None, seconds=100, epoch=42)
+    summary = sweep.write_table(sweep.find_runs([tmp_path]), tmp_path / "table.md")
+    rows = {r["row"]: r for r in summary["rows"]}
+    assert set(rows) == {"gait horse_walk vian ppo.learning_rate=0.001", "gait horse_walk vian ppo.learning_rate=0.0003"}
+    a = rows["gait horse_walk vian ppo.learning_rate=0.001"]
+    assert a["seeds"] == [0, 1, 2]
+    assert a["success_mjx"] == pytest.approx({"mean": 0.95, "min": 0.9, "max": 1.0, "n": 3})
+    assert a["success_c_engine"] == pytest.approx({"mean": 0.975, "min": 0.95, "max": 1.0, "n": 2})  # seed 2 not evaluated
+    assert a["to_evaluated_policy_s"]["mean"] == pytest.approx(125.0)
+    table = (tmp_path / "table.md").read_text()
+    assert "| gait horse_walk vian ppo.learning_rate=0.001 | 0,1,2 | 0.95 (0.90-1.00) | 0.97 (0.95-1.00) |" in table
+    assert "commit: abc1234; card: 1 x NVIDIA H200; jax: 0.11.2" in table
+    assert json.loads((tmp_path / "table.json").read_text())["rows"][0]["runs"]
+
+
+def test_the_command_refuses_a_folder_without_runs(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "vian_jax.sweep", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert proc.stderr.strip().count("\n") == 0 and "no run folder" in proc.stderr, proc.stderr
+
+
+@pytest.mark.slow
+def test_multirun_trains_two_seeds_at_once_and_writes_the_table(tmp_path):
+    sweep_dir = tmp_path / "sweep"
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
+    cmd = [sys.executable, "-m", "vian_jax.train", "-m", *GAIT_ARGS, "preset=smoke", "seed=0,1",
+           "hydra.launcher.par=2", f"hydra.sweep.dir={sweep_dir}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1500, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "2 trainings, 2 at a time" in proc.stdout
+    runs = sorted(p for p in sweep_dir.iterdir() if (p / "config.yaml").exists())
+    assert [yaml.safe_load((r / "config.yaml").read_text())["seed"] for r in runs] == [0, 1]
+    for run in runs:
+        assert (run / "eval.json").exists() and (run / "selection.json").exists() and (run / "policy_last").is_dir()
+        assert "done in" in (sweep_dir / "logs" / f"{run.name}.log").read_text()
+    # both ran at once: the second started before the first ended
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("[vian_jax] sweep: ")]
+    started = [i for i, line in enumerate(lines) if ": started " in line]
+    ended = [i for i, line in enumerate(lines) if ": done " in line]
+    assert len(started) == len(ended) == 2 and started[1] < ended[0], lines
+    table = (sweep_dir / "table.md").read_text()
+    assert "| gait horse_walk vian | 0,1 |" in table, table
+    assert table in proc.stdout
