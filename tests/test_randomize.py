@@ -468,3 +468,44 @@ def test_a_push_changes_the_robots_velocity_by_impulse_over_mass():
     push = sum(np.asarray(randomize.push_force(episode, jnp.asarray(s), env.config.randomization, 0.02))
                for s in range(5, 10)) * 0.02
     np.testing.assert_allclose(dv[10], push / mass, atol=5e-4)
+
+
+def test_scale_step_heights_by_hand():
+    # two geoms: geom 0 the floor (left alone), geom 1 a 4 cm step standing on it, 0.2 m long, centred at x = 1
+    fields = {"geom_pos": jnp.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.02]]]),
+              "geom_size": jnp.array([[[5.0, 5.0, 0.1], [0.1, 1.0, 0.02]]]),
+              "geom_rbound": jnp.array([[7.0, 1.005]]),
+              "geom_aabb": jnp.array([[[0, 0, 0, 5.0, 5.0, 0.1], [0, 0, 0, 0.1, 1.0, 0.02]]])}
+    out = randomize.scale_step_heights(fields, [1], 0.25)
+    np.testing.assert_allclose(out["geom_pos"][0, 1], [1.0, 0.0, 0.005])  # still on the floor: z from 0 to 1 cm
+    np.testing.assert_allclose(out["geom_size"][0, 1], [0.1, 1.0, 0.005])
+    np.testing.assert_allclose(out["geom_rbound"][0, 1], np.sqrt(0.1**2 + 1.0**2 + 0.005**2), rtol=1e-6)
+    np.testing.assert_allclose(out["geom_aabb"][0, 1], [0, 0, 0, 0.1, 1.0, 0.005])
+    for name in fields:  # the floor is untouched
+        np.testing.assert_array_equal(out[name][0, 0], fields[name][0, 0])
+
+
+def test_the_terrain_curriculum_changes_the_step_heights_the_envs_carry(randomized):
+    from vian_jax.learn.ppo import TerrainCurriculum
+
+    name, env, _, step, s0, _ = randomized
+    if not env.config.randomization.on("terrain_steps"):
+        pytest.skip(f"task {name}: no terrain steps")
+    programs = shared_envs.randomized(name)
+    curriculum = TerrainCurriculum(tuple(int(i) for i in env.step_geom_ids), start=0.05, until=0.5)
+    assert [curriculum.scale(p) for p in (0.0, 0.25, 0.5, 0.9)] == pytest.approx([0.05, 0.525, 1.0, 1.0])
+    vmapped = programs.wrapped
+    while not hasattr(vmapped, "randomized_fields"):
+        vmapped = vmapped.env
+    steps = np.asarray(env.step_geom_ids)
+    before = vmapped.randomized_fields(s0)
+    low = jax.jit(curriculum.apply, static_argnums=0)(programs.wrapped, s0, 0.05)
+    after = vmapped.randomized_fields(low)
+    np.testing.assert_allclose(after["geom_size"][:, steps, 2], 0.05 * before["geom_size"][:, steps, 2], rtol=1e-6)
+    np.testing.assert_allclose(after["geom_pos"][:, steps, :2], before["geom_pos"][:, steps, :2])
+    heights = 2 * np.asarray(before["geom_size"][:, steps, 2])
+    assert heights.min() >= 0.02 - 1e-6 and heights.max() <= 0.06 + 1e-6  # Table I's sampled heights, one set per env
+    # the envs step on the lowered steps, and carry them on (through Brax's automatic reset too)
+    nxt = step(low, jnp.zeros((BATCH, env.action_size)))
+    np.testing.assert_array_equal(vmapped.randomized_fields(nxt)["geom_size"], after["geom_size"])
+    assert _finite(nxt.obs)

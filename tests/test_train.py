@@ -223,7 +223,7 @@ def test_a_run_folder_of_an_older_version_is_refused_in_one_line(tmp_path, drop,
     proc = subprocess.run([sys.executable, "-m", "vian_jax.evaluate", str(tmp_path)], capture_output=True, text=True,
                           timeout=300, env={**os.environ, "JAX_PLATFORMS": "cpu"})
     last = proc.stderr.strip().splitlines()[-1]
-    assert proc.returncode == 1 and last.startswith(f"[vian_jax] error: {path}: no field '{field}'"), proc.stderr[-2000:]
+    assert proc.returncode == 2 and last.startswith(f"[vian_jax] error: {path}: no field '{field}'"), proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr and last.endswith("train it again with this version")
 
 

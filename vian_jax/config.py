@@ -152,6 +152,20 @@ class SelectConfig:
 
 
 @dataclass
+class CurriculumConfig:
+    """A terrain curriculum (legged_gym's idea, on a schedule): the box steps of Table I grow from
+    `start` of their sampled heights to their full heights over the first `until` of the training."""
+
+    enabled: bool = False
+    """Grow the terrain steps during training (needs the env's terrain_steps row: env.scene=steps);
+    the evaluations, during and after training, always use the full heights."""
+    start: float = 0.05
+    """Fraction of each step's sampled height at the start of training, in (0, 1]."""
+    until: float = 0.5
+    """Fraction of the training by which the steps reach their full heights (linear growth), in (0, 1]."""
+
+
+@dataclass
 class ReferenceConfig:
     """How the run's gait reference is indexed (vian_jax.motion.reference.time_reference, docs/reference.md)."""
 
@@ -227,6 +241,8 @@ class TrainConfig:
     """PPO hyperparameters."""
     eval: EvalConfig = field(default_factory=EvalConfig)
     """Evaluation protocol."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """Terrain curriculum of the training env (off by default)."""
     select: SelectConfig = field(default_factory=SelectConfig)
     """Which epoch's policy is kept (policy/): the best of the evaluations during training."""
     distributed: DistributedConfig = field(default_factory=DistributedConfig)
@@ -305,6 +321,9 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
     if not p.min_learning_rate <= p.max_learning_rate:
         raise ValueError(f"ppo.min_learning_rate={p.min_learning_rate} > ppo.max_learning_rate={p.max_learning_rate}:"
                          " expected min <= max")
+    for name in ("start", "until"):
+        if not 0 < getattr(cfg.curriculum, name) <= 1:
+            raise ValueError(f"curriculum.{name}={getattr(cfg.curriculum, name)}: expected a fraction in (0, 1]")
     if not 0 <= cfg.select.start <= 1:
         raise ValueError(f"select.start={cfg.select.start}: expected a fraction of the training in [0, 1]")
     if p.policy_distribution not in ("tanh_normal", "normal"):

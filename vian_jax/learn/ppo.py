@@ -359,6 +359,31 @@ def _make_training_epoch(wrapped, network, cfg: PPOConfig, lay: BatchLayout):
     return jax.pmap(training_epoch, axis_name=AXIS, donate_argnums=(0, 1))
 
 
+@dataclass(frozen=True)
+class TerrainCurriculum:
+    """`train`'s `curriculum` for envs with randomized box steps (`RandomizedVmap` under the training
+    wrappers): before each epoch every step's height is `scale(progress)` of the height its model
+    sampled, growing linearly from `start` to 1 over the first `until` of the training (`progress`:
+    the share of the epochs done)."""
+
+    step_ids: tuple[int, ...]
+    start: float
+    until: float
+
+    def scale(self, progress: float) -> float:
+        return self.start + (1.0 - self.start) * min(1.0, progress / self.until)
+
+    def apply(self, wrapped, env_state, ratio):
+        """`env_state` (one device's envs) with every step's height multiplied by `ratio`."""
+        from vian_jax.sim.randomize import scale_step_heights
+
+        vmapped = wrapped
+        while not hasattr(vmapped, "randomized_fields"):
+            vmapped = vmapped.env
+        fields = scale_step_heights(vmapped.randomized_fields(env_state), self.step_ids, ratio)
+        return vmapped.with_randomized_fields(env_state, fields)
+
+
 def _restore(checkpointer: Checkpointer | None, ts: TrainingState, local_key, best: dict):
     """(state, key, env steps, epoch, best) from the newest checkpoint that verifies (its checksums,
     then finite values) and restores, or the fresh ones."""
@@ -424,6 +449,7 @@ def train(
     on_epoch: Callable[[EpochReport], None] | None = None,
     on_compile: Callable[[float], None] | None = None,
     select: Callable[[EpochReport, tuple], float | None] | None = None,
+    curriculum: TerrainCurriculum | None = None,
 ) -> TrainResult:
     """Trains `env` with Brax PPO. `randomization_fn(model, rng) -> (model, in_axes)` is Brax's form.
 
@@ -436,7 +462,9 @@ def train(
     (None: not this epoch); the best score so far, ties to the later epoch, is the policy
     `TrainResult.params` returns (the last epoch's where none was scored); checkpoints hold it, so a
     resumed run keeps it. A score is added to the report's metrics as `select/score`, before
-    `on_epoch`. `on_epoch` may raise KeyboardInterrupt to stop: the epoch's checkpoint is then
+    `on_epoch`. `curriculum` (a `TerrainCurriculum`) sets the training envs' step heights before each
+    epoch (the report's `curriculum/terrain_scale`); a resumed run's envs, reset at their full heights,
+    are set to the scale of the epoch it resumes at. `on_epoch` may raise KeyboardInterrupt to stop: the epoch's checkpoint is then
     written first, where it was not. `TrainResult.timings` says where the time went.
     """
     t_start = time.perf_counter()
@@ -461,6 +489,19 @@ def train(
 
     ts = device_put_replicated(ts, local_devices)
     training_epoch = _make_training_epoch(wrapped, network, cfg, lay)
+    terrain_scale = 1.0  # the envs' step heights, as a share of the sampled ones
+    if curriculum is not None:
+        rescale = jax.pmap(functools.partial(curriculum.apply, wrapped), axis_name=AXIS)
+
+        def set_terrain(env_state, epoch: int):
+            nonlocal terrain_scale
+            target = curriculum.scale(epoch / lay.num_epochs)
+            if target != terrain_scale:
+                env_state = rescale(env_state, jnp.full((lay.local_device_count,), target / terrain_scale, jnp.float32))
+                terrain_scale = target
+            return env_state
+
+        env_state = set_terrain(env_state, start_epoch)
     if jax.process_count() == 1:
         # Compile ahead of time so that the first epoch's steps/s is a true rate. (Across
         # processes an AOT-compiled pmap expects global shapes, so there it compiles on first call.)
@@ -484,6 +525,8 @@ def train(
 
     try:
         for epoch in range(start_epoch, lay.num_epochs):
+            if curriculum is not None:
+                env_state = set_terrain(env_state, epoch)
             local_key, epoch_key = jax.random.split(local_key)
             t0 = time.perf_counter()
             ts, env_state, loss_metrics, episode = training_epoch(
@@ -500,6 +543,8 @@ def train(
             eta = (lay.num_epochs - epoch - 1) * lay.env_steps_per_epoch / rate
             report = EpochReport(epoch + 1, env_steps, lay.total_env_steps, seconds, sps, eta,
                                  _epoch_metrics(loss_metrics, episode, lay))
+            if curriculum is not None:
+                report.metrics["curriculum/terrain_scale"] = terrain_scale
             history.append(report)
             if select is not None:
                 t0 = time.perf_counter()

@@ -347,6 +347,20 @@ class LaterEvaluation(_Later):
         return f"evaluation not compiled during training ({type(error).__name__}: {error}); it compiles now"
 
 
+def _terrain_curriculum(cfg: TrainConfig, env):
+    """The training's `ppo.TerrainCurriculum` where `cfg.curriculum` asks for one (None otherwise); a
+    ValueError where the env has no randomized steps to grow."""
+    from vian_jax.learn import ppo
+
+    if not cfg.curriculum.enabled:
+        return None
+    rows = getattr(getattr(env, "config", None), "randomization", None)
+    if not cfg.randomize or rows is None or not rows.on("terrain_steps"):
+        raise ValueError("curriculum.enabled=true: the training env has no randomized terrain steps to grow; expected"
+                         " env.scene=steps with the terrain_steps row on (the gaits' default) and randomize=true")
+    return ppo.TerrainCurriculum(tuple(int(i) for i in env.step_geom_ids), cfg.curriculum.start, cfg.curriculum.until)
+
+
 def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
     from vian_jax.learn import distributed, evaluate as eval_lib, export, policy as policy_lib, ppo
@@ -406,6 +420,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
                 on_epoch=on_epoch,
                 on_compile=on_compile,
                 select=selection,
+                curriculum=_terrain_curriculum(cfg, env),
             )
         except BaseException:
             later_eval.join()  # never leave the process while that thread is inside JAX's compiler

@@ -283,6 +283,21 @@ def domain_randomize(model: Any, rng: jax.Array, cfg: RandomizationConfig) -> tu
     return model.tree_replace(fields), in_axes
 
 
+def scale_step_heights(fields: dict[str, jax.Array], step_ids: Any, ratio: jax.Array | float) -> dict[str, jax.Array]:
+    """Randomized model fields (``geom_pos``, ``geom_size`` and, where present, ``geom_rbound`` and
+    ``geom_aabb``; any leading batch axes) with every box step's height multiplied by ``ratio``: the
+    boxes keep standing on the floor (their centre and half-height in z scale together), their
+    widths and places stay. The terrain curriculum's step (vian_jax.learn.ppo.train's ``curriculum``)."""
+    steps = jnp.asarray(step_ids)
+    size = fields["geom_size"].at[..., steps, 2].multiply(ratio)
+    out = dict(fields, geom_size=size, geom_pos=fields["geom_pos"].at[..., steps, 2].multiply(ratio))
+    if "geom_rbound" in fields:
+        out["geom_rbound"] = fields["geom_rbound"].at[..., steps].set(jnp.linalg.norm(size[..., steps, :], axis=-1))
+    if "geom_aabb" in fields:  # (centre offset, half sizes): the z half size
+        out["geom_aabb"] = fields["geom_aabb"].at[..., steps, 5].set(size[..., steps, 2])
+    return out
+
+
 def make_randomization_fn(cfg: RandomizationConfig | Any) -> Callable[[Any, jax.Array], tuple[Any, Any]]:
     """``randomization_fn(model, rng) -> (model, in_axes)`` for ``brax.training.agents.ppo.train``.
 

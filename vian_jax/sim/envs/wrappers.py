@@ -76,6 +76,21 @@ class RandomizedVmap(Wrapper):
 
         return jax.vmap(reset_one)(randomized, reset_keys)
 
+    def randomized_fields(self, state: State) -> dict[str, Any]:
+        """The randomized model fields that `state` carries, by name (e.g. ``geom_size``), batched as the state is."""
+        return dict(zip(self._randomized_names(), state.info[INFO_KEY]))
+
+    def with_randomized_fields(self, state: State, fields: dict[str, Any]) -> State:
+        """`state` carrying `fields` (as `randomized_fields` gives them, values changed) as its models."""
+        carried = tuple(fields[name] for name in self._randomized_names())
+        return state.replace(info={**state.info, INFO_KEY: carried})
+
+    def _randomized_names(self) -> list[str]:
+        if self._in_axes is None:
+            raise RuntimeError("RandomizedVmap: the models are made by reset; none yet")
+        paths = jax.tree_util.tree_flatten_with_path(self._in_axes, is_leaf=_is_none)[0]
+        return [str(getattr(path[-1], "name", path[-1])) for path, axis in paths if axis is not None]
+
     def step(self, state: State, action: jax.Array) -> State:
         if self._in_axes is None:
             raise RuntimeError("RandomizedVmap.step before reset: reset makes the models")
