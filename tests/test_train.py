@@ -319,3 +319,19 @@ def test_paper_table_from_existing_runs(smoke_run, tmp_path):
     bad = subprocess.run([sys.executable, str(script), "--from-runs", str(tmp_path)], capture_output=True, text=True,
                          timeout=300, env=env)
     assert bad.returncode != 0 and "config.yaml not found" in bad.stderr
+
+
+def test_the_terrain_curriculum_grows_the_steps_on_its_schedule(tmp_path):
+    """curriculum.enabled: the training envs' steps start at `start` of their heights and reach them at
+    `until` of the training (metrics.jsonl's curriculum/terrain_scale); on flat ground it is refused."""
+    run_dir = tmp_path / "grow"
+    _cli("vian_jax.train", *GAIT_ARGS, "preset=smoke", "video=false", "curriculum.enabled=true", "curriculum.start=0.2",
+         "curriculum.until=1.0", f"run_dir={run_dir}")
+    rows = [json.loads(l) for l in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert [r["curriculum/terrain_scale"] for r in rows] == pytest.approx([0.2, 0.6])  # epochs 1, 2 of 2
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([sys.executable, "-m", "vian_jax.train", "gait=horse", "preset=smoke", "env.scene=flat",
+                           "curriculum.enabled=true", f"run_dir={tmp_path / 'flat'}"], capture_output=True, text=True,
+                          timeout=900, env=env)
+    assert proc.returncode == 2 and "curriculum.enabled=true: the training env has no randomized terrain steps" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "flat").exists(), proc.stderr[-2000:]
