@@ -61,3 +61,13 @@ def pytest_collection_modifyitems(config, items):
     """`SLOW_FIRST` files first; each file's tests, and the files not listed, keep their order."""
     rank = {name: i for i, name in enumerate(SLOW_FIRST)}
     items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(rank)))
+
+
+def pytest_report_header(config):
+    """What the first minutes look like: the slow files go first, and the first of them trains the
+    session's smoke runs before any result comes back."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return None
+    return [f"vian_jax: the files of minutes run first ({', '.join(SLOW_FIRST[:4])}, ...); test_train.py trains the shared"
+            " smoke runs, so the first results come after 3 to 6 minutes on 2 CPU cores; the whole suite takes"
+            " about 20 to 35 minutes there (README, 'Test')"]
