@@ -335,3 +335,24 @@ def test_the_terrain_curriculum_grows_the_steps_on_its_schedule(tmp_path):
                           timeout=900, env=env)
     assert proc.returncode == 2 and "curriculum.enabled=true: the training env has no randomized terrain steps" in proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "flat").exists(), proc.stderr[-2000:]
+
+
+def _real_dlc() -> Path:
+    shared = Path(os.environ["VIAN_SHARED"]) if os.environ.get("VIAN_SHARED") else Path(__file__).resolve().parents[1].parent / "shared"
+    return shared / "data" / "real_dlc"
+
+
+@pytest.mark.skipif(not _real_dlc().is_dir(), reason="real mouse DLC files (shared/data/real_dlc) not found; set VIAN_SHARED")
+def test_a_real_near_side_clip_trains_end_to_end(tmp_path):
+    """The real mouse on a beam (DeepLabCut, near-side paws only, in view for part of the video, walking
+    right to left): frames chosen automatically, far-side feet inferred, a smoke training and evaluation."""
+    clip = next(_real_dlc().glob("*Mouse17*.csv"))
+    run_dir = tmp_path / "mouse"
+    out = _cli("vian_jax.train", f"clip={clip}", "fps=100", "mapping.head=Nose", "mapping.rump='Tail base'",
+               "mapping.FL='Front paw tao'", "mapping.RL='Hind paw tao'", "preset=smoke", "video=false",
+               f"run_dir={run_dir}").stdout
+    assert "frames used: 248..443" in out and "inferred" in out, out[-3000:]
+    results = json.loads((run_dir / "eval.json").read_text())
+    assert results["num_trials"] == 4 and np.isfinite(results["mean_speed"])
+    cfg = config_lib.from_yaml(run_dir / "config.yaml")
+    assert cfg.fps == 100 and set(cfg.mapping) == {"head", "rump", "FL", "RL"}
