@@ -110,6 +110,26 @@ def test_seasonal_column_filters_by_hand():
             np.testing.assert_allclose(x11.seasonal_column_matrix(k, name).sum(axis=1), 1.0, atol=1e-12)
 
 
+def test_weights_equal_the_dense_oracle_s_own_formulation():
+    # tests/x11_dense.py derives Henderson weights from their least-squares definition and the
+    # Musgrave ends from the least-squares problem the spec's closed form solves, both exactly.
+    import x11_dense
+
+    for length in range(3, 33, 2):
+        np.testing.assert_allclose(x11.henderson_weights(length), x11_dense.henderson_weights(length),
+                                   rtol=0, atol=1e-16, err_msg=f"H{length}")
+    for length in (5, 7, 9, 13, 23):
+        for ic in (0.001, 1.0, 3.5, 4.5):
+            for m in range((length + 1) // 2, length):
+                got = x11.musgrave_weights(x11.henderson_weights(length), m, ic)
+                np.testing.assert_allclose(got, x11_dense.musgrave_weights(length, m, ic), rtol=0, atol=1e-15,
+                                           err_msg=f"H{length} M={m} IC={ic}")
+    for name in ("s3x1", "s3x3", "s3x5", "s3x9", "s3x15", "stable"):
+        for k in range(5, 61):
+            np.testing.assert_allclose(x11.seasonal_column_matrix(k, name), x11_dense.column_filter(k, name),
+                                       rtol=0, atol=1e-15, err_msg=f"{name} k={k}")
+
+
 # ------------------------------------------------------------------------------------------------
 # Nonlinear steps on small arrays (spec sections 6.2, 6.3, 7)
 # ------------------------------------------------------------------------------------------------
@@ -371,11 +391,12 @@ def test_banded_seasonal_filters_equal_the_dense_matrices(n, period, seasonal, s
             if choice is not None:
                 cols = {k: v[choice[0]] for k, v in cols.items()}
             got = _as_matrix(lambda x: x11._seasfilt(x, ops, cols, ops[src], lo, hi, period), n)
-            want = x11_dense.seasfilt_matrix(cfg, lo, hi, stage, None if choice is None else choice[1])
+            want = x11_dense.seasfilt_matrix(n, period, seasonal, lo, hi, stage, start=start,
+                                             msr_choice=None if choice is None else choice[1])
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-14, err_msg=f"{prefix} {choice}")
-        np.testing.assert_array_equal(np.eye(n)[ops["extend_src"]], x11_dense.extend_matrix(cfg))
+        np.testing.assert_array_equal(np.eye(n)[ops["extend_src"]], x11_dense.extend_matrix(n, period))
         got = _as_matrix(lambda x: x11._centred(x, ops["ma"]), n)
-        np.testing.assert_allclose(got, x11_dense.ma_matrix(cfg), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got, x11_dense.ma_matrix(n, period), rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("n, period", [(12, 4), (25, 4), (36, 12), (61, 12), (200, 12)])
