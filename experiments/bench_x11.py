@@ -41,7 +41,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
-from x13_oracle import find_x13, run_x13  # noqa: E402
+from x13_oracle import find_x13, run_x13, x13_options  # noqa: E402
 
 from vian_jax.motion import x11  # noqa: E402
 
@@ -119,7 +119,7 @@ def time_x13(y: np.ndarray, options: dict, workers: int, binary: str) -> dict:
     tables = ("d10", "d11", "d12", "d13")
 
     def one(s):
-        return run_x13(s, 12, tables=tables, binary=binary, **options)
+        return run_x13(s, 12, x13_options(**options), tables=tables, binary=binary)
 
     t0 = time.perf_counter()
     seq = [one(s) for s in y]

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from x13_oracle import SAVEABLE, find_x13, run_x13  # noqa: E402
+from x13_oracle import SAVEABLE, find_x13, run_x13, x13_options  # noqa: E402
 
 from vian_jax.motion import x11  # noqa: E402
 
@@ -83,7 +83,7 @@ def syn(n, p, seeds, **kw):
 CASES = [
     # ---- monthly, airline-like, every filter ----
     ("air-s3x3-h13", 12, [airline(144, 0), airline(144, 1)], dict(seasonal_ma="s3x3", trend_ma=13), None),
-    ("air-s3x5-h13-sig1.8", 12, [airline(144, 2)], dict(sigma_limits=(1.8, 2.8)), None),
+    ("air-s3x5-h13-sig1.8", 12, [airline(144, 2)], dict(seasonal_ma="s3x5", trend_ma=13, sigma_limits=(1.8, 2.8)), None),
     ("air-s3x9-h23", 12, [airline(144, 3)], dict(seasonal_ma="s3x9", trend_ma=23), None),
     ("air-stable-h9", 12, [airline(144, 4)], dict(seasonal_ma="stable", trend_ma=9), None),
     ("air-s3x1-h5-sig1.0", 12, [airline(144, 5)], dict(seasonal_ma="s3x1", trend_ma=5, sigma_limits=(1.0, 1.5)), None),
@@ -109,14 +109,14 @@ CASES = [
      dict(seasonal_ma="s3x5", trend_ma=13, sigma_limits=(1.0, 1.8), start=11), None),
     ("syn-h7-rule", 12, syn(144, 12, [7, 8]), dict(seasonal_ma="s3x3", trend_ma=7), None),
     ("syn-h7-true7term", 12, syn(144, 12, [9]), dict(seasonal_ma="s3x5", trend_ma=7, true7term=True), None),
-    ("syn-h13-trendic2", 12, syn(144, 12, [10]), dict(trend_ma=13, trend_ic=2.0), None),
+    ("syn-h13-trendic2", 12, syn(144, 12, [10]), dict(seasonal_ma="s3x5", trend_ma=13, trend_ic=2.0), None),
     ("syn-3y", 12, syn(36, 12, [11, 12]), dict(seasonal_ma="s3x5", trend_ma=13), None),
     ("syn-msr-mixed", 12, syn(144, 12, [13]),
      dict(seasonal_ma=("msr", "s3x3", "msr", "stable", "msr", "msr", "s3x9", "msr", "msr", "s3x1", "msr", "msr"),
           trend_ma=None), None),
     ("syn-msr-after-s3x1", 12, syn(144, 12, [14]),
      dict(seasonal_ma=("s3x1",) + ("msr",) * 11, trend_ma=13), None),
-    ("syn-sig-equal", 12, syn(144, 12, [15]), dict(sigma_limits=(2.0, 2.0)), None),
+    ("syn-sig-equal", 12, syn(144, 12, [15]), dict(seasonal_ma="s3x5", trend_ma=13, sigma_limits=(2.0, 2.0)), None),
     ("syn-x11default-h17-oct", 12, syn(300, 12, [16], start=10), dict(seasonal_ma="x11default", trend_ma=17, start=10),
      None),
     # ---- quarterly ----
@@ -149,7 +149,7 @@ def compare_case(period: int, series: list[np.ndarray], options: dict) -> tuple[
     opts = {k: v for k, v in options.items() if k != "start"}
     worst: dict[str, float] = {}
     for i, y in enumerate(series):
-        ref = run_x13(y, period, tables=SAVEABLE, start=options.get("start", 1), binary=X13, **opts)
+        ref = run_x13(y, period, x13_options(**opts), tables=SAVEABLE, start=options.get("start", 1), binary=X13)
         scale = np.abs(y).max()
         for name in SAVEABLE:
             got, want = tables[name][i], ref[name]

@@ -2,7 +2,9 @@
 
 One temporary folder per run; the spec file holds ``x11{mode=add ...}`` with ``save=`` tables and
 the saved tables are read back as float64 arrays aligned with the input (NaN where X-13 prints
-nothing, i.e. outside Omega1 for b2 b3 c2 c4 d2 d4; -999 entries of d9 become NaN).
+nothing, i.e. outside Omega1 for b2 b3 c2 c4 d2 d4; -999 entries of d9 become NaN). It knows
+nothing of vian_jax: X-13 gets the x11 spec words it is handed, and :func:`x13_options` only spells
+``decompose``'s keyword arguments in those words, leaving every option not given to X-13's default.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import os
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -49,29 +51,48 @@ def _wrap(words: Sequence[str]) -> list[str]:
     return lines
 
 
+def x13_options(
+    *,
+    seasonal_ma: str | Sequence[str],
+    trend_ma: int | None,
+    sigma_limits: tuple[float, float] | None = None,
+    trend_ic: float | None = None,
+    true7term: bool | None = None,
+) -> dict[str, str]:
+    """The x11 spec words for ``decompose``'s keyword arguments; what is not given is left to X-13.
+
+    ``seasonal_ma`` and ``trend_ma`` must be named: decompose's defaults (s3x5, 13) are not X-13's
+    (msr, automatic). ``trend_ma=None`` is X-13's automatic choice (no ``trendma``).
+    """
+    opts = {"seasonalma": seasonal_ma if isinstance(seasonal_ma, str) else "(" + " ".join(seasonal_ma) + ")"}
+    if trend_ma is not None:
+        opts["trendma"] = str(int(trend_ma))
+    if sigma_limits is not None:
+        lo, hi = (float(v) for v in sigma_limits)
+        opts["sigmalim"] = f"({lo!r} {hi!r})"
+    if trend_ic is not None:
+        opts["trendic"] = repr(float(trend_ic))
+    if true7term is not None:
+        opts["true7term"] = "yes" if true7term else "no"
+    return opts
+
+
 def spec_text(
     y: np.ndarray,
     period: int,
+    x11: Mapping[str, str] | None = None,
     *,
-    seasonal_ma: str | Sequence[str] = "s3x5",
-    trend_ma: int | None = 13,
-    sigma_limits: tuple[float, float] = (1.5, 2.5),
     start: int = 1,
-    trend_ic: float | None = None,
-    true7term: bool = False,
     tables: Sequence[str] = ("d10", "d11", "d12", "d13"),
     year: int = 1901,
 ) -> str:
-    """The .spc text of an additive x11 run (values written with repr, i.e. exactly)."""
+    """The .spc text of an additive x11 run: ``x11{mode=add KEY=VALUE ... save=(...)}`` with the
+    x11 spec words ``x11`` (as :func:`x13_options` writes them), values written with repr (exactly)."""
+    x11 = dict(x11 or {})
+    if "mode" in x11 or "save" in x11:
+        raise ValueError("spec_text: the x11 spec is always mode=add, and its tables are given as tables=")
     data = _wrap([repr(float(v)) for v in np.asarray(y, dtype=np.float64)])
-    sma = seasonal_ma if isinstance(seasonal_ma, str) else "(" + " ".join(seasonal_ma) + ")"
-    opts = [f"mode=add", f"seasonalma={sma}", f"sigmalim=({sigma_limits[0]!r} {sigma_limits[1]!r})"]
-    if trend_ma is not None:
-        opts.append(f"trendma={int(trend_ma)}")
-    if trend_ic is not None:
-        opts.append(f"trendic={float(trend_ic)!r}")
-    if true7term:
-        opts.append("true7term=yes")
+    opts = ["mode=add", *(f"{k}={v}" for k, v in x11.items())]
     save = _wrap(list(tables))
     return "\n".join(
         [f'series{{title="vian" start={year}.{start} period={period}', "data=(", *data, ")}", "x11{", *_wrap(opts),
@@ -82,16 +103,16 @@ def spec_text(
 def run_x13(
     y: np.ndarray,
     period: int,
+    x11: Mapping[str, str] | None = None,
     *,
     tables: Sequence[str] = ("d10", "d11", "d12", "d13"),
     start: int = 1,
     binary: str | None = None,
     workdir: str | None = None,
-    **options,
 ) -> dict[str, np.ndarray]:
     """Runs X-13 on one series and returns {table: (n,) float64}; raises RuntimeError with X-13's errors.
 
-    ``options`` are those of :func:`spec_text` (seasonal_ma, trend_ma, sigma_limits, trend_ic, true7term).
+    ``x11`` holds the x11 spec words besides mode and save (``x13_options(...)``; none: X-13's defaults).
     """
     binary = binary or find_x13()
     if binary is None:
@@ -100,7 +121,7 @@ def run_x13(
     n = y.size
     year = 1901
     with tempfile.TemporaryDirectory(prefix="x13_", dir=workdir) as tmp:
-        Path(tmp, "s.spc").write_text(spec_text(y, period, tables=tables, start=start, year=year, **options))
+        Path(tmp, "s.spc").write_text(spec_text(y, period, x11, tables=tables, start=start, year=year))
         proc = subprocess.run([binary, "s"], cwd=tmp, capture_output=True, text=True, timeout=60)
         out: dict[str, np.ndarray] = {}
         for name in tables:
