@@ -5,7 +5,9 @@
 * `period`: the gait period (`estimate_period`) and the resampling around X-11.
 * `x11`: additive X-11 in JAX (`decompose`), the seasonal pattern of each foot.
 * `reference`: the motion adaptor, a clip's gait cycle or key-frame motion scaled to the A1
-  (`build_reference`, `build_aperiodic_reference`, `Reference`, `save_reference`, `load_reference`).
+  (`build_reference`, `build_aperiodic_reference`, `Reference`, `save_reference`, `load_reference`);
+  a package whose `__init__` names its modules (record, contact rules, stance timing, folding, gait
+  figures, the two adaptors, files).
 * `keyframes`: the key frames of an aperiodic clip (`select_keyframes`).
 * `plots`: the reference's figures; `reference_cli`: ``python -m vian_jax.reference``.
 
