@@ -23,7 +23,7 @@ from vian_jax.motion.keypoints.clean import (
 from vian_jax.motion.keypoints.dlc import choose_individual, DlcTable, read_dlc, read_sidecar
 from vian_jax.motion.keypoints.errors import KeypointsError, KeypointsWarning
 from vian_jax.motion.keypoints import checks
-from vian_jax.motion.keypoints.frames import choose_frames, parse_frames
+from vian_jax.motion.keypoints.frames import choose_frames, FrameChoice, parse_frames
 from vian_jax.motion.keypoints.mapping import far_side_roles, resolve_mapping, ROLES
 from vian_jax.motion.keypoints.nearside import build_far_side
 
@@ -272,76 +272,22 @@ def load_keypoints(
     """
     path = Path(path)
     src = str(path)
-    if not 0.0 <= likelihood_cutoff <= 1.0:
-        raise KeypointsError(f"{src}: likelihood_cutoff={likelihood_cutoff}: expected a likelihood in [0, 1]")
-    if int(max_gap) != max_gap or max_gap < 0:
-        raise KeypointsError(f"{src}: max_gap={max_gap}: expected a whole number of frames >= 0")
-    if image_height is not None and not float(image_height) > 0:
-        raise KeypointsError(f"{src}: image_height={image_height}: expected a height > 0 [px]")
+    _check_options(src, likelihood_cutoff, max_gap, image_height)
     table = read_table(path, skip_bad_rows=skip_bad_rows, source_software=source_software)
     ind = choose_individual(table, individual)
     name, chosen = resolve_mapping(mapping, table.bodyparts(ind), src)
-
     side_path, side = read_sidecar(path)
-    if fps is None:
-        if "fps" not in side:
-            where = f"its sidecar {side_path} has no 'fps'" if side_path else "no JSON sidecar found"
-            raise KeypointsError(
-                f"{src}: frame rate unknown ({where}); pass fps=... (DeepLabCut CSV/H5 files do not store it)"
-            )
-        fps, fps_source = side["fps"], f"from {side_path}"
-    else:
-        fps_source = "the fps argument"
-    try:
-        fps = float(fps)
-    except (TypeError, ValueError):
-        raise KeypointsError(f"{src}: fps must be a number, got {fps!r} ({fps_source})") from None
-    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
-        raise KeypointsError(
-            f"{src}: fps {fps:g} ({fps_source}) is outside {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} Hz; "
-            "expected the video's frame rate in frames per second"
-        )
-    image_size = None
-    if "image_size" in side:
-        try:
-            w, h = side["image_size"]
-            image_size = (int(w), int(h))
-        except (TypeError, ValueError):
-            raise KeypointsError(
-                f"{side_path}: 'image_size' must be [width, height], got {side['image_size']!r}"
-            ) from None
+    fps, fps_source = _frame_rate(fps, side_path, side, src)
+    image_size = _image_size(side_path, side)
 
     mapped = np.array([r in chosen for r in ROLES])
-    series = [table.series(ind, chosen[r]) if r in chosen else _absent(table) for r in ROLES]
-    names = [f"{r} ({chosen.get(r, 'not mapped')})" for r in ROLES]
-    raw_lik = np.stack([s[1] for s in series], axis=1)
-    _check_likelihoods(raw_lik, table.frames, names, src)
-    raw_xy, outliers = drop_outliers(np.stack([s[0] for s in series], axis=1), table.frames, names)
+    raw_xy, raw_lik, outliers = _read_roles(table, ind, chosen, src)
     xy_raw, lik, in_file = _on_frame_grid(
         table, raw_xy, raw_lik, min_frames=min_frames, max_gap=max_gap, max_missing=max_missing,
     )
-
     xy = mask_non_finite(apply_likelihood_cutoff(xy_raw, lik, likelihood_cutoff))
-    if image_height is None:
-        image_height = side.get("image_height", image_size[1] if image_size else None)
-    if image_height is None:
-        if not np.isfinite(xy[..., 1]).any():
-            raise KeypointsError(
-                f"{src}: no point has likelihood >= {likelihood_cutoff}; nothing to read"
-            )
-        y_ref = float(np.nanmax(xy[..., 1]))
-    else:
-        y_ref = float(image_height)
-
-    swaps: tuple[Swap, ...] = ()
-    notes: tuple[str, ...] = ()
-    pairs = tuple(p for p in FOOT_PAIRS if mapped[list(p)].all())
-    head_rump = np.linalg.norm(xy[:, 0] - xy[:, 1], axis=-1)
-    length = float(np.nanmedian(head_rump)) if np.isfinite(head_rump).any() else 0.0
-    if fix_swaps and length > 0:
-        xy, swaps = fix_pair_swaps(xy, pairs, min_px=0.1 * length, roles=ROLES)
-        xy, lasting, notes = checks.undo_lasting_swaps(xy, pairs, checks.SWAP_MIN_FRACTION * length, ROLES)
-        swaps = tuple(sorted(swaps + lasting, key=lambda g: (g.start, g.roles)))
+    y_ref = _flip_reference(xy, image_height, side, image_size, likelihood_cutoff, src)
+    xy, swaps, notes = _undo_swaps(xy, mapped, fix_swaps)
     xy, filled, _ = interpolate_gaps(xy, max_gap, roles=ROLES)
     xy = flip_y(xy, y_ref)
 
@@ -349,24 +295,10 @@ def load_keypoints(
     choice = choose_frames(xy, mapped, fps, first, parse_frames(frames), src, ROLES)
     sl = slice(choice.start, choice.stop)
     xy, lik, filled, in_file = xy[sl], lik[sl], filled[sl], in_file[sl]
-    _, _, gaps = interpolate_gaps(xy, max_gap, roles=ROLES)
-    gaps = tuple(g for g in gaps if mapped[ROLES.index(g.role)])
-    swaps = tuple(Swap(g.roles, g.start - choice.start, g.stop - choice.start) for g in swaps
-                  if g.stop > choice.start and g.start < choice.stop)
-    if xy.shape[0] < min_frames:
-        raise KeypointsError(
-            f"{src}: too few frames: {xy.shape[0]} used (expected at least {min_frames}); left out: "
-            + "; ".join(choice.left_out)
-        )
-    _check_missing(xy, mapped, chosen, src, max_missing, likelihood_cutoff, max_gap, choice)
-    feet = [k for k in range(2, 6) if mapped[k]]
-    checks.check_head_rump(xy, feet, chosen, src)
-    checks.check_fore_hind(xy, [ROLES[k] for k in feet], chosen, src, ROLES)
+    gaps, swaps = _gaps_and_swaps_kept(xy, mapped, swaps, choice, max_gap)
+    _check_frames_used(xy, mapped, chosen, src, min_frames, max_missing, likelihood_cutoff, max_gap, choice)
     far = far_side_roles(list(chosen))
-    inferred_note = ""
-    if far:
-        xy, built = build_far_side(xy, far, fps, src, period)
-        inferred_note = built.describe()
+    xy, inferred_note = _far_side(xy, far, fps, src, period)
 
     kp = Keypoints(
         xy=xy,
@@ -399,23 +331,162 @@ def load_keypoints(
         layout=table.layout,
         notes=notes,
     )
+    _warn_loaded(src, notes, table.skipped_lines, gaps, max_gap)
+    return kp
+
+
+def _check_options(src: str, likelihood_cutoff: float, max_gap: int, image_height: float | None) -> None:
+    """KeypointsError naming the option of `load_keypoints` that is out of range, before the file is read."""
+    if not 0.0 <= likelihood_cutoff <= 1.0:
+        raise KeypointsError(f"{src}: likelihood_cutoff={likelihood_cutoff}: expected a likelihood in [0, 1]")
+    if int(max_gap) != max_gap or max_gap < 0:
+        raise KeypointsError(f"{src}: max_gap={max_gap}: expected a whole number of frames >= 0")
+    if image_height is not None and not float(image_height) > 0:
+        raise KeypointsError(f"{src}: image_height={image_height}: expected a height > 0 [px]")
+
+
+def _frame_rate(fps: float | None, side_path: Path | None, side: Mapping, src: str) -> tuple[float, str]:
+    """(fps, where it came from): the argument, else the sidecar's "fps"; KeypointsError when there is
+    none, it is not a number or it lies outside FPS_RANGE."""
+    if fps is None:
+        if "fps" not in side:
+            where = f"its sidecar {side_path} has no 'fps'" if side_path else "no JSON sidecar found"
+            raise KeypointsError(
+                f"{src}: frame rate unknown ({where}); pass fps=... (DeepLabCut CSV/H5 files do not store it)"
+            )
+        fps, fps_source = side["fps"], f"from {side_path}"
+    else:
+        fps_source = "the fps argument"
+    try:
+        fps = float(fps)
+    except (TypeError, ValueError):
+        raise KeypointsError(f"{src}: fps must be a number, got {fps!r} ({fps_source})") from None
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise KeypointsError(
+            f"{src}: fps {fps:g} ({fps_source}) is outside {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} Hz; "
+            "expected the video's frame rate in frames per second"
+        )
+    return fps, fps_source
+
+
+def _image_size(side_path: Path | None, side: Mapping) -> tuple[int, int] | None:
+    """The sidecar's (width, height) [px], None when it has none; KeypointsError when it is not a pair."""
+    if "image_size" not in side:
+        return None
+    try:
+        w, h = side["image_size"]
+        return (int(w), int(h))
+    except (TypeError, ValueError):
+        raise KeypointsError(
+            f"{side_path}: 'image_size' must be [width, height], got {side['image_size']!r}"
+        ) from None
+
+
+def _read_roles(
+    table: DlcTable, ind: str | None, chosen: Mapping[str, str], src: str
+) -> tuple[np.ndarray, np.ndarray, tuple[Outlier, ...]]:
+    """The file's rows of the six roles (ROLES order; a role the mapping leaves out is NaN): (xy (N, 6, 2)
+    with coordinates no image holds read as missing, likelihood (N, 6), those outliers). Likelihoods
+    outside [0, 1] are an error."""
+    series = [table.series(ind, chosen[r]) if r in chosen else _absent(table) for r in ROLES]
+    names = [f"{r} ({chosen.get(r, 'not mapped')})" for r in ROLES]
+    raw_lik = np.stack([s[1] for s in series], axis=1)
+    _check_likelihoods(raw_lik, table.frames, names, src)
+    raw_xy, outliers = drop_outliers(np.stack([s[0] for s in series], axis=1), table.frames, names)
+    return raw_xy, raw_lik, outliers
+
+
+def _flip_reference(
+    xy: np.ndarray, image_height: float | None, side: Mapping, image_size: tuple[int, int] | None, cutoff: float, src: str
+) -> float:
+    """The value y is flipped about: `image_height`, else the sidecar's image height, else the largest
+    confident y of `xy` (KeypointsError when no point is confident)."""
+    if image_height is None:
+        image_height = side.get("image_height", image_size[1] if image_size else None)
+    if image_height is not None:
+        return float(image_height)
+    if not np.isfinite(xy[..., 1]).any():
+        raise KeypointsError(
+            f"{src}: no point has likelihood >= {cutoff}; nothing to read"
+        )
+    return float(np.nanmax(xy[..., 1]))
+
+
+def _undo_swaps(xy: np.ndarray, mapped: np.ndarray, fix_swaps: bool) -> tuple[np.ndarray, tuple[Swap, ...], tuple[str, ...]]:
+    """`xy` with brief and lasting left/right swaps of the mapped foot pairs undone (`fix_pair_swaps`,
+    `checks.undo_lasting_swaps`; thresholds a fraction of the head-rump length), the swaps in order and
+    the checks' notes. Nothing is undone without `fix_swaps` or a head-rump length."""
+    swaps: tuple[Swap, ...] = ()
+    notes: tuple[str, ...] = ()
+    pairs = tuple(p for p in FOOT_PAIRS if mapped[list(p)].all())
+    head_rump = np.linalg.norm(xy[:, 0] - xy[:, 1], axis=-1)
+    length = float(np.nanmedian(head_rump)) if np.isfinite(head_rump).any() else 0.0
+    if fix_swaps and length > 0:
+        xy, swaps = fix_pair_swaps(xy, pairs, min_px=0.1 * length, roles=ROLES)
+        xy, lasting, notes = checks.undo_lasting_swaps(xy, pairs, checks.SWAP_MIN_FRACTION * length, ROLES)
+        swaps = tuple(sorted(swaps + lasting, key=lambda g: (g.start, g.roles)))
+    return xy, swaps, notes
+
+
+def _gaps_and_swaps_kept(
+    xy: np.ndarray, mapped: np.ndarray, swaps: tuple[Swap, ...], choice: FrameChoice, max_gap: int
+) -> tuple[tuple[Gap, ...], tuple[Swap, ...]]:
+    """On the frames kept (`xy`, cut to `choice`): the mapped roles' gaps left unfilled, and the swaps
+    that overlap those frames, re-indexed from their first frame."""
+    _, _, gaps = interpolate_gaps(xy, max_gap, roles=ROLES)
+    gaps = tuple(g for g in gaps if mapped[ROLES.index(g.role)])
+    swaps = tuple(Swap(g.roles, g.start - choice.start, g.stop - choice.start) for g in swaps
+                  if g.stop > choice.start and g.start < choice.stop)
+    return gaps, swaps
+
+
+def _check_frames_used(
+    xy: np.ndarray, mapped: np.ndarray, chosen: Mapping[str, str], src: str, min_frames: int, max_missing: float,
+    cutoff: float, max_gap: int, choice: FrameChoice,
+) -> None:
+    """KeypointsError when the frames kept are too few, a mapped role is missing in most of them
+    (`_check_missing`), or the motion contradicts the mapping (head and rump, fore and hind: `checks`)."""
+    if xy.shape[0] < min_frames:
+        raise KeypointsError(
+            f"{src}: too few frames: {xy.shape[0]} used (expected at least {min_frames}); left out: "
+            + "; ".join(choice.left_out)
+        )
+    _check_missing(xy, mapped, chosen, src, max_missing, cutoff, max_gap, choice)
+    feet = [k for k in range(2, 6) if mapped[k]]
+    checks.check_head_rump(xy, feet, chosen, src)
+    checks.check_fore_hind(xy, [ROLES[k] for k in feet], chosen, src, ROLES)
+
+
+def _far_side(
+    xy: np.ndarray, far: tuple[str, ...], fps: float, src: str, period: float | None
+) -> tuple[np.ndarray, str]:
+    """`xy` with the far-side feet `far` built from their near-side partners (`build_far_side`) and how
+    they were built; `xy` and "" when the mapping gives every foot."""
+    if not far:
+        return xy, ""
+    xy, built = build_far_side(xy, far, fps, src, period)
+    return xy, built.describe()
+
+
+def _warn_loaded(src: str, notes: tuple[str, ...], skipped_lines: tuple[int, ...], gaps: tuple[Gap, ...], max_gap: int) -> None:
+    """The `KeypointsWarning`s of a loaded clip, at `load_keypoints`' caller: the mapping checks' notes, the
+    rows skipped for their cell count, the gaps left unfilled."""
     for message in notes:
-        warnings.warn(f"{src}: {message}", KeypointsWarning, stacklevel=2)
-    if table.skipped_lines:
+        warnings.warn(f"{src}: {message}", KeypointsWarning, stacklevel=3)
+    if skipped_lines:
         warnings.warn(
-            f"{src}: skipped {len(table.skipped_lines)} row(s) whose cell count differs from the header "
-            f"(skip_bad_rows), at line {', '.join(map(str, table.skipped_lines))}; their frames are gaps",
+            f"{src}: skipped {len(skipped_lines)} row(s) whose cell count differs from the header "
+            f"(skip_bad_rows), at line {', '.join(map(str, skipped_lines))}; their frames are gaps",
             KeypointsWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
     if gaps:
         warnings.warn(
             f"{src}: {len(gaps)} gap(s) left unfilled (longer than {max_gap} frames or at the clip's "
             "ends): " + ", ".join(f"{g.role}[{g.start}:{g.stop}]" for g in gaps),
             KeypointsWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
-    return kp
 
 
 def _absent(table: DlcTable) -> tuple[np.ndarray, np.ndarray]:
