@@ -349,112 +349,28 @@ class LaterEvaluation(_Later):
 
 def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     """Reference, training, export, evaluation and video of a prepared (and locked) run folder."""
-    from vian_jax.learn import distributed, evaluate as eval_lib, export, policy as policy_lib, ppo
-    from vian_jax.motion.reference import load_reference, save_reference
+    from vian_jax.learn import distributed
 
     t0 = time.perf_counter()
     print(f"[vian_jax] run folder {run_dir}  (jax {jax.__version__}, {jax.device_count()} x {jax.devices()[0].device_kind})", flush=True)
 
-    ref_path = run_dir / "reference.npz"
     figures = LaterFigures()  # the reference's figures, drawn while the epochs run on the device
     later_eval = LaterEvaluation()  # the evaluation's programs, compiled while the epochs run
-    with times.phase("reference"):
-        if ref_path.exists():
-            reference = load_reference(ref_path)
-        else:
-            reference = build_reference(cfg, figures_dir=run_dir / "figures", draw=figures.add)
-            partial = save_reference(reference, run_dir / ".reference.tmp.npz")
-            partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
+    reference = _folder_reference(cfg, run_dir, times, figures)
     with times.phase("env"):
         env = make_env(cfg, reference)
-    precompile = cfg.eval.precompile if cfg.eval.precompile is not None else jax.default_backend() != "cpu"
-    if distributed.is_main_process() and precompile and cfg.variant != "x11":  # (x11 trains nothing to hide it behind)
-        later_eval.add(cfg, env, reference)
-
-    selection = None  # which epoch's policy is kept (vian_jax.learn.selection); x11 trains none
+    result = selection = None  # variant x11 trains no policy: the X-11 reference is played open loop
     if cfg.variant == "x11":
         print("[vian_jax] variant=x11: the X-11 reference is played open loop; no training", flush=True)
     else:
-        logger = RunLogger(run_dir, cfg.ppo.num_timesteps)
-        stop = _StopAtEpochEnd()
-        if distributed.is_main_process() and cfg.select.every > 0:  # (the other processes keep what process 0 keeps)
-            from vian_jax.learn import runs as runs_lib, selection as selection_lib
-
-            epochs = ppo.layout(cfg.ppo, jax.local_device_count(), jax.process_count()).num_epochs
-            selection = selection_lib.Selection(
-                cfg, epochs, lambda: later_eval.wait() or runs_lib.eval_env(cfg, reference, env=env))
-
-        def on_compile(seconds: float) -> None:
-            logger.compiled(seconds)
-            stop.arm()
-            figures.start()
-            later_eval.start()
-
-        def on_epoch(report) -> None:
-            stop.arm()  # (several processes compile on the first call: no on_compile)
-            logger.epoch(report)
-            stop.check(report)
-
-        try:
-            result = ppo.train(
-                env,
-                cfg.ppo,
-                seed=cfg.seed,
-                randomization_fn=make_randomization_fn(env),
-                checkpoint_dir=run_dir / "checkpoints",
-                resume=bool(cfg.resume),
-                on_epoch=on_epoch,
-                on_compile=on_compile,
-                select=selection,
-            )
-        except BaseException:
-            later_eval.join()  # never leave the process while that thread is inside JAX's compiler
-            raise
-        finally:
-            stop.disarm()
-            logger.close()
-            waited = time.perf_counter()
-            figures.wait()  # what the epochs did not hide; also when training failed (a bad clip shows there)
-            waited = time.perf_counter() - waited
-        for name in ("setup", "restore", "compile", "epochs", "select", "checkpoints"):
-            if f"{name}_s" in result.timings:
-                times.add(name, result.timings[f"{name}_s"])
-        times.add("figures", waited)
-        with times.phase("save"):
-            policy_lib.save_params(run_dir / "policy", result.params, env)
-            if selection is not None:
-                policy_lib.save_params(run_dir / "policy_last", result.last_params, env)
-                selection.record(run_dir, result.best, result.history[-1].epoch if result.history else result.best["epoch"])
-        if selection is not None:
-            kept = result.best
-            print(f"[vian_jax] kept the policy of epoch {kept['epoch']} in policy/ ({cfg.select.metric} {kept['score']:.2f}"
-                  f" over {selection.num_trials} trials of select.seed={cfg.select.seed}; selection.json); the last epoch's"
-                  " is in policy_last/" if kept["score"] is not None else
-                  "[vian_jax] no epoch was evaluated: policy/ is the last epoch's", flush=True)
-        with times.phase("plots"):
-            from vian_jax.learn import training_plots
-
-            training_plots.training_curves(run_dir / "metrics.jsonl", run_dir / "training.png")
-        print(f"[vian_jax] trained {_fmt_num(result.env_steps)} steps in {_fmt_time(time.perf_counter() - t0)} (wall, compile included)", flush=True)
+        result, selection = _train_in_folder(cfg, run_dir, times, env, reference, figures, later_eval, t0)
 
     if not distributed.is_main_process():
         return run_dir
     figures.start()  # variant x11 trains nothing: drawn during its evaluation
-    with times.phase("evaluation"):  # (waits for what the epochs did not hide of its compilation)
-        selected_env = selection.eval_env if selection is not None else None
-        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference,
-                                    eval_env=selected_env or later_eval.wait())
-    print(eval_lib.format_table(results), flush=True)
-    print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
-    evaluated = times.total()
-    if cfg.variant != "x11":  # the robot's file sets, after the evaluation: its figures come first
-        with times.phase("export"):
-            export.export_numpy_policy(run_dir, result.params, env, cfg)
-            try:
-                export.export_deploy(run_dir, result.params, env, cfg)
-            except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
-                print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
-                      flush=True)
+    evaluated = _evaluate_in_folder(cfg, run_dir, times, env, reference, selection, later_eval, t0)
+    if result is not None:  # the robot's file sets, after the evaluation: its figures come first
+        _export_in_folder(cfg, run_dir, times, env, result)
     if cfg.video:
         from vian_jax.learn import video
 
@@ -462,13 +378,160 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
             video.rollout_video(run_dir, cfg=cfg, env=env, reference=reference)
     with times.phase("figures"):
         figures.wait()
+    _write_timings(run_dir, times, evaluated)
+    print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}", flush=True)
+    return run_dir
+
+
+def _folder_reference(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, figures: LaterFigures):
+    """The run's reference: RUN_DIR/reference.npz when there (a resumed run), else built from the clip
+    (its figures handed to `figures`) and written whole before it is used."""
+    from vian_jax.motion.reference import load_reference, save_reference
+
+    ref_path = run_dir / "reference.npz"
+    with times.phase("reference"):
+        if ref_path.exists():
+            return load_reference(ref_path)
+        reference = build_reference(cfg, figures_dir=run_dir / "figures", draw=figures.add)
+        partial = save_reference(reference, run_dir / ".reference.tmp.npz")
+        partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
+    return reference
+
+
+def _train_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, reference, figures: LaterFigures,
+                     later_eval: LaterEvaluation, t0: float) -> tuple:
+    """Trains the run's policy (`_train_policy`), the evaluation compiled in a thread meanwhile where
+    `cfg.eval.precompile` (default: off the CPU); saves it in policy/ (with a selection also
+    policy_last/ and selection.json) and draws training.png. Returns (the training result, the
+    `vian_jax.learn.selection.Selection` or None)."""
+    from vian_jax.learn import distributed, policy as policy_lib
+
+    precompile = cfg.eval.precompile if cfg.eval.precompile is not None else jax.default_backend() != "cpu"
+    if distributed.is_main_process() and precompile:
+        later_eval.add(cfg, env, reference)
+    result, selection = _train_policy(cfg, run_dir, times, env, reference, figures, later_eval)
+    with times.phase("save"):
+        policy_lib.save_params(run_dir / "policy", result.params, env)
+        if selection is not None:
+            policy_lib.save_params(run_dir / "policy_last", result.last_params, env)
+            selection.record(run_dir, result.best, result.history[-1].epoch if result.history else result.best["epoch"])
+    if selection is not None:
+        kept = result.best
+        print(f"[vian_jax] kept the policy of epoch {kept['epoch']} in policy/ ({cfg.select.metric} {kept['score']:.2f}"
+              f" over {selection.num_trials} trials of select.seed={cfg.select.seed}; selection.json); the last epoch's"
+              " is in policy_last/" if kept["score"] is not None else
+              "[vian_jax] no epoch was evaluated: policy/ is the last epoch's", flush=True)
+    with times.phase("plots"):
+        from vian_jax.learn import training_plots
+
+        training_plots.training_curves(run_dir / "metrics.jsonl", run_dir / "training.png")
+    print(f"[vian_jax] trained {_fmt_num(result.env_steps)} steps in {_fmt_time(time.perf_counter() - t0)} (wall, compile included)", flush=True)
+    return result, selection
+
+
+def _selection(cfg: TrainConfig, env, reference, later_eval: LaterEvaluation):
+    """Which epoch's policy is kept (`vian_jax.learn.selection.Selection`, evaluating in the precompiled
+    env where there is one), on the main process with `select.every` > 0; else None (the other
+    processes keep what process 0 keeps)."""
+    from vian_jax.learn import distributed, ppo
+
+    if not (distributed.is_main_process() and cfg.select.every > 0):
+        return None
+    from vian_jax.learn import runs as runs_lib, selection as selection_lib
+
+    epochs = ppo.layout(cfg.ppo, jax.local_device_count(), jax.process_count()).num_epochs
+    return selection_lib.Selection(cfg, epochs, lambda: later_eval.wait() or runs_lib.eval_env(cfg, reference, env=env))
+
+
+def _train_policy(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, reference, figures: LaterFigures,
+                  later_eval: LaterEvaluation) -> tuple:
+    """`ppo.train` on the run's env, resumable from RUN_DIR/checkpoints: each epoch logged (`RunLogger`),
+    a stop signal honoured at an epoch's end (`_StopAtEpochEnd`) and the policy to keep chosen
+    (`_selection`); the figures and the evaluation's compilation start once the epoch is compiled,
+    and the figures are waited for when training ends (also when it fails). Adds the training's
+    phases and that wait to `times`; returns (the result, the selection or None)."""
+    from vian_jax.learn import ppo
+
+    logger = RunLogger(run_dir, cfg.ppo.num_timesteps)
+    stop = _StopAtEpochEnd()
+    selection = _selection(cfg, env, reference, later_eval)
+
+    def on_compile(seconds: float) -> None:
+        logger.compiled(seconds)
+        stop.arm()
+        figures.start()
+        later_eval.start()
+
+    def on_epoch(report) -> None:
+        stop.arm()  # (several processes compile on the first call: no on_compile)
+        logger.epoch(report)
+        stop.check(report)
+
+    try:
+        result = ppo.train(
+            env,
+            cfg.ppo,
+            seed=cfg.seed,
+            randomization_fn=make_randomization_fn(env),
+            checkpoint_dir=run_dir / "checkpoints",
+            resume=bool(cfg.resume),
+            on_epoch=on_epoch,
+            on_compile=on_compile,
+            select=selection,
+        )
+    except BaseException:
+        later_eval.join()  # never leave the process while that thread is inside JAX's compiler
+        raise
+    finally:
+        stop.disarm()
+        logger.close()
+        waited = time.perf_counter()
+        figures.wait()  # what the epochs did not hide; also when training failed (a bad clip shows there)
+        waited = time.perf_counter() - waited
+    for name in ("setup", "restore", "compile", "epochs", "select", "checkpoints"):
+        if f"{name}_s" in result.timings:
+            times.add(name, result.timings[f"{name}_s"])
+    times.add("figures", waited)
+    return result, selection
+
+
+def _evaluate_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, reference, selection,
+                        later_eval: LaterEvaluation, t0: float) -> float:
+    """Evaluates the run's policy (eval.json; in the selection's env or the precompiled one where there
+    is one) and prints its table; returns the run's time so far to the evaluated policy [s]."""
+    from vian_jax.learn import evaluate as eval_lib
+
+    with times.phase("evaluation"):  # (waits for what the epochs did not hide of its compilation)
+        selected_env = selection.eval_env if selection is not None else None
+        results = eval_lib.evaluate(run_dir, cfg=cfg, env=env, reference=reference,
+                                    eval_env=selected_env or later_eval.wait())
+    print(eval_lib.format_table(results), flush=True)
+    print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
+    return times.total()
+
+
+def _export_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, result) -> None:
+    """The trained policy's file sets for the robot: policy_export.npz/.json, and policy.onnx with
+    policy_deploy.json where the deploy extra is installed (else one line saying how to write them)."""
+    from vian_jax.learn import export
+
+    with times.phase("export"):
+        export.export_numpy_policy(run_dir, result.params, env, cfg)
+        try:
+            export.export_deploy(run_dir, result.params, env, cfg)
+        except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
+            print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
+                  flush=True)
+
+
+def _write_timings(run_dir: Path, times: PhaseTimes, evaluated: float) -> None:
+    """RUN_DIR/timings.json (each phase, the time to the evaluated policy, device, versions, commit)
+    and the line that says where the time went."""
     times.write(run_dir / "timings.json", to_evaluated_policy_s=round(evaluated, 3),
                 device=f"{jax.device_count()} x {jax.devices()[0].device_kind}", jax=jax.__version__,
                 commit=timing.source_commit())
     print(f"[vian_jax] where the time went: {times.line()} ({evaluated:.1f} s to the evaluated policy;"
           f" {run_dir / 'timings.json'})", flush=True)
-    print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}", flush=True)
-    return run_dir
 
 
 def _check_command_line(args: list[str]) -> None:
