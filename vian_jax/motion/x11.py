@@ -842,100 +842,136 @@ def _trend(x: jax.Array, ops: dict[str, jax.Array], st: _Static, part: str, tic_
     return cands[cand], lengths[cand], r, new_state.astype(jnp.int32)
 
 
-def _x11_single(y: jax.Array, ops: dict[str, jax.Array], st: _Static) -> dict[str, jax.Array]:
-    """The B, C, D table sequence of spec section 8 for one series (additive)."""
-    n, h = st.n, st.period // 2
-    lo, hi = ops["sig_lo"], ops["sig_hi"]
-    omega1 = (jnp.arange(n) >= h) & (jnp.arange(n) <= n - 1 - h)
-    xw1 = (ops["xw1_win"], ops["xw1_years"], ops["xw1_sig"])
-    xw = (ops["xw_win"], ops["xw_years"], ops["xw_sig"])
-    col1 = _layout(n, st.period, h, n - 1 - h)
-    col = _layout(n, st.period, 0, n - 1)
-    tic = jnp.asarray(0, jnp.int32)
-    t: dict[str, jax.Array] = {}
-    lens, ratios = [], []
+class _Filters:
+    """The filters that the B, C and D parts of one series share (spec section 8), on its ``n`` points
+    and half period ``h``: Omega1 (the points h..n-1-h), the seasonal filters of stage 1 (on
+    Omega1) and stage 2 (the full span), the extreme-value weights and the trend, whose Henderson
+    choice (Tic) carries from part to part; each trend's length and I/C ratio are kept in order."""
 
-    def trend(x, part):
-        nonlocal tic
-        out, length, r, tic = _trend(x, ops, st, part, tic)
-        lens.append(length)
-        ratios.append(r)
+    def __init__(self, ops: dict[str, jax.Array], st: _Static) -> None:
+        self.ops, self.st = ops, st
+        n, self.h = st.n, st.period // 2
+        self.lo, self.hi = ops["sig_lo"], ops["sig_hi"]
+        self.omega1 = (jnp.arange(n) >= self.h) & (jnp.arange(n) <= n - 1 - self.h)
+        self.xw1 = (ops["xw1_win"], ops["xw1_years"], ops["xw1_sig"])
+        self.xw = (ops["xw_win"], ops["xw_years"], ops["xw_sig"])
+        self.col1 = _layout(n, st.period, self.h, n - 1 - self.h)
+        self.col = _layout(n, st.period, 0, n - 1)
+        self.tic = jnp.asarray(0, jnp.int32)
+        self.lens: list[jax.Array] = []
+        self.ratios: list[jax.Array] = []
+
+    def trend(self, x: jax.Array, part: str) -> jax.Array:
+        """Trend(X; part), the Tic state carried on."""
+        out, length, r, self.tic = _trend(x, self.ops, self.st, part, self.tic)
+        self.lens.append(length)
+        self.ratios.append(r)
         return out
 
-    def omega1_only(x):
-        return jnp.where(omega1, x, 0)
+    def omega1_only(self, x: jax.Array) -> jax.Array:
+        return jnp.where(self.omega1, x, 0)
 
-    def sf1(x):  # stage 1 on Omega1
-        return _seasfilt(x, ops, _columns(ops, "sf1"), ops["sf1_src"], h, n - 1 - h, st.period)
+    def sf1(self, x: jax.Array) -> jax.Array:
+        """Stage-1 seasonal filter on Omega1."""
+        n = self.st.n
+        return _seasfilt(x, self.ops, _columns(self.ops, "sf1"), self.ops["sf1_src"], self.h, n - 1 - self.h, self.st.period)
 
-    def sf1_ext(x):  # stage 1, extended to the full span (spec section 3.4)
-        return sf1(x)[ops["extend_src"]]
+    def sf1_ext(self, x: jax.Array) -> jax.Array:
+        """Stage 1, extended to the full span (spec section 3.4)."""
+        return self.sf1(x)[self.ops["extend_src"]]
 
-    def sf2(x, cols=None):  # stage 2 on the full span
-        return _seasfilt(x, ops, cols or _columns(ops, "sf2"), ops["sf2_src"], 0, n - 1, st.period)
+    def sf2(self, x: jax.Array, cols: dict[str, jax.Array] | None = None) -> jax.Array:
+        """Stage-2 seasonal filter on the full span (``cols``: another filter's columns, as MSR's)."""
+        return _seasfilt(x, self.ops, cols or _columns(self.ops, "sf2"), self.ops["sf2_src"], 0, self.st.n - 1, self.st.period)
 
-    # Part B
+    def weights(self, irr: jax.Array, stage1: bool = False) -> jax.Array:
+        """Extreme-value weights of an irregular (stage 1: on Omega1's windows)."""
+        return extreme_weights(irr, *(self.xw1 if stage1 else self.xw), self.lo, self.hi)
+
+
+def _part_b(y: jax.Array, f: _Filters, t: dict[str, jax.Array]) -> None:
+    """Tables B1-B20 and C1 (spec section 8, part B: preliminary weights of the extremes) into ``t``."""
+    ops = f.ops
     t["b1"] = y
     t["b2"] = _centred(y, ops["ma"])
-    t["b3"] = omega1_only(y - t["b2"])
-    s_pre = sf1(t["b3"])
-    w = extreme_weights(omega1_only(t["b3"] - s_pre), *xw1, lo, hi)
-    t["b4"] = _replace(t["b3"], w, col1)
-    t["b5"] = sf1_ext(t["b4"])
+    t["b3"] = f.omega1_only(y - t["b2"])
+    s_pre = f.sf1(t["b3"])
+    w = f.weights(f.omega1_only(t["b3"] - s_pre), stage1=True)
+    t["b4"] = _replace(t["b3"], w, f.col1)
+    t["b5"] = f.sf1_ext(t["b4"])
     t["b6"] = y - t["b5"]
-    t["b7"] = trend(t["b6"], "B")
+    t["b7"] = f.trend(t["b6"], "B")
     t["b8"] = y - t["b7"]
-    s_pre = sf2(t["b8"])
-    w = extreme_weights(t["b8"] - s_pre, *xw, lo, hi)
-    t["b9"] = _replace(t["b8"], w, col)
-    t["b10"] = sf2(t["b9"])
+    s_pre = f.sf2(t["b8"])
+    w = f.weights(t["b8"] - s_pre)
+    t["b9"] = _replace(t["b8"], w, f.col)
+    t["b10"] = f.sf2(t["b9"])
     t["b11"] = y - t["b10"]
     t["b13"] = t["b11"] - t["b7"]
-    t["b17"] = extreme_weights(t["b13"], *xw, lo, hi)
+    t["b17"] = f.weights(t["b13"])
     t["b20"] = t["b13"] * (1 - t["b17"])
     t["c1"] = y - t["b20"]
-    # Part C
-    t["c2"] = _centred(t["c1"], ops["ma"])
-    t["c4"] = omega1_only(t["c1"] - t["c2"])
-    t["c5"] = sf1_ext(t["c4"])
+
+
+def _part_c(y: jax.Array, f: _Filters, t: dict[str, jax.Array]) -> None:
+    """Tables C2-C20 and D1 (spec section 8, part C: final weights of the extremes) into ``t``."""
+    t["c2"] = _centred(t["c1"], f.ops["ma"])
+    t["c4"] = f.omega1_only(t["c1"] - t["c2"])
+    t["c5"] = f.sf1_ext(t["c4"])
     t["c6"] = t["c1"] - t["c5"]
-    t["c7"] = trend(t["c6"], "C")
+    t["c7"] = f.trend(t["c6"], "C")
     t["c9"] = t["c1"] - t["c7"]
-    t["c10"] = sf2(t["c9"])
+    t["c10"] = f.sf2(t["c9"])
     t["c11"] = y - t["c10"]
     t["c13"] = t["c11"] - t["c7"]
-    t["c17"] = extreme_weights(t["c13"], *xw, lo, hi)
+    t["c17"] = f.weights(t["c13"])
     t["c20"] = t["c13"] * (1 - t["c17"])
     t["d1"] = y - t["c20"]
-    # Part D
+
+
+def _part_d(y: jax.Array, f: _Filters, t: dict[str, jax.Array]) -> tuple[jax.Array, jax.Array]:
+    """Tables D2-D13 (spec section 8, part D: the final components, D10 by the MSR's filter where
+    ``st.msr``) into ``t``; returns (the MSR code, its value; -1 and NaN without MSR)."""
+    ops = f.ops
     t["d2"] = _centred(t["d1"], ops["ma"])
-    t["d4"] = omega1_only(t["d1"] - t["d2"])
-    t["d5"] = sf1_ext(t["d4"])
+    t["d4"] = f.omega1_only(t["d1"] - t["d2"])
+    t["d5"] = f.sf1_ext(t["d4"])
     t["d6"] = t["d1"] - t["d5"]
-    t["d7"] = trend(t["d6"], "D")
+    t["d7"] = f.trend(t["d6"], "D")
     si = t["d1"] - t["d7"]
     t["d8"] = y - t["d7"]
     t["d9"] = jnp.where(t["c20"] != 0, si, jnp.nan)
-    if st.msr:
+    if f.st.msr:
         code, msr = _msr_choice(si, ops)
-        t["d10"] = sf2(si, {k: v[code] for k, v in _columns(ops, "msr").items()})
+        t["d10"] = f.sf2(si, {k: v[code] for k, v in _columns(ops, "msr").items()})
     else:
         code, msr = jnp.asarray(-1, jnp.int32), jnp.asarray(jnp.nan, y.dtype)
-        t["d10"] = sf2(si)
-    t["d12"] = trend(t["d1"] - t["d10"], "D")
+        t["d10"] = f.sf2(si)
+    t["d12"] = f.trend(t["d1"] - t["d10"], "D")
     t["d11"] = y - t["d10"]
     t["d13"] = t["d11"] - t["d12"]
+    return code, msr
+
+
+def _x11_single(y: jax.Array, ops: dict[str, jax.Array], st: _Static) -> dict[str, jax.Array]:
+    """The B, C, D table sequence of spec section 8 for one series (additive): the tables (those on
+    Omega1 NaN outside it), D10 one year ahead, the trends' lengths and I/C ratios, the MSR code and value."""
+    f = _Filters(ops, st)
+    t: dict[str, jax.Array] = {}
+    _part_b(y, f, t)
+    _part_c(y, f, t)
+    code, msr = _part_d(y, f, t)
     nan = jnp.asarray(jnp.nan, y.dtype)
     for k in _OMEGA1_TABLES:
-        t[k] = jnp.where(omega1, t[k], nan)
-    p = st.period
+        t[k] = jnp.where(f.omega1, t[k], nan)
+    n, p = st.n, st.period
     d10 = t["d10"]
     ahead = d10[n - p : n] + 0.5 * (d10[n - p : n] - d10[n - 2 * p : n - p])
     return {
         "tables": t,
         "ahead": ahead,
-        "lengths": jnp.stack(lens).astype(jnp.int32),
-        "ratios": jnp.stack(ratios),
+        "lengths": jnp.stack(f.lens).astype(jnp.int32),
+        "ratios": jnp.stack(f.ratios),
         "msr_code": code,
         "msr": msr,
     }
