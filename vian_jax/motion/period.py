@@ -454,50 +454,15 @@ def estimate_period(
     """
     cols = _columns(series)
     n = cols.shape[0]
-    if not fps > 0:
-        raise PeriodError(f"{source}: fps = {fps}; expected a positive frame rate")
-    if np.isinf(cols).any():
-        raise PeriodError(f"{source}: foot trajectories contain inf; expected finite values or NaN for gaps")
-    if not np.isfinite(cols).any(axis=0).any() or max((b - a for a, b in finite_runs(np.isfinite(cols).any(axis=1))), default=0) < 2:
-        raise PeriodError(f"{source}: foot trajectories contain no finite run of frames (all NaN); expected a track")
+    _check_series(cols, fps, source)
     pk = peak_distance_period(cols, prominence=prominence, smooth=smooth)
     acf = autocorr_period(cols)
     others = {"peak_mean": pk.period, "peak_median": pk.median, "autocorrelation": acf}
-    finite = [v for v in others.values() if np.isfinite(v) and v > 0]
-    if not finite:
-        counts = [len(p) for p in pk.peaks]
-        raise PeriodError(
-            f"{source}: too few peaks in the foot trajectories to measure a gait period "
-            f"(peaks per series {counts} over {n} frames, no autocorrelation peak); expected at least 3 cycles"
-        )
+    finite = _finite_estimates(others, pk, n, source)
     trusted = {k: v for k, v in others.items() if np.isfinite(v) and (k != "peak_mean" or pk.interval_cv <= max_interval_cv)}
     fold, conf, alternation = _reconcile(cols, list(trusted.values()) or finite, agreement)
-    cand = {"fold": fold, **others}
-    hint = f"candidates [frames]: {_fmt_candidates(cand)}"
-
-    def pass_hint(p: float) -> str:
-        return f"pass period={p / fps:.4g} (seconds) if {p:.2f} frames is right"
-
-    if not np.isfinite(fold):
-        best = float(np.median(finite))
-        raise PeriodError(f"{source}: no period repeats the foot motion ({hint}); {pass_hint(best)}")
-    support = tuple(k for k, v in trusted.items() if abs(v - fold) <= agreement * fold)
-    if not support:
-        raise PeriodError(
-            f"{source}: the gait period estimates disagree by more than {agreement:.0%} ({hint}; peak interval "
-            f"CV {pk.interval_cv:.2f}); expected a steady periodic gait; {pass_hint(fold)}"
-        )
-    if alternation > MAX_ALTERNATION:
-        raise PeriodError(
-            f"{source}: alternate cycles differ: a fold at {2 * fold:.2f} frames explains {alternation:.0%} of what "
-            f"one at {fold:.2f} frames leaves unexplained ({hint}); expected a steady periodic gait; "
-            f"{pass_hint(fold)}, or period={2 * fold / fps:.4g} if two of these make one cycle"
-        )
-    if not conf >= min_confidence:
-        raise PeriodError(
-            f"{source}: the foot motion barely repeats with a period of {fold:.2f} frames (fold coherence "
-            f"{conf:.2f} < {min_confidence:g}; {hint}); expected a steady periodic gait; {pass_hint(fold)}"
-        )
+    hint = f"candidates [frames]: {_fmt_candidates({'fold': fold, **others})}"
+    support = _check_fold(fold, conf, alternation, trusted, finite, pk, fps, source, hint, agreement, min_confidence)
     n_cycles = (n - 1) / fold
     if n_cycles < min_cycles:
         raise PeriodError(
@@ -518,6 +483,64 @@ def estimate_period(
         confidence=conf,
         supported_by=support,
     )
+
+
+def _check_series(cols: np.ndarray, fps: float, source: str) -> None:
+    """PeriodError unless ``fps`` is positive and the series (T, k) hold no inf and a finite run of at
+    least two frames."""
+    if not fps > 0:
+        raise PeriodError(f"{source}: fps = {fps}; expected a positive frame rate")
+    if np.isinf(cols).any():
+        raise PeriodError(f"{source}: foot trajectories contain inf; expected finite values or NaN for gaps")
+    if not np.isfinite(cols).any(axis=0).any() or max((b - a for a, b in finite_runs(np.isfinite(cols).any(axis=1))), default=0) < 2:
+        raise PeriodError(f"{source}: foot trajectories contain no finite run of frames (all NaN); expected a track")
+
+
+def _finite_estimates(others: dict, pk: PeakPeriod, n: int, source: str) -> list:
+    """The positive finite estimates among ``others`` (name -> frames); PeriodError when there is none."""
+    finite = [v for v in others.values() if np.isfinite(v) and v > 0]
+    if not finite:
+        counts = [len(p) for p in pk.peaks]
+        raise PeriodError(
+            f"{source}: too few peaks in the foot trajectories to measure a gait period "
+            f"(peaks per series {counts} over {n} frames, no autocorrelation peak); expected at least 3 cycles"
+        )
+    return finite
+
+
+def _pass_hint(p: float, fps: float) -> str:
+    """The end of a PeriodError: the ``period=`` to pass if ``p`` frames is right."""
+    return f"pass period={p / fps:.4g} (seconds) if {p:.2f} frames is right"
+
+
+def _check_fold(
+    fold: float, conf: float, alternation: float, trusted: dict, finite: list, pk: PeakPeriod, fps: float,
+    source: str, hint: str, agreement: float, min_confidence: float,
+) -> tuple:
+    """The trusted estimates (names) within ``agreement`` of the fold period; PeriodError when there is
+    no fold period, none supports it, alternate cycles differ (:data:`MAX_ALTERNATION`) or its
+    coherence ``conf`` is below ``min_confidence``."""
+    if not np.isfinite(fold):
+        best = float(np.median(finite))
+        raise PeriodError(f"{source}: no period repeats the foot motion ({hint}); {_pass_hint(best, fps)}")
+    support = tuple(k for k, v in trusted.items() if abs(v - fold) <= agreement * fold)
+    if not support:
+        raise PeriodError(
+            f"{source}: the gait period estimates disagree by more than {agreement:.0%} ({hint}; peak interval "
+            f"CV {pk.interval_cv:.2f}); expected a steady periodic gait; {_pass_hint(fold, fps)}"
+        )
+    if alternation > MAX_ALTERNATION:
+        raise PeriodError(
+            f"{source}: alternate cycles differ: a fold at {2 * fold:.2f} frames explains {alternation:.0%} of what "
+            f"one at {fold:.2f} frames leaves unexplained ({hint}); expected a steady periodic gait; "
+            f"{_pass_hint(fold, fps)}, or period={2 * fold / fps:.4g} if two of these make one cycle"
+        )
+    if not conf >= min_confidence:
+        raise PeriodError(
+            f"{source}: the foot motion barely repeats with a period of {fold:.2f} frames (fold coherence "
+            f"{conf:.2f} < {min_confidence:g}; {hint}); expected a steady periodic gait; {_pass_hint(fold, fps)}"
+        )
+    return support
 
 
 def fill_gaps_periodic(y: np.ndarray, period_frames: float, *, bins: int | None = None) -> np.ndarray:
