@@ -21,8 +21,8 @@ Building a reference (docs/reference.md has every choice with its paper equation
 
 The modules, each importing only those above it:
 
-* `core`: the `Reference` record, its sampling (`sample`, `gait_phase`), `sine_reference`,
-  `ReferenceDetails` and the errors.
+* `core`: the `Reference` record, its sampling (`sample`, `gait_phase`), `sine_reference`, the
+  errors, and the adaptor's other records (`StanceTimes`, `GaitSummary`, `ReferenceDetails`).
 * `contact`: the contact rules on one folded cycle (speed or height, one swing per cycle) and the
   touch-down phases (`stance_onsets`).
 * `stance`: stance timing on the clip's frames (`ground_speed_score`, `stance_times`,
@@ -43,12 +43,14 @@ from vian_jax.motion.reference.core import (
     FOOT_NAMES,
     FORMAT_VERSION,
     gait_phase,
+    GaitSummary,
     Reference,
     ReferenceBuildError,
     ReferenceDetails,
     ReferenceFileError,
     sample,
     sine_reference,
+    StanceTimes,
 )
 from vian_jax.motion.reference.contact import (
     contact_from_height,
@@ -71,7 +73,6 @@ from vian_jax.motion.reference.stance import (
     stance_figures_frames,
     stance_in_time,
     stance_times,
-    StanceTimes,
 )
 from vian_jax.motion.reference.clip import FRAMES, gait_series, ground_line, GROUNDS, level_feet, MAX_BODY_GAP_S, world_feet
 from vian_jax.motion.reference.fold import (
@@ -92,7 +93,7 @@ from vian_jax.motion.reference.checks import (
     MAX_DUTY_MISMATCH,
     MAX_TOUCHDOWN_DISAGREEMENT,
 )
-from vian_jax.motion.reference.summary import describe, footfall_order, gait_summary, GaitSummary
+from vian_jax.motion.reference.summary import describe, footfall_order, gait_summary
 from vian_jax.motion.reference.gait import build_reference, DEFAULT_GRID, DEFAULT_SEASONAL_MA, DEFAULT_SIGMA_LIMITS
 from vian_jax.motion.reference.aperiodic import build_aperiodic_reference, DEFAULT_APERIODIC_SMOOTH_S
 from vian_jax.motion.reference.files import load_reference, save_reference

@@ -3,14 +3,9 @@ by contact against the end of the forward swing, the girdles' symmetry, their du
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from vian_jax.motion.reference.core import FOOT_NAMES, Reference
-
-if TYPE_CHECKING:
-    from vian_jax.motion.reference.summary import GaitSummary
+from vian_jax.motion.reference.core import FOOT_NAMES, GaitSummary, Reference
 
 
 class GaitWarning(UserWarning):

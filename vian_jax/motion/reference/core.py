@@ -1,18 +1,16 @@
 """The `Reference` record, the contract between the video side and the simulation side: its arrays,
-its sampling at a phase (`sample`, `gait_phase`), a hand-made one (`sine_reference`), the time
-series behind a built one (`ReferenceDetails`) and the errors of building and reading one."""
+its sampling at a phase (`sample`, `gait_phase`), a hand-made one (`sine_reference`), the errors of
+building and reading one, and the other records of the adaptor: a clip's stances (`StanceTimes`),
+a gait's figures (`GaitSummary`) and the time series behind a reference (`ReferenceDetails`)."""
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, TYPE_CHECKING
+from typing import Any
 
 import flax.struct
 import jax.numpy as jnp
 import numpy as np
-
-if TYPE_CHECKING:
-    from vian_jax.motion.reference.stance import StanceTimes
 
 FOOT_NAMES = ("FR", "FL", "RR", "RL")
 #: Bumped whenever the saved layout changes; loading another version is an error.
@@ -138,6 +136,43 @@ class ReferenceFileError(ValueError):
 
 class ReferenceBuildError(ValueError):
     """A clip that cannot be turned into a reference: the message names the file and the problem."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StanceTimes:
+    """Touch-downs and lift-offs of each foot on the clip's frames (see :func:`stance_times`)."""
+
+    touchdown: tuple
+    """Per foot (FR, FL, RR, RL) an array of touch-down times [frames, sub-frame]."""
+    liftoff: tuple
+    """Per foot an array of the lift-off time that ends each of those stances [frames]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitSummary:
+    """Gait figures of a periodic reference (see :func:`gait_summary`)."""
+
+    period: float
+    """Cycle duration [s]."""
+    duty: np.ndarray
+    """(4,) fraction of the cycle each foot is in contact (FR, FL, RR, RL)."""
+    touchdown: np.ndarray
+    """(4,) touch-down phase of each foot in [0, 1)."""
+    offsets: np.ndarray
+    """(4,) touch-down phase relative to FR's, in [0, 1)."""
+    order: tuple
+    """Feet in footfall order, starting at FR."""
+    warnings: tuple = ()
+    """Contradictions between the figures (:func:`gait_checks`), one sentence each."""
+
+    def __str__(self) -> str:
+        duty = ", ".join(f"{n} {d:.2f}" for n, d in zip(FOOT_NAMES, self.duty))
+        off = ", ".join(f"{n} {o:.2f}" for n, o in zip(FOOT_NAMES, self.offsets))
+        text = (
+            f"period {self.period:.3f} s; duty factor {duty}; touch-down phase (rel. FR) {off}; "
+            f"footfall order {' -> '.join(self.order)}"
+        )
+        return text + "".join(f"; warning: {w}" for w in self.warnings)
 
 
 @dataclasses.dataclass(frozen=True)

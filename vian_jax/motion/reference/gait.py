@@ -27,6 +27,7 @@ from vian_jax.motion.reference.core import (
     Reference,
     ReferenceBuildError,
     ReferenceDetails,
+    StanceTimes,
 )
 from vian_jax.motion.reference.fold import (
     _scale_pattern,
@@ -40,7 +41,6 @@ from vian_jax.motion.reference.stance import (
     ground_speed_score,
     stance_figures_frames,
     stance_times,
-    StanceTimes,
 )
 from vian_jax.motion.reference.summary import gait_summary
 

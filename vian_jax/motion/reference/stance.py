@@ -4,12 +4,12 @@ the contact they give at any time of the clip."""
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 
 from vian_jax.motion.reference.contact import DEFAULT_STANCE_SPEED
+from vian_jax.motion.reference.core import StanceTimes
 
 #: Window of the per-frame foot speed (:func:`foot_speed_frames`): a quadratic fitted over this
 #: fraction of a gait cycle, at least 5 frames [cycles].
@@ -93,16 +93,6 @@ def ground_speed_score(
             ground[:, i] = np.where(n > 0, mean, -V[:, 0])
         score = np.abs(v - ground) / V
     return score
-
-
-@dataclasses.dataclass(frozen=True)
-class StanceTimes:
-    """Touch-downs and lift-offs of each foot on the clip's frames (see :func:`stance_times`)."""
-
-    touchdown: tuple
-    """Per foot (FR, FL, RR, RL) an array of touch-down times [frames, sub-frame]."""
-    liftoff: tuple
-    """Per foot an array of the lift-off time that ends each of those stances [frames]."""
 
 
 def stance_times(score: np.ndarray, period_frames: float, threshold: float = DEFAULT_STANCE_SPEED) -> StanceTimes:

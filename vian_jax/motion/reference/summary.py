@@ -16,36 +16,9 @@ from vian_jax.motion.reference.contact import (
     stance_onsets,
     stance_speed_score,
 )
-from vian_jax.motion.reference.core import FOOT_NAMES, Reference
+from vian_jax.motion.reference.core import FOOT_NAMES, GaitSummary, Reference
 from vian_jax.motion.reference.stance import _circular_mean
 from vian_jax.motion.reference.timed import fold_time_reference
-
-
-@dataclasses.dataclass(frozen=True)
-class GaitSummary:
-    """Gait figures of a periodic reference (see :func:`gait_summary`)."""
-
-    period: float
-    """Cycle duration [s]."""
-    duty: np.ndarray
-    """(4,) fraction of the cycle each foot is in contact (FR, FL, RR, RL)."""
-    touchdown: np.ndarray
-    """(4,) touch-down phase of each foot in [0, 1)."""
-    offsets: np.ndarray
-    """(4,) touch-down phase relative to FR's, in [0, 1)."""
-    order: tuple
-    """Feet in footfall order, starting at FR."""
-    warnings: tuple = ()
-    """Contradictions between the figures (:func:`gait_checks`), one sentence each."""
-
-    def __str__(self) -> str:
-        duty = ", ".join(f"{n} {d:.2f}" for n, d in zip(FOOT_NAMES, self.duty))
-        off = ", ".join(f"{n} {o:.2f}" for n, o in zip(FOOT_NAMES, self.offsets))
-        text = (
-            f"period {self.period:.3f} s; duty factor {duty}; touch-down phase (rel. FR) {off}; "
-            f"footfall order {' -> '.join(self.order)}"
-        )
-        return text + "".join(f"; warning: {w}" for w in self.warnings)
 
 
 def _floats(text: str) -> np.ndarray:
