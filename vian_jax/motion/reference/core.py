@@ -21,7 +21,7 @@ DEFAULT_DELTA = 0.1
 
 @flax.struct.dataclass
 class Reference:
-    """Reference motion for one clip. Arrays are JAX (or numpy) arrays; see module docstring."""
+    """Reference motion for one clip. Arrays are JAX (or numpy) arrays; see `vian_jax.motion.reference`."""
 
     foot: Any
     """(n, 4, 2) f_i: scaled foot trajectory (forward x zero-mean, height z >= 0 with stance at 0) [m]."""
