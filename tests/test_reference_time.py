@@ -265,7 +265,9 @@ def test_paper_table_groups_stored_runs_by_row(tmp_path):
         run = tmp_path / f"rl_horse_s{seed}"
         run.mkdir()
         cfg = config_lib.compose(["gait=horse", "variant=rl", f"seed={seed}", "env.sim_dt=0.005"])
-        (run / "config.yaml").write_text(config_lib.to_yaml(cfg))
+        from vian_jax.learn import runs as runs_lib
+
+        (run / "config.yaml").write_text(config_lib.to_yaml(runs_lib.prepare(cfg)))  # as training writes it
         (run / "eval.json").write_text(json.dumps({"success_rate": success, "mean_speed": speed,
                                                    "mean_stamp_consistency": 0.5, "mean_movement_consistency": 0.6}))
         runs.append(str(run))
