@@ -89,18 +89,20 @@ def quiet_third_party() -> None:
 
 def field_docs(cls: type) -> dict[str, str]:
     """The docstring under each field of the dataclass ``cls`` (the string right after the
-    field's annotation), whitespace collapsed; fields without one are absent."""
-    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    field's annotation), whitespace collapsed; fields without one are absent. A field declared
+    again in a subclass (a task's default over `A1EnvConfig`'s) takes the subclass's docstring."""
     docs = {}
-    for node, after in zip(body, body[1:]):
-        if (
-            isinstance(node, ast.AnnAssign)
-            and isinstance(node.target, ast.Name)
-            and isinstance(after, ast.Expr)
-            and isinstance(after.value, ast.Constant)
-            and isinstance(after.value.value, str)
-        ):
-            docs[node.target.id] = " ".join(after.value.value.split())
+    for klass in reversed([k for k in cls.__mro__ if dataclasses.is_dataclass(k)]):
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        for node, after in zip(body, body[1:]):
+            if (
+                isinstance(node, ast.AnnAssign)
+                and isinstance(node.target, ast.Name)
+                and isinstance(after, ast.Expr)
+                and isinstance(after.value, ast.Constant)
+                and isinstance(after.value.value, str)
+            ):
+                docs[node.target.id] = " ".join(after.value.value.split())
     return docs
 
 

@@ -15,7 +15,7 @@ from vian_jax._lazy import lazy_attributes
 
 MODULES = ("robot", "envs", "rewards", "randomize", "legs", "deploy")
 NAMES = {
-    "A1Env": "envs", "GaitEnv": "envs", "GaitConfig": "envs", "BackflipEnv": "envs", "BackflipConfig": "envs",
+    "A1Env": "envs", "A1EnvConfig": "envs", "GaitEnv": "envs", "GaitConfig": "envs", "BackflipEnv": "envs", "BackflipConfig": "envs",
     "RandomizationConfig": "randomize", "domain_randomize": "randomize",
     "Controller": "deploy", "BackflipController": "deploy", "Reading": "deploy",
 }

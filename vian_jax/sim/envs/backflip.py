@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -47,7 +47,7 @@ import numpy as np
 from vian_jax.motion.reference import Reference, sample
 from vian_jax.sim import randomize, rewards
 from vian_jax.sim.envs import base
-from vian_jax.sim.envs.base import NoiseConfig
+from vian_jax.sim.envs.base import A1EnvConfig, RewardConfig
 from vian_jax.sim.randomize import RandomizationConfig
 from vian_jax.sim.robot import constants as c, kinematics
 
@@ -115,7 +115,7 @@ class BackflipActionConfig:
 
 
 @dataclasses.dataclass
-class BackflipRewardConfig:
+class BackflipRewardConfig(RewardConfig):
     """Reward weights (paper: 2 r_a + r_m + r_s) and parameters of the shaping terms."""
 
     scales: dict[str, float] = dataclasses.field(
@@ -131,8 +131,6 @@ class BackflipRewardConfig:
     termination (1 on a crash), rotation (progress of the turn; without it PPO drifted away from
     flipping in the CPU runs of docs/backflip.md), alive (1 per step), energy (sum of tau^2).
     """
-    motion_delta: float = 0.1
-    """Reference foot speed below which the motion term gives 0 (paper's delta) [m/s]."""
     upright_sigma: float = 0.4
     """Width of the upright bonus exp(-(tilt / sigma)^2) after landing [rad]."""
     reference_clock: str = "time"
@@ -166,25 +164,17 @@ class BackflipSuccessConfig:
 
 
 @dataclasses.dataclass
-class BackflipConfig:
-    """Configuration of the backflip task (one object; embeds in Hydra/OmegaConf structured configs)."""
+class BackflipConfig(A1EnvConfig):
+    """Configuration of the backflip task: the shared fields (`A1EnvConfig`) on flat ground, and the backflip's own."""
 
     scene: str = "flat"
     """Scene variant for vian_jax.sim.robot.model.load_model ('flat': feet-only contacts + geometric crash check)."""
-    ctrl_dt: float = c.CTRL_DT
-    """Control period [s] (50 Hz)."""
-    sim_dt: float = c.SIM_DT
-    """Physics step [s]; ctrl_dt must be a whole multiple of it."""
+    contact_threshold: float = 0.005
+    """A foot touches when its clearance (or contact distance) is below this [m]."""
     solver_iterations: int = 2
     """MuJoCo solver iterations in MJX (the model file has 1; landings need a bit more) [-]."""
     solver_ls_iterations: int = 5
     """MuJoCo line-search iterations [-]."""
-    history: int = 3
-    """Number of most recent joint-position readings in the observation [-]."""
-    contact_mode: str = "height"
-    """Robot foot contact p_i: 'height' (foot sphere above the floor, end of step) or 'distance' (MJX contacts)."""
-    contact_threshold: float = 0.005
-    """A foot touches when its clearance (or contact distance) is below this [m]."""
     plan: BackflipPlanConfig = dataclasses.field(default_factory=BackflipPlanConfig)
     """The nominal key-frame plan."""
     action: BackflipActionConfig = dataclasses.field(default_factory=BackflipActionConfig)
@@ -195,13 +185,13 @@ class BackflipConfig:
     """Crash detection."""
     success: BackflipSuccessConfig = dataclasses.field(default_factory=BackflipSuccessConfig)
     """Success detection."""
-    noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
-    """Observation noise."""
     randomization: RandomizationConfig = dataclasses.field(default_factory=RandomizationConfig)
     """Domain randomization rows (paper Table I; terrain steps stay off: it flips on flat ground)."""
 
+    where: ClassVar[str] = _WHERE
+
     def __post_init__(self) -> None:
-        base.check_config_types(self, _WHERE)
+        super().__post_init__()
         if self.plan.source not in ("roles", "video"):
             raise ValueError(f"{_WHERE}.plan.source: expected 'roles' or 'video', got {self.plan.source!r}")
         if not self.plan.time_scale > 0:
@@ -211,8 +201,6 @@ class BackflipConfig:
             raise ValueError(f"{_WHERE}.action.interval_range: expected 0 < low <= 1 <= high, got {self.action.interval_range!r}")
         if any(r < 0 for r in self.action.joint_range):
             raise ValueError(f"{_WHERE}.action.joint_range: expected values >= 0 [rad], got {self.action.joint_range!r}")
-        if self.contact_threshold < 0:
-            raise ValueError(f"{_WHERE}.contact_threshold: expected >= 0 [m], got {self.contact_threshold!r}")
         if self.solver_iterations < 1 or self.solver_ls_iterations < 1:
             raise ValueError(f"{_WHERE}.solver_iterations / solver_ls_iterations: expected >= 1")
         if self.reward.reference_clock not in ("time", "plan"):

@@ -65,6 +65,55 @@ class TerminationConfig:
     """Leaving the corridor along +x: |y - y_start| above this [m]."""
 
 
+@dataclasses.dataclass
+class RewardConfig:
+    """The reward fields every task has: its weighted terms and the motion term's threshold."""
+
+    scales: dict[str, float] = dataclasses.field(default_factory=dict)
+    """Weight per term; each key needs a method _reward_<key> of the task's env."""
+    motion_delta: float = 0.1
+    """Reference foot speed below which the motion term gives 0 (paper's delta) [m/s]."""
+
+
+@dataclasses.dataclass
+class A1EnvConfig:
+    """The fields every task's environment configuration shares (what :class:`A1Env` reads).
+
+    A task's config (vian_jax/sim/envs/gait.py ``GaitConfig``, vian_jax/sim/envs/backflip.py
+    ``BackflipConfig``) subclasses it, adds its own fields and sets its own defaults; its
+    ``reward`` is a subclass of :class:`RewardConfig`. One object per run; it embeds in
+    Hydra/OmegaConf structured configs, and config.yaml records every field.
+    """
+
+    scene: str = "flat"
+    """Scene variant for vian_jax.sim.robot.model.load_model: 'flat' (feet-only contacts), 'steps' (Table I's box steps), 'full'."""
+    ctrl_dt: float = c.CTRL_DT
+    """Control period [s] (50 Hz)."""
+    sim_dt: float = c.SIM_DT
+    """Physics step [s]; ctrl_dt must be a whole multiple of it."""
+    history: int = 3
+    """Number of most recent joint-position readings in the observation [-]."""
+    contact_mode: str = "height"
+    """Robot foot contact p_i: 'height' (foot sphere above the floor/steps, end of step) or 'distance' (MJX contacts)."""
+    contact_threshold: float = 0.0
+    """A foot touches when its clearance (or contact distance) is below this [m]; 0 = touching."""
+    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
+    """Reward weights and parameters."""
+    noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
+    """Observation noise."""
+    randomization: randomize.RandomizationConfig = dataclasses.field(
+        default_factory=lambda: randomize.RandomizationConfig(terrain_steps=None))
+    """Domain randomization rows (paper Table I; terrain_steps null: on exactly when the scene has steps)."""
+
+    #: How errors name this configuration ("vian_jax/sim/envs/<task>.py <Task>Config").
+    where: typing.ClassVar[str] = f"{_FILE} A1EnvConfig"
+
+    def __post_init__(self) -> None:
+        check_config_types(self, self.where)
+        if self.contact_threshold < 0:
+            raise ValueError(f"{self.where}.contact_threshold: expected >= 0 [m], got {self.contact_threshold!r}")
+
+
 def check_config_types(cfg: Any, where: str) -> None:
     """Raises if a field of the dataclass ``cfg`` (recursively) does not have its declared type."""
     hints = typing.get_type_hints(type(cfg))
@@ -198,13 +247,12 @@ def check_config(cfg: Any, where: str) -> None:
 class A1Env(brax_base.Env):
     """The A1 in MJX: physics, measurements and bookkeeping shared by the tasks.
 
-    Subclasses set ``config`` (with fields ``scene``, ``ctrl_dt``, ``sim_dt``, ``history``,
-    ``contact_mode``, ``contact_threshold``, ``noise``, ``termination``, ``randomization`` and
-    ``reward.scales``) before calling ``super().__init__``, and implement ``reset``, ``step``,
-    ``action_size`` and one ``_reward_<key>`` method per reward scale.
+    Subclasses set ``config`` (their task's :class:`A1EnvConfig`) before calling
+    ``super().__init__``, and implement ``reset``, ``step``, ``action_size`` and one
+    ``_reward_<key>`` method per reward scale.
     """
 
-    config: Any
+    config: A1EnvConfig
     config_where: str = _FILE
     #: MuJoCo sensors are computed in MJX only when True. The envs read the trunk and joints from
     #: qpos/qvel (what the IMU and encoders measure), so they are off: that skips, among others,

@@ -20,7 +20,7 @@ K periods and Delta T changes the clip's playing speed. The policy observes the 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -29,8 +29,7 @@ import numpy as np
 from vian_jax.motion.reference import gait_phase, Reference, sample, sine_reference
 from vian_jax.sim import randomize, rewards
 from vian_jax.sim.envs import base
-from vian_jax.sim.envs.base import NoiseConfig, TerminationConfig
-from vian_jax.sim.randomize import RandomizationConfig
+from vian_jax.sim.envs.base import A1EnvConfig, RewardConfig, TerminationConfig
 from vian_jax.sim.robot import constants as c
 
 _WHERE = "vian_jax/sim/envs/gait.py GaitConfig"
@@ -55,7 +54,7 @@ class GaitActionConfig:
 
 
 @dataclasses.dataclass
-class GaitRewardConfig:
+class GaitRewardConfig(RewardConfig):
     """Reward weights and parameters (paper: 2 r_lin + 2 r_ang + r_body + r_f + r_g)."""
 
     scales: dict[str, float] = dataclasses.field(
@@ -64,8 +63,6 @@ class GaitRewardConfig:
     """Weight per term; each key needs a method GaitEnv._reward_<key> (also: 'termination')."""
     target_velocity: float = 0.3
     """Forward speed at which r_lin saturates [m/s]."""
-    motion_delta: float = 0.1
-    """Reference foot speed below which the motion term gives 0 (paper's delta) [m/s]."""
 
 
 @dataclasses.dataclass
@@ -85,21 +82,11 @@ class SteeringConfig:
 
 
 @dataclasses.dataclass
-class GaitConfig:
-    """Configuration of the gait task (one object; embeds in Hydra/OmegaConf structured configs)."""
+class GaitConfig(A1EnvConfig):
+    """Configuration of the gait task: the shared fields (`A1EnvConfig`) on Table I's box steps, and the gait's own."""
 
     scene: str = "steps"
     """Scene variant for vian_jax.sim.robot.model.load_model: 'steps' (Table I's box steps), 'flat', 'full'."""
-    ctrl_dt: float = c.CTRL_DT
-    """Control period [s] (50 Hz)."""
-    sim_dt: float = c.SIM_DT
-    """Physics step [s]; ctrl_dt must be a whole multiple of it."""
-    history: int = 3
-    """Number of most recent joint-position readings in the observation [-]."""
-    contact_mode: str = "height"
-    """Robot foot contact p_i: 'height' (foot above the floor/steps, end of step) or 'distance' (MJX contacts)."""
-    contact_threshold: float = 0.0
-    """A foot touches when its clearance (or contact distance) is below this [m]; 0 = touching."""
     init_phase: float = 0.0
     """Reference phase at the start of every episode [-] (the start pose follows it); a fraction of the
     whole grid, i.e. of the K cycles of a time-indexed reference."""
@@ -107,17 +94,15 @@ class GaitConfig:
     """Action bounds."""
     reward: GaitRewardConfig = dataclasses.field(default_factory=GaitRewardConfig)
     """Reward weights and parameters."""
-    noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
-    """Observation noise."""
     termination: TerminationConfig = dataclasses.field(default_factory=TerminationConfig)
     """Fall and corridor limits."""
     steering: SteeringConfig = dataclasses.field(default_factory=SteeringConfig)
     """Heading command that follows the corridor."""
-    randomization: RandomizationConfig = dataclasses.field(default_factory=lambda: RandomizationConfig(terrain_steps=None))
-    """Domain randomization rows (paper Table I; terrain_steps null: on exactly when the scene has steps)."""
+
+    where: ClassVar[str] = _WHERE
 
     def __post_init__(self) -> None:
-        base.check_config_types(self, _WHERE)
+        super().__post_init__()
         if self.steering.gain < 0 or not 0 < self.steering.max_heading < np.pi / 2:
             raise ValueError(
                 f"{_WHERE}.steering: expected gain >= 0 [rad/m] and 0 < max_heading < pi/2 [rad], "
@@ -131,8 +116,6 @@ class GaitConfig:
         lo, hi = self.action.rate_range
         if not -1.0 < lo <= 0.0 <= hi:
             raise ValueError(f"{_WHERE}.action.rate_range: expected -1 < low <= 0 <= high, got {self.action.rate_range!r}")
-        if self.contact_threshold < 0:
-            raise ValueError(f"{_WHERE}.contact_threshold: expected >= 0 [m], got {self.contact_threshold!r}")
 
 
 # --------------------------------------------------------------------------------------------
