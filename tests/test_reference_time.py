@@ -19,6 +19,7 @@ import pytest
 from experiments_util import experiment_path, load_experiment
 
 from vian_jax import config as config_lib
+from vian_jax.learn import runs
 from vian_jax.motion import reference as R
 from vian_jax.motion.keypoints import BodyTrack
 
@@ -221,10 +222,11 @@ def test_reference_index_follows_the_variant_unless_given():
     # TrainConfig built in Python: None until resolved, the same resolution
     assert config_lib.reference_index(config_lib.TrainConfig(variant="rl")) == "time"
     for bad, msg in ((["reference.index=frame"], "expected one of"),
-                     (["variant=rl_folded", "reference.index=time"], "is variant=rl"),
-                     (["task=backflip", "reference.index=time"], "plays its reference by cycle only")):
+                     (["variant=rl_folded", "reference.index=time"], "is variant=rl")):
         with pytest.raises(ValueError, match=msg):
             config_lib.compose(bad)
+    with pytest.raises(ValueError, match="plays its reference by cycle only"):  # the task's own rule, where the run is prepared
+        runs.prepare(config_lib.compose(["task=backflip", "reference.index=time"]))
 
 
 def test_a_run_folder_without_the_reference_field_is_refused(tmp_path):

@@ -349,21 +349,48 @@ def test_the_branch_finder_sees_the_old_shapes(tmp_path):
     assert [h.split(": ", 1)[0] for h in _task_name_branches(path)] == ["m.py:1", "m.py:3", "m.py:4"]
 
 
+#: The tasks' Hydra defaults: one <task>.yaml per registered task, and no other.
+TASK_CONF_DIR = ROOT / "conf" / "task"
+
+
 def test_every_task_is_registered_once_with_its_parts():
     import yaml
 
-    from vian_jax import config
     from vian_jax.learn import tasks
-    from vian_jax.sim.envs.base import A1Env
+    from vian_jax.sim.envs.base import A1Env, A1EnvConfig
 
-    assert tasks.NAMES and set(tasks.NAMES) == set(config.task_names()), (
-        f"registered {tasks.NAMES}, Hydra defaults for {config.task_names()} (vian_jax/conf/task/<task>.yaml)")
+    conf = sorted(p.stem for p in TASK_CONF_DIR.glob("*.yaml"))
+    assert tasks.NAMES and sorted(tasks.NAMES) == conf, (
+        f"registered {tasks.NAMES}, Hydra defaults for {conf} (vian_jax/conf/task/<task>.yaml)")
     for name, task in tasks.REGISTRY.items():
         assert task.name == name
-        assert issubclass(task.env_class, A1Env) and isinstance(tasks.default_config(name), task.config_class)
+        assert issubclass(task.env_class, A1Env) and issubclass(task.config_class, A1EnvConfig)
+        assert isinstance(tasks.default_config(name), task.config_class)
         assert all(callable(f) for f in (task.build_reference, task.index_reference, task.evaluate, task.format_table))
-        assert yaml.safe_load((config.TASK_CONF_DIR / f"{name}.yaml").read_text())["task"] == name
+        defaults = yaml.safe_load((TASK_CONF_DIR / f"{name}.yaml").read_text())
+        assert defaults["task"] == name
+        assert (defaults.get("reference") or {}).get("index") == task.reference_index, (
+            f"vian_jax/conf/task/{name}.yaml reference.index and its Task.reference_index differ")
     assert tasks.NAMES == tuple(tasks.REGISTRY)
+
+
+def test_the_configuration_names_no_task():
+    """The registry is the one list of task names: vian_jax.config neither imports a task nor reads
+    the tasks' Hydra defaults; a run's task is checked where the run is prepared."""
+    from vian_jax import config as config_lib
+    from vian_jax.learn import runs
+
+    graph = import_graph()
+    assert not {m for m in graph["vian_jax.config"] if m.startswith(("vian_jax.learn", "vian_jax.sim"))}
+    tree = ast.parse((ROOT / "config.py").read_text())
+    reads = [ast.unparse(n) for n in ast.walk(tree) if isinstance(n, ast.BinOp) and isinstance(n.op, ast.Div)
+             and any(isinstance(side, ast.Constant) and side.value == "task" for side in (n.left, n.right))]
+    assert not reads, f"vian_jax/config.py reads the tasks' Hydra defaults: {reads}"
+    for bad, msg in (({"task": "pronk"}, r"task='pronk': expected one of gait, backflip"),
+                     ({"task": "backflip", "reference": config_lib.ReferenceConfig(index="time")},
+                      "plays its reference by cycle only")):
+        with pytest.raises(ValueError, match=msg):
+            runs.prepare(config_lib.TrainConfig(**bad))
 
 
 def test_a_registry_line_is_all_the_factories_need(monkeypatch):

@@ -22,29 +22,6 @@ VARIANTS = ("vian", "rl", "rl_folded", "x11")
 LR_SCHEDULES = ("constant", "adaptive_kl")
 #: How the env indexes the reference: one folded cycle by phase, or the clip's own cycles by time.
 INDEXES = ("cycle", "time")
-#: Folder of the tasks' Hydra defaults, one <task>.yaml per task registered in vian_jax.learn.tasks.REGISTRY.
-TASK_CONF_DIR = Path(__file__).resolve().parent / "conf" / "task"
-
-
-def task_names() -> tuple[str, ...]:
-    """The tasks a run may name: those with Hydra defaults in conf/task/ (tests/test_structure.py
-    checks that these are the registered ones; the registry itself is not imported here, since the
-    task modules import this one)."""
-    return tuple(sorted(p.stem for p in TASK_CONF_DIR.glob("*.yaml")))
-
-
-def task_reference_index(task: str) -> str | None:
-    """The reference index a task fixes in its Hydra defaults (``reference.index`` in
-    conf/task/<task>.yaml: cycle for a task whose reference has no cycles to play in time, the
-    backflip's key frames), or None where the task leaves it to the variant (a gait)."""
-    import yaml
-
-    path = TASK_CONF_DIR / f"{task}.yaml"
-    defaults = yaml.safe_load(path.read_text()) if path.exists() else None
-    reference = (defaults or {}).get("reference") or {}
-    return reference.get("index")
-
-
 @dataclass
 class PPOConfig:
     """Brax PPO hyperparameters (defaults: MuJoCo Playground's quadruped settings, paper's Adam lr)."""
@@ -185,7 +162,7 @@ class TrainConfig:
     """A whole run: what to imitate, how to train, how to evaluate."""
 
     task: str = "gait"
-    """Task: gait (periodic clip) or backflip (aperiodic clip with key frames)."""
+    """Task, a name of vian_jax.learn.tasks.REGISTRY: gait (periodic clip) or backflip (aperiodic clip with key frames)."""
     clip: str = "horse_walk"
     """Built-in clip name (horse_walk, dog_trot, backflip) or path to a DeepLabCut CSV/H5."""
     mapping: Any = None
@@ -284,8 +261,6 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
     if check_paths and cfg.resume:
         _check_paths(cfg)
         return cfg
-    if cfg.task not in task_names():
-        raise ValueError(f"task={cfg.task!r}: expected one of {task_names()}")
     if cfg.variant not in VARIANTS:
         raise ValueError(f"variant={cfg.variant!r}: expected one of {VARIANTS}")
     if cfg.reference.index not in (None, *INDEXES):
@@ -294,10 +269,6 @@ def validate(cfg: TrainConfig, check_paths: bool = False) -> TrainConfig:
         raise ValueError(f"reference.contact={cfg.reference.contact!r}: expected speed or height")
     if cfg.variant == "rl_folded" and cfg.reference.index == "time":
         raise ValueError("variant=rl_folded reference.index=time: the raw reference in time is variant=rl")
-    fixed = task_reference_index(cfg.task)
-    if fixed is not None and cfg.reference.index not in (None, fixed):
-        raise ValueError(f"reference.index={cfg.reference.index}: task={cfg.task} plays its reference by {fixed} only"
-                         f" ({TASK_CONF_DIR.name}/{cfg.task}.yaml; only a gait has cycles to play in time)")
     _check_numbers(cfg)
     p = cfg.ppo
     if p.learning_rate_schedule not in LR_SCHEDULES:
@@ -399,12 +370,13 @@ def uses_x11(cfg: TrainConfig) -> bool:
 
 
 def reference_index(cfg: TrainConfig) -> str:
-    """The run's reference indexing: `reference.index`, or where that is None the one its task fixes
-    (:func:`task_reference_index`: cycle for backflips), else the variant's own (time for rl, the
-    paper's baseline on the unprocessed trajectories; cycle otherwise)."""
+    """The run's reference indexing: `reference.index` (a task that plays its reference one way
+    only sets it in its Hydra defaults, conf/task/<task>.yaml, and its `Task.reference_index`
+    refuses another: `vian_jax.learn.tasks.for_run`), or where that is None the variant's own
+    (time for rl, the paper's baseline on the unprocessed trajectories; cycle otherwise)."""
     if cfg.reference.index is not None:
         return cfg.reference.index
-    return task_reference_index(cfg.task) or ("time" if cfg.variant == "rl" else "cycle")
+    return "time" if cfg.variant == "rl" else "cycle"
 
 
 def to_object(node) -> TrainConfig:

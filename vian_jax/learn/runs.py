@@ -94,12 +94,13 @@ def resolved_env(cfg: TrainConfig):
     fields (the command line's `env.KEY=VALUE`, or the full record of a config.yaml) and they are
     applied to the task's defaults here, the one place that reads them. `cfg.randomize` is not
     applied (it stays its own switch). An unknown field is a ValueError naming it (the CLI prints
-    it as one error line); another task's config object is a TypeError.
+    it as one error line); another task's config object is a TypeError. The run's task is checked
+    first (`vian_jax.learn.tasks.for_run`: a registered name, a reference index it plays by).
     """
     from vian_jax.learn import tasks
     from vian_jax.sim.envs import base
 
-    config_class = tasks.get(cfg.task).config_class
+    config_class = tasks.for_run(cfg).config_class
     if isinstance(cfg.env, config_class):
         return cfg.env
     if dataclasses.is_dataclass(cfg.env):

@@ -2,7 +2,7 @@
 # Aperiodic task from the built-in backflip clip's key frames (vian_jax/sim/envs/backflip.py, docs/backflip.md).
 task: backflip
 clip: backflip
-# the key frames are one pass, no cycles to play in time: the only index (vian_jax.config.task_reference_index)
+# the key frames are one pass, no cycles to play in time: the only index (its Task.reference_index)
 reference:
   index: cycle
 ppo:

@@ -1,5 +1,7 @@
 """The tasks, registered once: ``REGISTRY`` maps ``task=`` to a `Task` (env, config, reference,
-evaluation protocol, table).
+evaluation protocol, table). It is the one list of task names: the configuration checks a run's
+task here (:func:`for_run`, where the run is prepared), and ``tests/test_structure.py`` checks that
+each registered task has its Hydra defaults and no other file does.
 
 A task is one module here, `vian_jax/learn/tasks/<name>.py`, whose ``TASK`` names its env class and
 config class (in `vian_jax/sim/envs/<name>.py`), how a run's clip becomes its reference, its
@@ -34,6 +36,21 @@ def get(name: str) -> Task:
     return REGISTRY[name]
 
 
+def for_run(cfg: Any) -> Task:
+    """The task of the run configuration ``cfg`` (a `vian_jax.config.TrainConfig`), checked against
+    it: a registered name and a reference index the task plays by; a ValueError naming the field
+    and what was expected otherwise. The registry is the one list of task names: the configuration
+    itself does not know them (vian_jax.config imports no task)."""
+    if cfg.task not in REGISTRY:
+        raise ValueError(f"task={cfg.task!r}: expected one of {', '.join(REGISTRY)} (vian_jax.learn.tasks.REGISTRY)")
+    task = REGISTRY[cfg.task]
+    fixed = task.reference_index
+    if fixed is not None and cfg.reference.index not in (None, fixed):
+        raise ValueError(f"reference.index={cfg.reference.index}: task={cfg.task} plays its reference by {fixed} only"
+                         " (only a gait has cycles to play in time)")
+    return task
+
+
 def default_config(name: str) -> Any:
     """The default environment configuration of task ``name`` (its ``Task.config_class``)."""
     return get(name).config_class()
@@ -62,4 +79,4 @@ def make(name: str, reference: Any = None, config: Any = None, **overrides: Any)
     return task.env_class(config=cfg, reference=reference)
 
 
-__all__ = ["NAMES", "REGISTRY", "CEngine", "Task", "default_config", "get", "make"]
+__all__ = ["NAMES", "REGISTRY", "CEngine", "Task", "default_config", "for_run", "get", "make"]

@@ -487,7 +487,7 @@ def protocol(env, policy: Callable, cfg, num_trials: int | None = None) -> dict[
 
 
 TASK = Task(name="backflip", env_class=BackflipEnv, config_class=BackflipConfig, build_reference=build_reference,
-            evaluate=protocol, format_table=format_backflip_table,
+            evaluate=protocol, format_table=format_backflip_table, reference_index="cycle",
             summary="a standing backflip from the clip's key frames (aperiodic reference)",
             deploy_spec=deploy_spec, deploy_controller="BackflipController",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,

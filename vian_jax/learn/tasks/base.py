@@ -106,6 +106,10 @@ class Task:
     eval_env_config: Callable[[Any, Any], Any] = _same_env_config
     """``(env_cfg, ev) -> env_cfg``: the env configuration the evaluation runs in, from the run's own
     (an instance of :attr:`config_class`) and its `EvalConfig` ``ev`` (default: the run's own)."""
+    reference_index: str | None = None
+    """The only way the task's reference is played (``reference.index``): cycle for a reference with
+    no cycles to play in time (the backflip's key frames), also set in its Hydra defaults; None: by
+    cycle or in time, as the run says (the variant's own by default)."""
     summary: str = ""
     """One line for the `--help` page and the docs."""
     deploy_spec: Callable[[Any, Any], dict] | None = None
