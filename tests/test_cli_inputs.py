@@ -169,3 +169,15 @@ def test_contact_ground_and_index_from_both_command_lines(tmp_path, capsys):
     assert dict(runs.build_reference(config_lib.compose([])).meta)["contact"] == "speed"
     with pytest.raises(ValueError, match=r"reference.contact='gamma': expected speed or height"):
         config_lib.compose(["reference.contact=gamma"])
+
+
+def test_the_scene_is_a_config_choice():
+    """`scene=flat|steps` (vian_jax/conf/scene/) sets env.scene; left out, the task's env config keeps its own."""
+    from vian_jax.learn import runs
+
+    scene = lambda *o: runs.resolved_env(config_lib.compose(list(o))).scene  # noqa: E731
+    assert scene() == "steps" and scene("task=backflip") == "flat"
+    assert scene("scene=flat") == "flat" and scene("task=backflip", "scene=steps") == "steps"
+    assert scene("scene=flat", "env.scene=steps") == "steps"  # the field given on the command line wins
+    with pytest.raises(ValueError, match=r"scene=hill: no such scene; expected one of flat, steps"):
+        config_lib.compose(["scene=hill"])

@@ -1,8 +1,10 @@
-# Root config: `python -m vian_jax.train gait=horse` (groups: gait, task, variant, preset).
+# Root config: `python -m vian_jax.train gait=horse` (groups: gait, task, scene, variant, preset).
 defaults:
   - vian_schema
   - gait: horse
   - task: gait
+  # the ground (flat, steps: env.scene); null: the task's own (its env config's default)
+  - scene: null
   - variant: vian
   - preset: default
   - _self_
