@@ -170,8 +170,26 @@ def test_missing_deploy_files_are_named(tmp_path):
     with pytest.raises(FileNotFoundError, match="policy.onnx: the policy named by"):
         Controller.load(tmp_path)
     (tmp_path / "policy.onnx").write_bytes(b"")
+    with pytest.raises(DeployFileError, match="no field 'controller' .*older version.*python -m vian_jax.export"):
+        Controller.load(tmp_path)
+    spec = {"format_version": 1, "onnx": {"file": "policy.onnx"}, "task": "pronk", "controller": "PronkController"}
+    (tmp_path / "policy_deploy.json").write_text(json.dumps(spec))
+    with pytest.raises(DeployFileError, match=r"'PronkController' \(task 'pronk'\), expected one of \['BackflipController', 'Controller'\]"):
+        Controller.load(tmp_path)
+    (tmp_path / "policy_deploy.json").write_text(json.dumps({**spec, "task": "gait", "controller": "Controller"}))
     with pytest.raises(DeployFileError, match="field 'history' missing"):
         Controller.load(tmp_path)
+
+
+def test_a_controller_is_found_by_its_class_alone():
+    """A task's controller needs no table entry: every class below Controller is found by its name."""
+    from vian_jax.sim import deploy
+
+    class PronkController(deploy.Controller):
+        pass
+
+    assert deploy.controllers()["PronkController"] is PronkController
+    assert {"Controller", "BackflipController"} <= set(deploy.controllers())
 
 
 @pytest.mark.parametrize("distribution", ["tanh_normal", "normal"])

@@ -357,6 +357,7 @@ def test_every_task_is_registered_once_with_its_parts():
     import yaml
 
     from vian_jax.learn import tasks
+    from vian_jax.sim.deploy import controllers
     from vian_jax.sim.envs.base import A1Env, A1EnvConfig
 
     conf = sorted(p.stem for p in TASK_CONF_DIR.glob("*.yaml"))
@@ -371,7 +372,24 @@ def test_every_task_is_registered_once_with_its_parts():
         assert defaults["task"] == name
         assert (defaults.get("reference") or {}).get("index") == task.reference_index, (
             f"vian_jax/conf/task/{name}.yaml reference.index and its Task.reference_index differ")
+        assert task.deploy_controller is None or task.deploy_controller in controllers(), (
+            f"task {name}: deploy_controller {task.deploy_controller!r} is no class of vian_jax.sim.deploy")
     assert tasks.NAMES == tuple(tasks.REGISTRY)
+
+
+def test_a_task_is_read_through_its_record_and_the_registry_only():
+    """Adding a task touches no shared module: its env module (vian_jax/sim/envs/<task>.py) is imported
+    by its record alone, its record (vian_jax/learn/tasks/<task>.py) by the registry and the task's
+    own command module (`learn.<task>_eval`) alone; no `__init__` re-exports their classes."""
+    from vian_jax.learn import tasks
+
+    graph = import_graph()
+    readers = lambda module: {m for m, targets in graph.items() if module in targets}  # noqa: E731
+    for name in tasks.NAMES:
+        env, record = f"{PACKAGE}.sim.envs.{name}", f"{PACKAGE}.learn.tasks.{name}"
+        assert readers(env) <= {record}, f"{env} imported by {sorted(readers(env) - {record})}"
+        own = {f"{PACKAGE}.learn.tasks", f"{PACKAGE}.learn.{name}_eval"}
+        assert readers(record) <= own, f"{record} imported by {sorted(readers(record) - own)}"
 
 
 def test_the_configuration_names_no_task():

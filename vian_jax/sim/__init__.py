@@ -5,7 +5,8 @@
   training wrappers (`envs.wrappers`).
 * `rewards`: the paper's reward terms; `randomize`: its Table I (domain randomization).
 * `legs`: the one FK/IK definition, in both JAX and NumPy.
-* `deploy`: the deployed controller (`Controller`, `BackflipController`): NumPy and onnxruntime only.
+* `deploy`: the deployed controllers (`Controller`, `BackflipController`, found by the class name a
+  run's deploy file gives: `deploy.controllers`): NumPy and onnxruntime only.
 
 Nothing here imports the learning (`tests/test_structure.py` checks it); the envs read the
 motion's `Reference`.
@@ -15,7 +16,7 @@ from vian_jax._lazy import lazy_attributes
 
 MODULES = ("robot", "envs", "rewards", "randomize", "legs", "deploy")
 NAMES = {
-    "A1Env": "envs", "A1EnvConfig": "envs", "GaitEnv": "envs", "GaitConfig": "envs", "BackflipEnv": "envs", "BackflipConfig": "envs",
+    "A1Env": "envs", "A1EnvConfig": "envs",
     "RandomizationConfig": "randomize", "domain_randomize": "randomize",
     "Controller": "deploy", "BackflipController": "deploy", "Reading": "deploy",
 }

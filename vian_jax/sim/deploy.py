@@ -190,11 +190,15 @@ class Controller:
         onnx_path = run_dir / _field(spec, "onnx", spec_path)["file"]
         if not onnx_path.exists():
             raise FileNotFoundError(f"{onnx_path}: the policy named by {spec_path} is missing")
-        name = spec.get("controller") or _BEFORE_CONTROLLER_FIELD.get(spec.get("task", "gait"))
-        if name not in CONTROLLERS:
-            raise DeployFileError(f"{spec_path}: field 'controller' is {spec.get('controller')!r} (task"
-                                  f" {spec.get('task')!r}), expected one of {sorted(CONTROLLERS)}")
-        return CONTROLLERS[name](spec, onnx_path, spec_path)
+        if "controller" not in spec:
+            raise DeployFileError(f"{spec_path}: no field 'controller' (a file written by an older version of vian_jax);"
+                                  f" write it again with python -m vian_jax.export {run_dir}")
+        known = controllers()
+        name = spec["controller"]
+        if name not in known:
+            raise DeployFileError(f"{spec_path}: field 'controller' is {name!r} (task {spec.get('task')!r}),"
+                                  f" expected one of {sorted(known)}")
+        return known[name](spec, onnx_path, spec_path)
 
     # ---- state -----------------------------------------------------------------------------
 
@@ -438,7 +442,13 @@ class BackflipController(Controller):
                            pitch=self.beta, observation=obs)
 
 
-#: The controllers, by the class name a deploy file gives in its field ``controller``.
-CONTROLLERS: dict[str, type[Controller]] = {cls.__name__: cls for cls in (Controller, BackflipController)}
-#: Deploy files written before the field ``controller`` existed name only their task.
-_BEFORE_CONTROLLER_FIELD = {"gait": "Controller", "backflip": "BackflipController"}
+def controllers() -> dict[str, type[Controller]]:
+    """The controllers by the class name a deploy file gives in its field ``controller``:
+    :class:`Controller` and every class below it (a task's controller is its class alone; the
+    task names it in ``Task.deploy_controller``, and no table here lists the tasks)."""
+    found, todo = {}, [Controller]
+    while todo:
+        cls = todo.pop()
+        found[cls.__name__] = cls
+        todo += cls.__subclasses__()
+    return found
