@@ -4,9 +4,10 @@ task here (:func:`for_run`, where the run is prepared), and ``tests/test_structu
 each registered task has its Hydra defaults and no other file does.
 
 A task is one module here, `vian_jax/learn/tasks/<name>.py`, whose ``TASK`` names its env class and
-config class (in `vian_jax/sim/envs/<name>.py`), how a run's clip becomes its reference, its
-evaluation protocol and measures, and its printed table; plus its Hydra defaults in
-`vian_jax/conf/task/<name>.yaml`. Adding one is that module, that file and one line below.
+config class (in `vian_jax/sim/envs/<name>.py`, a config on `A1EnvConfig`), how a run's clip becomes
+its reference, its evaluation protocol and measures, and its printed table; plus its Hydra defaults
+in `vian_jax/conf/task/<name>.yaml`. Adding one is those files and one line below (CONTRIBUTING.md,
+"Adding a task").
 Training (vian_jax.learn.runs, vian_jax.learn.train), evaluation (vian_jax.learn.evaluate), the env
 factory (:func:`make`, :func:`default_config`), export, the C-engine evaluation and the `--help` page
 read a run's task from here only.
