@@ -1,5 +1,6 @@
-"""Shared MJX code of the A1 tasks: physics stepping, joint targets, trunk state, observations,
-latency, contacts, termination and the reward dispatch (docs/env.md).
+"""Shared MJX code of the A1 tasks: their configuration's shared fields, physics stepping, joint
+targets, trunk state, observations, latency, contacts, non-finite states and the reward dispatch
+(docs/env.md). When an episode ends is each task's own (the gait's falls and corridor, the backflip's crash).
 
 :class:`A1Env` is a ``brax.envs.base.Env`` that keeps a plain ``mjx.Data`` as
 ``State.pipeline_state`` and calls ``mjx.step`` directly. It does not go through Brax's
@@ -49,20 +50,6 @@ class NoiseConfig:
     """Angular velocity noise [rad/s]."""
     gravity: float = 0.03
     """Noise on the gravity direction in the trunk frame [-]."""
-
-
-@dataclasses.dataclass
-class TerminationConfig:
-    """When an episode ends early."""
-
-    min_trunk_height: float = 0.12
-    """Fall: trunk origin less than this above the lowest foot centre [m] (nominal 0.25)."""
-    max_roll: float = 0.8
-    """Fall: |roll| above this [rad]."""
-    max_pitch: float = 0.8
-    """Fall: |pitch| above this [rad]."""
-    corridor_half_width: float = 1.0
-    """Leaving the corridor along +x: |y - y_start| above this [m]."""
 
 
 @dataclasses.dataclass
@@ -479,17 +466,6 @@ class A1Env(brax_base.Env):
     def feet_world(self, trunk: Mapping[str, jax.Array], feet_trunk: jax.Array) -> jax.Array:
         """Foot centres (4, 3) in the world frame from trunk-frame FK positions."""
         return trunk["pos"] + feet_trunk @ trunk["rot"].T
-
-    def fell(self, trunk: Mapping[str, jax.Array], feet_world: jax.Array) -> jax.Array:
-        """Fall flag: trunk too low above the lowest foot, or |roll| / |pitch| too large."""
-        t = self.config.termination
-        height = trunk["pos"][2] - jnp.min(feet_world[:, 2])
-        roll, pitch = trunk["rpy"][0], trunk["rpy"][1]
-        return (height < t.min_trunk_height) | (jnp.abs(roll) > t.max_roll) | (jnp.abs(pitch) > t.max_pitch)
-
-    def out_of_corridor(self, trunk: Mapping[str, jax.Array], start: jax.Array) -> jax.Array:
-        """Left the corridor along +x: |y - y_start| > corridor_half_width."""
-        return jnp.abs(trunk["pos"][1] - start[1]) > self.config.termination.corridor_half_width
 
     @staticmethod
     def nonfinite(data: mjx.Data) -> jax.Array:

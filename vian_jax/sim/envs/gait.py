@@ -20,6 +20,7 @@ K periods and Delta T changes the clip's playing speed. The policy observes the 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import jax
@@ -29,7 +30,7 @@ import numpy as np
 from vian_jax.motion.reference import gait_phase, Reference, sample, sine_reference
 from vian_jax.sim import randomize, rewards
 from vian_jax.sim.envs import base
-from vian_jax.sim.envs.base import A1EnvConfig, RewardConfig, TerminationConfig
+from vian_jax.sim.envs.base import A1EnvConfig, RewardConfig
 from vian_jax.sim.robot import constants as c
 
 _WHERE = "vian_jax/sim/envs/gait.py GaitConfig"
@@ -66,6 +67,20 @@ class GaitRewardConfig(RewardConfig):
 
 
 @dataclasses.dataclass
+class GaitTerminationConfig:
+    """When an episode ends early."""
+
+    min_trunk_height: float = 0.12
+    """Fall: trunk origin less than this above the lowest foot centre [m] (nominal 0.25)."""
+    max_roll: float = 0.8
+    """Fall: |roll| above this [rad]."""
+    max_pitch: float = 0.8
+    """Fall: |pitch| above this [rad]."""
+    corridor_half_width: float = 1.0
+    """Leaving the corridor along +x: |y - y_start| above this [m]."""
+
+
+@dataclasses.dataclass
 class SteeringConfig:
     """Corridor following: a heading command that turns the robot back towards the corridor's line.
 
@@ -94,7 +109,7 @@ class GaitConfig(A1EnvConfig):
     """Action bounds."""
     reward: GaitRewardConfig = dataclasses.field(default_factory=GaitRewardConfig)
     """Reward weights and parameters."""
-    termination: TerminationConfig = dataclasses.field(default_factory=TerminationConfig)
+    termination: GaitTerminationConfig = dataclasses.field(default_factory=GaitTerminationConfig)
     """Fall and corridor limits."""
     steering: SteeringConfig = dataclasses.field(default_factory=SteeringConfig)
     """Heading command that follows the corridor."""
@@ -294,6 +309,19 @@ class GaitEnv(base.A1Env):
         metrics = {k: jnp.zeros(()) for k in reward_keys + list(self._metric_names())}
         metrics["x_position"] = qpos[0]
         return base.brax_base.State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
+
+    # ---- the gait's end of an episode (termination: falls, the corridor) --------------------
+
+    def fell(self, trunk: Mapping[str, jax.Array], feet_world: jax.Array) -> jax.Array:
+        """Fall flag: trunk too low above the lowest foot, or |roll| / |pitch| too large."""
+        t = self.config.termination
+        height = trunk["pos"][2] - jnp.min(feet_world[:, 2])
+        roll, pitch = trunk["rpy"][0], trunk["rpy"][1]
+        return (height < t.min_trunk_height) | (jnp.abs(roll) > t.max_roll) | (jnp.abs(pitch) > t.max_pitch)
+
+    def out_of_corridor(self, trunk: Mapping[str, jax.Array], start: jax.Array) -> jax.Array:
+        """Left the corridor along +x: |y - y_start| > corridor_half_width."""
+        return jnp.abs(trunk["pos"][1] - start[1]) > self.config.termination.corridor_half_width
 
     @staticmethod
     def _metric_names() -> tuple[str, ...]:
