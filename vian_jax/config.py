@@ -199,7 +199,7 @@ class TrainConfig:
     env: Any = field(default_factory=dict)
     """The task's environment config: composed, the fields given (`env.KEY=VALUE`; config.yaml records
     them all); once the run is prepared (vian_jax.learn.runs.prepare), the task's config dataclass
-    itself (vian_jax.sim.envs: GaitConfig, BackflipConfig)."""
+    itself (a `vian_jax.sim.envs.base.A1EnvConfig`: GaitConfig, BackflipConfig)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
     eval: EvalConfig = field(default_factory=EvalConfig)
