@@ -251,10 +251,13 @@ def test_config_is_an_omegaconf_structured_config():
 
 
 def _check_field_docstrings(cls) -> None:
+    """Every field's docstring, where the field is declared last: in the class or the nearest base
+    (a task config's shared fields are `A1EnvConfig`'s)."""
     import inspect
 
-    lines = inspect.getsource(cls).splitlines()
+    sources = [inspect.getsource(k).splitlines() for k in cls.__mro__ if dataclasses.is_dataclass(k)]
     for f in dataclasses.fields(cls):
+        lines = next(src for src in sources if any(line.startswith(f"    {f.name}:") for line in src))
         idx = next(i for i, line in enumerate(lines) if line.startswith(f"    {f.name}:"))
         # the first line after the (possibly multi-line) field definition that is not part of it
         j = idx + 1
