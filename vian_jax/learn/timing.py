@@ -19,7 +19,9 @@ The phases of `python -m vian_jax.train` (docs/PERF.md, "Where the time goes"):
 * compile: the training epoch, compiled ahead of time.
 * epochs: the training epochs themselves (environment steps and PPO updates).
 * figures: the wait for the reference's figures after the epochs (what the epochs did not hide).
-* checkpoints: the checkpoint saves after each epoch (complete on disk before the epoch is reported).
+* checkpoints: the checkpoint saves, every `ppo.checkpoint_every` epochs and after the last (complete on disk
+  before the epoch is reported).
+* select: the evaluations during training that choose the policy kept (vian_jax.learn.selection).
 * save, plots, evaluation: the policy's parameters (policy/), training.png, the 10 m protocol;
   `to_evaluated_policy_s` in timings.json is the sum up to here.
 * export, video: the robot's file sets (NumPy, ONNX, the controller's) and rollout.mp4.
