@@ -85,3 +85,12 @@ def test_multirun_trains_two_seeds_at_once_and_writes_the_table(tmp_path):
     table = (sweep_dir / "table.md").read_text()
     assert "| gait horse_walk vian | 0,1 |" in table, table
     assert table in proc.stdout
+
+
+def test_a_launcher_setting_out_of_range_is_one_error_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "vian_jax.train", "-m", "gait=horse", "preset=smoke", "seed=0,1",
+                           "hydra.launcher.par=0", f"hydra.sweep.dir={tmp_path / 'sweep'}"], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert proc.stderr.strip().splitlines() == ["[vian_jax] error: hydra.launcher.par=0: expected a number of trainings at a time >= 1"]
+    assert not (tmp_path / "sweep").exists()

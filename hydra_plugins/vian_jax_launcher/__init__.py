@@ -40,8 +40,10 @@ ConfigStore.instance().store(group="hydra/launcher", name="vian_parallel", node=
 class VianParallelLauncher(Launcher):
     def __init__(self, par: int = 1, c_engine: bool = False, mem_fraction: float = 0.9) -> None:
         super().__init__()
-        if int(par) < 1:
-            raise ValueError(f"hydra.launcher.par={par}: expected a number of trainings at a time >= 1")
+        if int(par) < 1:  # one line, as every bad setting of the train command (not Hydra's instantiation report)
+            print(f"[vian_jax] error: hydra.launcher.par={par}: expected a number of trainings at a time >= 1",
+                  file=sys.stderr, flush=True)
+            raise SystemExit(2)
         self.par, self.c_engine, self.mem_fraction = int(par), bool(c_engine), float(mem_fraction)
         self.config: DictConfig | None = None
         self.hydra_context = None
