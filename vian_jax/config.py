@@ -589,5 +589,16 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
     return to_object(node)
 
 
+def flat(node, prefix: str = "") -> dict:
+    """A config node (OmegaConf, e.g. a loaded config.yaml) as {dotted key: value} (lists as lists)."""
+    out = {}
+    for k, v in node.items():
+        if isinstance(v, DictConfig):
+            out.update(flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = OmegaConf.to_container(v) if OmegaConf.is_config(v) else v
+    return out
+
+
 def replace(cfg: TrainConfig, **changes) -> TrainConfig:
     return dataclasses.replace(cfg, **changes)

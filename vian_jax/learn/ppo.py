@@ -462,7 +462,7 @@ def train(
     (None: not this epoch); the best score so far, ties to the later epoch, is the policy
     `TrainResult.params` returns (the last epoch's where none was scored); checkpoints hold it, so a
     resumed run keeps it. A score is added to the report's metrics as `select/score`, before
-    `on_epoch`. `curriculum` (a `TerrainCurriculum`) sets the training envs' step heights before each
+    `on_epoch`, with `select/best_epoch`, the epoch of the policy kept so far. `curriculum` (a `TerrainCurriculum`) sets the training envs' step heights before each
     epoch (the report's `curriculum/terrain_scale`); a resumed run's envs, reset at their full heights,
     are set to the scale of the epoch it resumes at. `on_epoch` may raise KeyboardInterrupt to stop: the epoch's checkpoint is then
     written first, where it was not. `TrainResult.timings` says where the time went.
@@ -554,6 +554,7 @@ def train(
                     report.metrics["select/score"] = float(score)
                     if score >= float(best["score"]):  # (on the host: the device's buffers are donated to the next epoch)
                         best = _best_record(jax.device_get(_params(host_ts)), score, report.epoch, env_steps)
+                    report.metrics["select/best_epoch"] = int(best["epoch"])
             if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == lay.num_epochs:
                 save(report, host_ts)
             if on_epoch is not None:

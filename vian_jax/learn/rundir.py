@@ -140,6 +140,21 @@ def checkpoint_steps(run_dir: Path) -> list[int]:
     return sorted(int(p.name) for p in ckpt.iterdir() if p.name.isdigit()) if ckpt.is_dir() else []
 
 
+def read_metrics(path: str | Path) -> list[dict]:
+    """The rows of a run's metrics.jsonl, one per epoch, in order; unreadable lines (a last line cut by
+    a killed process) are left out; a missing file has none."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except ValueError:
+            continue
+    return rows
+
+
 def write_text_atomic(path: Path, text: str) -> None:
     """Writes `path` through a temporary file and a rename, so it is never seen half written."""
     tmp = path.with_name(f".{path.name}.tmp")

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from vian_jax.config import TrainConfig
+from vian_jax.learn.rundir import read_metrics
 
 
 def selection_epochs(num_epochs: int, every: int, start: float) -> list[int]:
@@ -34,7 +35,8 @@ class Selection:
     """`select(report, params) -> score or None` for `vian_jax.learn.ppo.train`.
 
     `eval_env()` gives the evaluation's env (built or compiled once; `Selection.eval_env` keeps it
-    for the evaluation after training). Each evaluation prints one line and is kept in `history`.
+    for the evaluation after training). `ppo.train` keeps the best; `report_line` is the line the
+    run prints for an evaluated epoch.
     """
 
     def __init__(self, cfg: TrainConfig, num_epochs: int, eval_env: Callable[[], object]):
@@ -45,9 +47,7 @@ class Selection:
         self.epochs = set(selection_epochs(num_epochs, cfg.select.every, cfg.select.start))
         self._make_env = eval_env
         self.eval_env = None
-        self.history: list[dict] = []
         self._cfg = dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, seed=cfg.select.seed))
-        self._best: float | None = None
 
     @property
     def num_trials(self) -> int:
@@ -67,33 +67,25 @@ class Selection:
         if metric not in results:
             summary = sorted(k for k, v in results.items() if isinstance(v, (int, float)))
             raise ValueError(f"select.metric={metric!r}: not a measure of task {self.cfg.task}'s evaluation; expected one of {summary}")
-        score = float(results[metric])
-        best = self._best is None or score >= self._best
-        self._best = score if best else self._best
-        self.history.append({"epoch": report.epoch, "env_steps": report.env_steps, "score": score})
-        print(f"[vian_jax] selection at epoch {report.epoch}: {metric} {score:.2f} over {self.num_trials} trials"
-              f"{' (best so far)' if best else ''}", flush=True)
-        return score
+        return float(results[metric])
+
+    def report_line(self, report) -> str | None:
+        """The line for an epoch `ppo.train` scored (None for the others): its score, and whether it is
+        the best so far (`select/best_epoch`, ppo's record of the policy kept, resumed runs included)."""
+        if "select/score" not in report.metrics:
+            return None
+        best = report.metrics.get("select/best_epoch") == report.epoch
+        return (f"[vian_jax] selection at epoch {report.epoch}: {self.cfg.select.metric} {report.metrics['select/score']:.2f}"
+                f" over {self.num_trials} trials{' (best so far)' if best else ''}")
 
     def record(self, run_dir: Path, best: dict, last_epoch: int) -> dict:
         """RUN_DIR/selection.json: the rule, every evaluation of the run (earlier processes' from
         metrics.jsonl, for a resumed run) and the epoch kept."""
-        history = _history(run_dir / "metrics.jsonl")
+        history = [{"epoch": row["epoch"], "env_steps": row["env_steps"], "score": row["select/score"]}
+                   for row in read_metrics(run_dir / "metrics.jsonl") if "select/score" in row]
         out = {"metric": self.cfg.select.metric, "num_trials": self.num_trials, "seed": self.cfg.select.seed,
                "epochs_evaluated": sorted(self.epochs), "kept": best, "last_epoch": last_epoch,
                "evaluations": history}
         (run_dir / "selection.json").write_text(json.dumps(out, indent=2))
         return out
 
-
-def _history(metrics_jsonl: Path) -> list[dict]:
-    rows = []
-    if metrics_jsonl.exists():
-        for line in metrics_jsonl.read_text().splitlines():
-            try:
-                row = json.loads(line)
-            except ValueError:
-                continue
-            if "select/score" in row:
-                rows.append({"epoch": row["epoch"], "env_steps": row["env_steps"], "score": row["select/score"]})
-    return rows

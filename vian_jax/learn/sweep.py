@@ -106,16 +106,6 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def find_runs(paths: Sequence[str | Path]) -> list[Path]:
     """The run folders named, or found under the folders named (a folder with config.yaml is a run)."""
     runs: list[Path] = []
@@ -131,15 +121,17 @@ def find_runs(paths: Sequence[str | Path]) -> list[Path]:
 
 def run_record(run_dir: Path) -> dict:
     """What the table reads of one run folder (missing parts are None)."""
-    import yaml
+    from omegaconf import OmegaConf
 
-    cfg = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
+    from vian_jax.config import flat
+
+    cfg = flat(OmegaConf.load(run_dir / "config.yaml"))
     mjx = _read_json(run_dir / "eval.json") or {}
     engine = _read_json(run_dir / "eval_engine-mujoco.json") or {}
     timings = _read_json(run_dir / "timings.json") or {}
     selection = _read_json(run_dir / "selection.json") or {}
     return {
-        "run_dir": str(run_dir), "config": _flat(cfg), "seed": cfg.get("seed"),
+        "run_dir": str(run_dir), "config": cfg, "seed": cfg.get("seed"),
         "success_mjx": mjx.get("success_rate"), "success_c_engine": engine.get("success_rate"),
         "speed": mjx.get("mean_speed"), "kept_epoch": (selection.get("kept") or {}).get("epoch"),
         "last_epoch": selection.get("last_epoch"),

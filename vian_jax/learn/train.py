@@ -197,23 +197,10 @@ def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[T
         new = config_lib.to_object(node)
     except ValueError as err:
         raise ValueError(f"resume={run_dir}: {err}") from None
-    old_flat, new_flat = _flat(OmegaConf.structured(stored)), _flat(OmegaConf.structured(new))
+    old_flat, new_flat = config_lib.flat(OmegaConf.structured(stored)), config_lib.flat(OmegaConf.structured(new))
     changes = [f"{k}: {old_flat[k]} -> {v}" for k, v in new_flat.items() if old_flat.get(k) != v]
     return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir)), run_dir, changes
 
-
-
-def _flat(node, prefix: str = "") -> dict:
-    """A config node as {dotted key: value} (lists as lists)."""
-    from omegaconf import DictConfig, OmegaConf
-
-    out = {}
-    for k, v in node.items():
-        if isinstance(v, DictConfig):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = OmegaConf.to_container(v) if OmegaConf.is_config(v) else v
-    return out
 
 
 def run(cfg: TrainConfig, overrides: Sequence[str] = (), times: PhaseTimes | None = None) -> Path:
@@ -478,6 +465,9 @@ def _train_policy(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, refer
 
     def on_epoch(report) -> None:
         stop.arm()  # (several processes compile on the first call: no on_compile)
+        line = selection.report_line(report) if selection is not None else None
+        if line:
+            print(line, flush=True)
         logger.epoch(report)
         stop.check(report)
 

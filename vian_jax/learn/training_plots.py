@@ -3,7 +3,6 @@ throughput, and the PPO update's KL, learning rate, clip fraction and entropy (o
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 
@@ -20,12 +19,9 @@ def training_curves(metrics_jsonl: str | Path, out_png: str | Path) -> Path | No
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = []
-    for line in Path(metrics_jsonl).read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except ValueError:  # a last line cut by a killed process
-            continue
+    from vian_jax.learn.rundir import read_metrics
+
+    rows = read_metrics(metrics_jsonl)
     if not rows:
         return None
     steps = [r["env_steps"] for r in rows]
