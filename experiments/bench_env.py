@@ -7,7 +7,7 @@ Rows (each at every batch size B, timed as a jitted ``lax.scan`` of ``--steps`` 
 vmapped step, random actions drawn inside the scan, compile timed separately, the median of
 ``--repeats`` runs after ``block_until_ready``):
 
-* ``gait``: ``vian_jax.learn.tasks.make("gait", scene="flat")`` without randomization, ``jit(scan(vmap(env.step)))``.
+* ``gait``: ``vian_jax.tasks.make("gait", scene="flat")`` without randomization, ``jit(scan(vmap(env.step)))``.
   Every row is on flat ground, as Playground's Go1 row and the figures in docs/PERF.md were measured
   (the gaits train on the terrain steps by default; ``--env scene=steps`` gives the steps scene, its
   steps randomized in the ``gait_dr`` rows; experiments/steps_contacts.py compares the two).
@@ -77,7 +77,7 @@ def _env_rollout(step: Callable, action_size: int, steps: int) -> Callable:
 
 
 def parse_env_overrides(items: list[str]) -> dict[str, Any]:
-    """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.learn.tasks.make("gait", **...)``."""
+    """``["sim_dt=0.005", "reward.scales.motion=2"]`` -> nested dict for ``vian_jax.tasks.make("gait", **...)``."""
     from omegaconf import OmegaConf
 
     for item in items:
@@ -88,7 +88,7 @@ def parse_env_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def _gait_env(randomized: bool, overrides: dict[str, Any]):
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     over = {"scene": "flat", **overrides}  # flat ground unless --env scene=... (module docstring)
     over["randomization"] = {**over.get("randomization", {}), "enabled": randomized}

@@ -55,7 +55,7 @@ def _models():
 
 def _env(name: str, model):
     from vian_jax.sim.envs.base import apply_overrides
-    from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
+    from vian_jax.tasks.gait.env import GaitConfig, GaitEnv
 
     over = {"scene": "flat"} if name == "flat" else {"scene": "steps", "randomization": {"terrain_steps": True}}
     return GaitEnv(apply_overrides(GaitConfig(), over, "experiments/steps_contacts.py"), mj_model=model)

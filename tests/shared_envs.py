@@ -18,7 +18,7 @@ import functools
 
 import jax
 
-from vian_jax.learn import tasks
+from vian_jax import tasks
 from vian_jax.sim.envs.wrappers import reset_keys, wrap_for_training
 
 #: envs per batch

@@ -1,4 +1,4 @@
-"""Backflip task (vian_jax/sim/envs/backflip.py) and its evaluation (vian_jax/learn/tasks/backflip.py), on CPU.
+"""Backflip task (vian_jax/tasks/backflip/env.py) and its evaluation (vian_jax/tasks/backflip/record.py), on CPU.
 
 Two MJX envs, shared through module-scoped fixtures: one without randomization on a hand-made reference
 with round timings (compiled here), one with the paper's randomization on the built-in clip (the session's
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 import shared_envs
 
-from vian_jax.learn import tasks
+from vian_jax import tasks
 from vian_jax.motion.reference import Reference
-from vian_jax.sim.envs import backflip as bf
+from vian_jax.tasks.backflip import env as bf
 
 STEPS = 50
 BATCH = 4
@@ -325,7 +325,7 @@ def test_auto_reset_restarts_the_clock(plain):
 
 
 def test_trial_metrics_by_hand():
-    from vian_jax.learn.tasks import backflip as be
+    from vian_jax.tasks.backflip import record as be
 
     steps, trials = 10, 2
     traj = {k: np.zeros((steps, trials), np.float32) for k in be.TRACE_KEYS}
@@ -354,7 +354,7 @@ def test_trial_metrics_by_hand():
 
 
 def test_open_loop_plan_flips_in_the_c_engine():
-    from vian_jax.learn.tasks import backflip as be
+    from vian_jax.tasks.backflip import record as be
 
     r = be.open_loop_check()
     assert r["roles"] == ("stand", "crouch", "push", "tuck", "reach", "land", "finish")

@@ -172,24 +172,48 @@ def test_missing_deploy_files_are_named(tmp_path):
     (tmp_path / "policy.onnx").write_bytes(b"")
     with pytest.raises(DeployFileError, match="no field 'controller' .*older version.*python -m vian_jax.export"):
         Controller.load(tmp_path)
-    spec = {"format_version": 1, "onnx": {"file": "policy.onnx"}, "task": "pronk", "controller": "PronkController"}
-    (tmp_path / "policy_deploy.json").write_text(json.dumps(spec))
-    with pytest.raises(DeployFileError, match=r"'PronkController' \(task 'pronk'\), expected one of \['BackflipController', 'Controller'\]"):
-        Controller.load(tmp_path)
-    (tmp_path / "policy_deploy.json").write_text(json.dumps({**spec, "task": "gait", "controller": "Controller"}))
+    spec = {"format_version": 1, "onnx": {"file": "policy.onnx"}, "task": "pronk"}
+    for name, why in (("PronkController", "older version of vian_jax names a bare class"),  # an older file's bare name
+                      ("os:system", "expected 'vian_jax.<module>:<Class>'"),
+                      ("vian_jax.tasks.pronk.controller:PronkController", "cannot import vian_jax.tasks.pronk.controller"),
+                      ("vian_jax.sim.deploy:Reading", "no Controller class 'Reading'")):
+        (tmp_path / "policy_deploy.json").write_text(json.dumps({**spec, "controller": name}))
+        with pytest.raises(DeployFileError, match=f"policy_deploy.json: field 'controller' is {name!r}.*{why}"):
+            Controller.load(tmp_path)
+    (tmp_path / "policy_deploy.json").write_text(json.dumps({**spec, "task": "gait", "controller": "vian_jax.sim.deploy:Controller"}))
     with pytest.raises(DeployFileError, match="field 'history' missing"):
         Controller.load(tmp_path)
 
 
-def test_a_controller_is_found_by_its_class_alone():
-    """A task's controller needs no table entry: every class below Controller is found by its name."""
+def test_a_controller_is_found_by_its_module_and_class_alone(monkeypatch, tmp_path):
+    """A task's controller needs no table entry: a class below Controller in a module of vian_jax
+    (a task folder's controller.py) is found by the "module:Class" its deploy file names, and
+    loading the backflip's imports no JAX."""
+    import subprocess
+    import sys
+    import types
+
+    from vian_jax import tasks
     from vian_jax.sim import deploy
+
+    module = types.ModuleType("vian_jax.tasks.pronk_test_controller")
 
     class PronkController(deploy.Controller):
         pass
 
-    assert deploy.controllers()["PronkController"] is PronkController
-    assert {"Controller", "BackflipController"} <= set(deploy.controllers())
+    module.PronkController = PronkController
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    assert deploy.controller_class(f"{module.__name__}:PronkController") is PronkController
+    for name in tasks.NAMES:  # each task's own names what its deploy file writes
+        written = tasks.get(name).deploy_controller
+        if written is not None:
+            cls = deploy.controller_class(written)
+            assert f"{cls.__module__}:{cls.__name__}" == written
+    code = ("import sys; from vian_jax.sim import deploy;"
+            " deploy.controller_class('vian_jax.tasks.backflip.controller:BackflipController');"
+            " print(sorted(m for m in ('jax', 'mujoco', 'brax') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stderr[-2000:] + proc.stdout
 
 
 @pytest.mark.parametrize("distribution", ["tanh_normal", "normal"])
@@ -263,11 +287,12 @@ def flip_rollout(flip_run_dir):
 
 
 def test_backflip_export_writes_the_controller_file_set(flip_run_dir):
-    from vian_jax.sim.deploy import BackflipController, Controller
+    from vian_jax.sim.deploy import Controller
+    from vian_jax.tasks.backflip.controller import BackflipController
 
     spec = json.loads((flip_run_dir / "policy_deploy.json").read_text())
     assert spec["task"] == "backflip" and spec["action_size"] == 13
-    assert spec["controller"] == "BackflipController"  # the class Controller.load picks, named by the file
+    assert spec["controller"] == "vian_jax.tasks.backflip.controller:BackflipController"  # the class Controller.load picks
     assert spec["plan"]["roles"] == ["stand", "crouch", "push", "tuck", "reach", "land", "finish"]
     assert len(spec["plan"]["intervals"]) == len(spec["plan"]["poses"]) - 1
     ctrl = Controller.load(flip_run_dir)

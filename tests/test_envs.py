@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from vian_jax.learn import tasks
+from vian_jax import tasks
 from vian_jax.motion.reference import sample
-from vian_jax.sim.envs import gait as gait_lib
+from vian_jax.tasks.gait import env as gait_lib
 from vian_jax.sim.robot import kinematics
 
 pytestmark = pytest.mark.slow

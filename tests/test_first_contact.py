@@ -9,7 +9,7 @@ import textwrap
 import pytest
 
 from vian_jax import cli, config as config_lib
-from vian_jax.learn import tasks
+from vian_jax import tasks
 from vian_jax.learn.ppo import EpochReport
 from vian_jax.learn.train import RunLogger
 
@@ -37,7 +37,7 @@ def test_help_shows_every_field_with_its_docstring(tmp_path):
 
 def test_help_of_the_backflip_task_lists_its_env():
     page = cli.train_help(["task=backflip"])
-    assert "Environment fields of task=backflip (vian_jax.sim.envs.backflip.BackflipConfig)" in page
+    assert "Environment fields of task=backflip (vian_jax.tasks.backflip.env.BackflipConfig)" in page
     assert "task=gait --help lists the gait environment's fields." in page
 
 

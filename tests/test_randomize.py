@@ -10,10 +10,10 @@ import pytest
 import shared_envs
 from mujoco import mjx
 
-from vian_jax.learn import tasks
+from vian_jax import tasks
 from vian_jax.sim import randomize
 from vian_jax.sim.envs.base import latency_lags
-from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
+from vian_jax.tasks.gait.env import GaitConfig, GaitEnv
 from vian_jax.sim.randomize import domain_randomize, RandomizationConfig
 from vian_jax.sim.robot import constants as c
 from vian_jax.sim.robot.model import load_model, step_geometry

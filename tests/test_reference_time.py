@@ -293,7 +293,7 @@ def test_paper_table_groups_stored_runs_by_row(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("index", ["cycle", "time"])
 def test_env_runs_with_each_indexing(raw_walk, index):
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     ref, _, tr = raw_walk
     reference = tr if index == "time" else ref

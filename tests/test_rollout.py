@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from jax.tree_util import Partial
 
-from vian_jax.learn import tasks, timing
+from vian_jax import tasks
+from vian_jax.learn import timing
 from vian_jax.learn import rollout as rollout_lib
 from vian_jax.learn.rollout import rollout
-from vian_jax.learn.tasks.gait import gait_trace, outcomes_known, trial_metrics
+from vian_jax.tasks.gait.record import gait_trace, outcomes_known, trial_metrics
 from vian_jax.motion.reference import sine_reference
 
 ACTIONS = 21  # the gait env's: foot scales and offsets, phase rate

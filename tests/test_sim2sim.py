@@ -155,7 +155,7 @@ def flip_run_dir(tmp_path_factory):
 
 
 def test_backflip_c_engine_evaluation_end_to_end(flip_run_dir):
-    """The backflip protocol (vian_jax/learn/backflip_eval.py) through the controller in the C engine: the MJX
+    """The backflip protocol (vian_jax/tasks/backflip/command.py) through the controller in the C engine: the MJX
     evaluation's measures and trial length, from the CLI."""
     from vian_jax.learn.runs import results_path
 
@@ -196,14 +196,14 @@ def test_collision_off_switches_off_only_the_named_robot_geoms():
 
 
 def test_play_ghost_of_a_backflip_by_hand():
-    """The flip's reference beside the robot (vian_jax.learn.tasks.backflip.trunk_ghost): a trunk box 0.6 m to
+    """The flip's reference beside the robot (vian_jax.tasks.backflip.record.trunk_ghost): a trunk box 0.6 m to
     the robot's left pitched nose up by beta_ref about the world y axis, pointers (rod, ball) 0.3 m along its
     nose and 0.2 m along its back and 0.3 m along the robot's nose; the player puts these geoms into a scene."""
     import mujoco
 
     from vian_jax.learn import play, sim2sim
-    from vian_jax.learn.tasks import backflip
-    from vian_jax.sim.envs.backflip import pitch_angle
+    from vian_jax.tasks.backflip import record as backflip
+    from vian_jax.tasks.backflip.env import pitch_angle
 
     trunk, half = np.array([1.0, 2.0, 0.3]), (0.13, 0.05, 0.06)
     quarter = backflip.trunk_ghost(trunk, np.eye(3), np.pi / 2, half)
@@ -283,7 +283,8 @@ def test_play_headless_writes_a_backflip_video_or_says_why(flip_run_dir, tmp_pat
 def test_play_errors_name_the_run_folder_and_the_task_field(flip_run_dir, tmp_path, monkeypatch, capsys):
     import dataclasses
 
-    from vian_jax.learn import play, tasks
+    from vian_jax import tasks
+    from vian_jax.learn import play
 
     with pytest.raises(SystemExit):
         play.main([str(tmp_path)])

@@ -186,16 +186,36 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
 STAGES = ("motion", "sim", "learn")
 #: Top-level modules any stage may use (the configuration object, the CLI helpers, the built-in clips).
 SHARED = ("_compat", "_lazy", "cli", "config", "conf", "examples")
+#: The task folders, vian_jax/tasks/<task>/: each module's stage is its role's, by its file name (the
+#: env and the deployed controller read the simulation; the record, the task's commands, the
+#: registry `vian_jax.tasks` and `vian_jax.tasks.base` read the learning).
+TASKS = "tasks"
+TASK_ROLE_STAGES = {"env": "sim", "controller": "sim"}
 
 
-def stage_of(module: str, graph: dict[str, set[str]], package: str = PACKAGE) -> int | None:
-    """The index in STAGES of a module's stage: its folder's; for another top-level module the latest
-    stage it imports; None for the package and SHARED."""
+def own_stage(module: str) -> int | None:
+    """The index in STAGES of the stage a module sits in: its stage folder's, or in a task folder
+    its role's (TASK_ROLE_STAGES, else learn); None for the package, SHARED and the commands."""
     parts = module.split(".")
-    if len(parts) == 1 or parts[1] in SHARED:
+    if len(parts) < 2:
         return None
     if parts[1] in STAGES:
         return STAGES.index(parts[1])
+    if parts[1] == TASKS:
+        role = parts[3] if len(parts) >= 4 else None
+        return STAGES.index(TASK_ROLE_STAGES.get(role, "learn"))
+    return None
+
+
+def stage_of(module: str, graph: dict[str, set[str]], package: str = PACKAGE) -> int | None:
+    """The index in STAGES of a module's stage: its own (:func:`own_stage`); for another top-level
+    module the latest stage it imports; None for the package and SHARED."""
+    parts = module.split(".")
+    if len(parts) == 1 or parts[1] in SHARED:
+        return None
+    own = own_stage(module)
+    if own is not None:
+        return own
     found = [stage_of(t, graph, package) for t in graph[module]]  # the graph has no cycle (test above)
     return max((i for i in found if i is not None), default=None)
 
@@ -204,10 +224,9 @@ def layer_breaks(graph: dict[str, set[str]], package: str = PACKAGE) -> list[str
     """Every import from a stage to a later one, as "module -> module"."""
     out = []
     for mod in sorted(graph):
-        parts = mod.split(".")
-        if len(parts) < 2 or parts[1] not in STAGES:
+        own = own_stage(mod)
+        if own is None:
             continue
-        own = STAGES.index(parts[1])
         for t in sorted(graph[mod]):
             theirs = stage_of(t, graph, package)
             if theirs is not None and theirs > own:
@@ -223,11 +242,18 @@ def test_motion_never_imports_sim_or_learn_and_sim_never_learn():
 def test_the_layer_check_sees_a_late_import_also_through_a_short_name():
     graph = {"vian_jax": set(), "vian_jax.config": {"vian_jax.sim.robot"}, "vian_jax.train": {"vian_jax.learn.train"},
              "vian_jax.motion.reference": {"vian_jax.config", "vian_jax.train"}, "vian_jax.sim.robot": set(),
-             "vian_jax.sim.envs": {"vian_jax.motion.reference", "vian_jax.learn.tasks"},
-             "vian_jax.learn.train": {"vian_jax.sim.envs"}, "vian_jax.learn.tasks": set()}
-    assert layer_breaks(graph) == ["motion.reference (motion) -> train (learn)", "sim.envs (sim) -> learn.tasks (learn)"]
+             "vian_jax.sim.envs": {"vian_jax.motion.reference", "vian_jax.tasks"},
+             "vian_jax.learn.train": {"vian_jax.sim.envs"}, "vian_jax.tasks": set(),
+             "vian_jax.tasks.pronk.env": {"vian_jax.sim.envs", "vian_jax.learn.rollout"},
+             "vian_jax.tasks.pronk.record": {"vian_jax.tasks.pronk.env", "vian_jax.learn.rollout"},
+             "vian_jax.tasks.pronk.controller": {"vian_jax.tasks"}, "vian_jax.learn.rollout": set()}
+    assert layer_breaks(graph) == ["motion.reference (motion) -> train (learn)", "sim.envs (sim) -> tasks (learn)",
+                                   "tasks.pronk.controller (sim) -> tasks (learn)",
+                                   "tasks.pronk.env (sim) -> learn.rollout (learn)"]
     graph["vian_jax.motion.reference"] = {"vian_jax.config"}
     graph["vian_jax.sim.envs"] = {"vian_jax.motion.reference"}
+    graph["vian_jax.tasks.pronk.env"] = {"vian_jax.sim.envs"}
+    graph["vian_jax.tasks.pronk.controller"] = set()
     assert layer_breaks(graph) == []
 
 
@@ -247,7 +273,7 @@ def test_each_stage_folder_names_what_it_offers():
 
 #: The commands' modules at the top (`python -m vian_jax.train`) and the stage module whose `main` each calls.
 COMMANDS = {"train": "learn.train", "evaluate": "learn.evaluate", "video": "learn.video", "export": "learn.export",
-            "play": "learn.play", "backflip_eval": "learn.backflip_eval", "reference": "motion.reference_cli",
+            "play": "learn.play", "backflip_eval": "tasks.backflip.command", "reference": "motion.reference_cli",
             "sweep": "learn.sweep"}
 
 
@@ -265,7 +291,7 @@ def test_a_command_module_only_calls_its_stage_main():
         imported = {n.module for n in ast.walk(body[1]) if isinstance(n, ast.ImportFrom)}
         assert f"{PACKAGE}.{target}" in imported and imported <= {f"{PACKAGE}.{target}", PACKAGE}, (path.name, imported)
     top = {m.split(".")[1] for m in files if m.count(".") >= 1}
-    assert top == {*STAGES, *SHARED, *COMMANDS}, sorted(top ^ {*STAGES, *SHARED, *COMMANDS})
+    assert top == {*STAGES, TASKS, *SHARED, *COMMANDS}, sorted(top ^ {*STAGES, TASKS, *SHARED, *COMMANDS})
 
 
 def _module_swaps(path: Path) -> list[str]:
@@ -302,10 +328,10 @@ def test_the_swap_finder_sees_the_old_shapes(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------
-# Tasks: registered once (vian_jax.learn.tasks.REGISTRY), read from there by the pipeline.
+# Tasks: registered once (vian_jax.tasks.REGISTRY), read from there by the pipeline.
 
 #: Modules that build, train, evaluate, film, export, deploy or configure any task: none may branch
-#: on the task's name (what differs per task is a field of its `Task`, or of its conf/task/<task>.yaml).
+#: on the task's name (what differs per task is a field of its `Task`, or of its vian_jax/tasks/<task>/defaults.yaml).
 TASK_FREE = ("learn.train", "learn.evaluate", "learn.video", "learn.runs", "learn.export", "learn.sim2sim", "learn.play",
              "sim.deploy", "config", "cli")
 
@@ -339,7 +365,7 @@ def _task_name_branches(path: Path) -> list[str]:
 def test_the_pipeline_modules_do_not_branch_on_the_task():
     files = module_files()
     found = [hit for mod in TASK_FREE for hit in _task_name_branches(files[f"{PACKAGE}.{mod}"])]
-    assert not found, "task-specific branches (they belong in the task's vian_jax/learn/tasks/<task>.py):\n" + "\n".join(found)
+    assert not found, "task-specific branches (they belong in the task's folder, vian_jax/tasks/<task>/):\n" + "\n".join(found)
 
 
 def test_the_branch_finder_sees_the_old_shapes(tmp_path):
@@ -349,60 +375,90 @@ def test_the_branch_finder_sees_the_old_shapes(tmp_path):
     assert [h.split(": ", 1)[0] for h in _task_name_branches(path)] == ["m.py:1", "m.py:3", "m.py:4"]
 
 
-#: The tasks' Hydra defaults: one <task>.yaml per registered task, and no other.
-TASK_CONF_DIR = ROOT / "conf" / "task"
+#: What every task folder holds (vian_jax/tasks/<task>/), and what it may hold besides.
+TASK_FILES = ("__init__.py", "env.py", "record.py", "defaults.yaml")
+TASK_OPTIONAL = ("controller.py", "command.py")
 
 
-def test_every_task_is_registered_once_with_its_parts():
+def test_every_task_is_one_folder_registered_once():
+    """vian_jax/tasks/ has one folder per registered task (NAMES, the one list of names), each with
+    its env, its record, its Hydra defaults and nothing but its optional controller and commands;
+    the record is its env's and its defaults agree with it."""
     import yaml
 
-    from vian_jax.learn import tasks
-    from vian_jax.sim.deploy import controllers
+    from vian_jax import tasks
+    from vian_jax.sim import deploy
     from vian_jax.sim.envs.base import A1Env, A1EnvConfig
 
-    conf = sorted(p.stem for p in TASK_CONF_DIR.glob("*.yaml"))
-    assert tasks.NAMES and sorted(tasks.NAMES) == conf, (
-        f"registered {tasks.NAMES}, Hydra defaults for {conf} (vian_jax/conf/task/<task>.yaml)")
-    for name, task in tasks.REGISTRY.items():
+    folders = sorted(p.name for p in tasks.TASKS_DIR.iterdir() if p.is_dir() and p.name != "__pycache__")
+    assert tasks.NAMES and sorted(tasks.NAMES) == folders, f"registered {tasks.NAMES}, task folders {folders}"
+    for name in tasks.NAMES:
+        folder = tasks.TASKS_DIR / name
+        files = {p.name for p in folder.iterdir() if p.name != "__pycache__"}
+        assert set(TASK_FILES) <= files <= {*TASK_FILES, *TASK_OPTIONAL}, f"vian_jax/tasks/{name}/: {sorted(files)}"
+        task = tasks.get(name)
         assert task.name == name
+        assert task.env_class.__module__ == task.config_class.__module__ == f"{PACKAGE}.tasks.{name}.env"
         assert issubclass(task.env_class, A1Env) and issubclass(task.config_class, A1EnvConfig)
         assert isinstance(tasks.default_config(name), task.config_class)
         assert all(callable(f) for f in (task.build_reference, task.index_reference, task.evaluate, task.format_table))
-        defaults = yaml.safe_load((TASK_CONF_DIR / f"{name}.yaml").read_text())
+        defaults = yaml.safe_load(tasks.defaults_path(name).read_text())
         assert defaults["task"] == name
         assert (defaults.get("reference") or {}).get("index") == task.reference_index, (
-            f"vian_jax/conf/task/{name}.yaml reference.index and its Task.reference_index differ")
-        assert task.deploy_controller is None or task.deploy_controller in controllers(), (
-            f"task {name}: deploy_controller {task.deploy_controller!r} is no class of vian_jax.sim.deploy")
+            f"vian_jax/tasks/{name}/defaults.yaml reference.index and its Task.reference_index differ")
+        if task.deploy_controller is not None:  # the shared controller, or the folder's own
+            module = deploy.controller_class(task.deploy_controller).__module__
+            assert module in (f"{PACKAGE}.sim.deploy", f"{PACKAGE}.tasks.{name}.controller"), (name, module)
+        assert ("controller.py" in files) == (task.deploy_controller or "").startswith(f"{PACKAGE}.tasks.{name}.controller:")
     assert tasks.NAMES == tuple(tasks.REGISTRY)
 
 
-def test_a_task_is_read_through_its_record_and_the_registry_only():
-    """Adding a task touches no shared module: its env module (vian_jax/sim/envs/<task>.py) is imported
-    by its record alone, its record (vian_jax/learn/tasks/<task>.py) by the registry and the task's
-    own command module (`learn.<task>_eval`) alone; no `__init__` re-exports their classes."""
-    from vian_jax.learn import tasks
+def test_a_task_folder_is_read_through_the_registry_only():
+    """Adding a task touches no shared module: no module outside a task's folder imports one of its
+    modules (the registry imports each record by name, `deploy.controller_class` a controller by the
+    name its deploy file gives); inside the folder the env is read by the record and the commands;
+    no `__init__` re-exports their classes."""
+    from vian_jax import tasks
 
     graph = import_graph()
-    readers = lambda module: {m for m, targets in graph.items() if module in targets}  # noqa: E731
     for name in tasks.NAMES:
-        env, record = f"{PACKAGE}.sim.envs.{name}", f"{PACKAGE}.learn.tasks.{name}"
-        assert readers(env) <= {record}, f"{env} imported by {sorted(readers(env) - {record})}"
-        own = {f"{PACKAGE}.learn.tasks", f"{PACKAGE}.learn.{name}_eval"}
-        assert readers(record) <= own, f"{record} imported by {sorted(readers(record) - own)}"
+        folder = f"{PACKAGE}.tasks.{name}"
+        for module, targets in graph.items():
+            inside = module == folder or module.startswith(folder + ".")
+            reached = {t for t in targets if t.startswith(folder + ".")}
+            assert inside or not reached, f"{module} imports {sorted(reached)} of task {name}'s folder"
+        assert graph[folder] == set(), f"vian_jax/tasks/{name}/__init__.py imports {sorted(graph[folder])}"
+
+
+def test_the_task_folders_and_the_registry_load_no_jax():
+    """The registry (read by the configuration for the tasks' Hydra defaults), a task folder's
+    package and the backflip's deployed controller import neither JAX nor MuJoCo."""
+    import subprocess
+    import sys
+
+    from vian_jax import tasks
+
+    modules = ["vian_jax.tasks", *(f"vian_jax.tasks.{n}" for n in tasks.NAMES), "vian_jax.tasks.backflip.controller"]
+    code = (f"import sys, {', '.join(modules)}; from vian_jax import config; config.register();"
+            " print(sorted(m for m in ('jax', 'brax', 'mujoco') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "[]", proc.stdout
 
 
 def test_the_configuration_names_no_task():
-    """The registry is the one list of task names: vian_jax.config neither imports a task nor reads
-    the tasks' Hydra defaults; a run's task is checked where the run is prepared."""
+    """The registry is the one list of task names: vian_jax.config imports the registry alone (for the
+    tasks' Hydra defaults: `tasks.register_defaults`), no task folder and no stage, and reads no task's
+    files itself; a run's task is checked where the run is prepared."""
     from vian_jax import config as config_lib
     from vian_jax.learn import runs
 
     graph = import_graph()
-    assert not {m for m in graph["vian_jax.config"] if m.startswith(("vian_jax.learn", "vian_jax.sim"))}
+    assert graph["vian_jax.config"] & {m for m in graph if m.startswith(("vian_jax.tasks", "vian_jax.learn", "vian_jax.sim"))} \
+        == {"vian_jax.tasks"}, sorted(graph["vian_jax.config"])
     tree = ast.parse((ROOT / "config.py").read_text())
     reads = [ast.unparse(n) for n in ast.walk(tree) if isinstance(n, ast.BinOp) and isinstance(n.op, ast.Div)
-             and any(isinstance(side, ast.Constant) and side.value == "task" for side in (n.left, n.right))]
+             and any(isinstance(side, ast.Constant) and side.value in ("task", "tasks") for side in (n.left, n.right))]
     assert not reads, f"vian_jax/config.py reads the tasks' Hydra defaults: {reads}"
     for bad, msg in (({"task": "pronk"}, r"task='pronk': expected one of gait, backflip"),
                      ({"task": "backflip", "reference": config_lib.ReferenceConfig(index="time")},
@@ -411,12 +467,23 @@ def test_the_configuration_names_no_task():
             runs.prepare(config_lib.TrainConfig(**bad))
 
 
+def test_a_registered_name_without_its_folder_is_named(monkeypatch):
+    from hydra.core.config_store import ConfigStore
+
+    from vian_jax import tasks
+
+    monkeypatch.setattr(tasks, "NAMES", (*tasks.NAMES, "pronk"))
+    with pytest.raises(FileNotFoundError, match=r"tasks/pronk/defaults.yaml: task 'pronk' is registered .* no Hydra defaults"):
+        tasks.register_defaults(ConfigStore.instance())
+
+
 def test_a_registry_line_is_all_the_factories_need(monkeypatch):
     """A task added to the registry alone is what tasks.make, the env config and the printed table use."""
     import dataclasses
 
-    from vian_jax.learn import evaluate, tasks
-    from vian_jax.learn.tasks import gait
+    from vian_jax import tasks
+    from vian_jax.learn import evaluate
+    from vian_jax.tasks.gait import record as gait
 
     pronk = dataclasses.replace(gait.TASK, name="pronk", format_table=lambda results: f"pronk table {results['x']}")
     monkeypatch.setitem(tasks.REGISTRY, "pronk", pronk)
@@ -432,7 +499,7 @@ def test_a_registry_line_is_all_the_factories_need(monkeypatch):
 
 #: The functions that may apply a mapping of fields to an env config: the applier itself, the env
 #: factory's keyword overrides, and the one place that reads a run's `env` fields.
-ENV_MERGERS = {"sim.envs.base": {"apply_overrides"}, "learn.tasks": {"make"}, "learn.runs": {"resolved_env"}}
+ENV_MERGERS = {"sim.envs.base": {"apply_overrides"}, "tasks": {"make"}, "learn.runs": {"resolved_env"}}
 
 
 def _env_merges(path: Path, allowed: set[str] = frozenset()) -> list[str]:

@@ -65,7 +65,7 @@ def test_the_evaluation_compiled_during_training_fits_the_trained_policy(smoke_r
     (train.LaterEvaluation); the trained policy, loaded from the run folder, must have the same
     program key, or the evaluation compiles again (and the time saved is lost)."""
     from vian_jax.learn import policy, rollout, runs
-    from vian_jax.learn.tasks.gait import gait_trace
+    from vian_jax.tasks.gait.record import gait_trace
 
     run_dir, _ = smoke_run
     cfg = runs.load_config(run_dir)
@@ -180,7 +180,8 @@ def test_config_yaml_records_the_full_env_config(tmp_path):
 
     import yaml
 
-    from vian_jax.learn import runs, tasks, train
+    from vian_jax import tasks
+    from vian_jax.learn import runs, train
     from vian_jax.sim.envs import base
 
     overrides = {"sim_dt": 0.004, "reward": {"scales": {"motion": 2.0}}}
@@ -254,7 +255,8 @@ def test_env_scene_flat_alone_is_flat_ground_and_the_default_is_the_steps(tmp_pa
 
 def test_env_overrides_need_no_plus_and_update_reward_weights():
     """`env.a.b=v` works on the command line (no Hydra `+`), and a reward weight keeps the others."""
-    from vian_jax.learn import runs, tasks
+    from vian_jax import tasks
+    from vian_jax.learn import runs
 
     cfg = config_lib.compose(["task=backflip", "env.reward.reference_clock=plan", "env.reward.scales.rotation=0.5"])
     assert cfg.env == {"reward": {"reference_clock": "plan", "scales": {"rotation": 0.5}}}

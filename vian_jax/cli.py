@@ -165,7 +165,8 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     from omegaconf import OmegaConf
 
     from vian_jax import config as config_lib
-    from vian_jax.learn import runs, tasks
+    from vian_jax import tasks
+    from vian_jax.learn import runs
 
     cfg = config_lib.compose(list(overrides))
     values = dataclasses.asdict(cfg)
@@ -180,8 +181,8 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
         "Trains a policy on a clip, evaluates and exports it, renders a rollout video (README.md). Values",
         f"below are those composed from the overrides given ({shown}).",
         "",
-        "Config groups (vian_jax/conf/), GROUP=OPTION:",
-        *(f"  {group}: {', '.join(options)}" for group, options in config_groups().items()),
+        "Config groups (vian_jax/conf/; the tasks' own, vian_jax/tasks/<task>/defaults.yaml), GROUP=OPTION:",
+        *(f"  {group}: {', '.join(options)}" for group, options in {**config_groups(), "task": tasks.NAMES}.items()),
         "",
         f"Run fields ({config_lib.TrainConfig.__module__}.{config_lib.TrainConfig.__name__}):",
         *_format_rows(rows),
@@ -197,7 +198,7 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
 
 def smoke_note(cfg: Any) -> str:
     """What a run of preset=smoke has shown, and what it cannot (printed at its end)."""
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     e = cfg.eval
     video = ", video" if cfg.video else ""  # video=false skips it

@@ -149,7 +149,7 @@ class ReferenceConfig:
     index: Optional[str] = None
     """cycle: the clip's cycles folded into one mean cycle, sampled by phase; time: the clip's own
     cycles one after another, looped, sampled by clip time. None: the variant's own (rl: time;
-    vian, x11, rl_folded: cycle); a task without cycles fixes cycle (conf/task/backflip.yaml). Run
+    vian, x11, rl_folded: cycle); a task without cycles fixes cycle (vian_jax/tasks/backflip/defaults.yaml). Run
     folders from before this field existed load as cycle."""
     contact: str = "speed"
     """Gait contact rule (vian_jax.motion.reference.build_reference): speed, a foot moving over the ground at under
@@ -176,7 +176,7 @@ class TrainConfig:
     """A whole run: what to imitate, how to train, how to evaluate."""
 
     task: str = "gait"
-    """Task, a name of vian_jax.learn.tasks.REGISTRY: gait (periodic clip) or backflip (aperiodic clip with key frames)."""
+    """Task, a name of vian_jax.tasks.REGISTRY: gait (periodic clip) or backflip (aperiodic clip with key frames)."""
     clip: str = "horse_walk"
     """Built-in clip name (horse_walk, dog_trot, backflip) or path to a DeepLabCut CSV/H5."""
     mapping: Any = None
@@ -262,7 +262,11 @@ def _run_dir_resolver(resume, run_dir, task, clip, variant) -> str:
 
 def register() -> None:
     """Registers the schema with Hydra's ConfigStore and the run-folder resolver (idempotent)."""
-    ConfigStore.instance().store(name="vian_schema", node=TrainConfig)
+    from vian_jax import tasks
+
+    store = ConfigStore.instance()
+    store.store(name="vian_schema", node=TrainConfig)
+    tasks.register_defaults(store)  # task=<name>: vian_jax/tasks/<name>/defaults.yaml
     if not OmegaConf.has_resolver("vian_run_dir"):
         OmegaConf.register_new_resolver("vian_run_dir", _run_dir_resolver, use_cache=True)
 
@@ -390,8 +394,8 @@ def uses_x11(cfg: TrainConfig) -> bool:
 
 def reference_index(cfg: TrainConfig) -> str:
     """The run's reference indexing: `reference.index` (a task that plays its reference one way
-    only sets it in its Hydra defaults, conf/task/<task>.yaml, and its `Task.reference_index`
-    refuses another: `vian_jax.learn.tasks.for_run`), or where that is None the variant's own
+    only sets it in its Hydra defaults, vian_jax/tasks/<task>/defaults.yaml, and its `Task.reference_index`
+    refuses another: `vian_jax.tasks.for_run`), or where that is None the variant's own
     (time for rl, the paper's baseline on the unprocessed trajectories; cycle otherwise)."""
     if cfg.reference.index is not None:
         return cfg.reference.index
@@ -505,7 +509,8 @@ def hydra_error_text(err: BaseException, overrides: list[str]) -> str:
         group, option = missing.groups()
         options = re.search(r"Available options in '[^']+':\n((?:\t.*\n?)+)", text)
         choices = ", ".join(line.strip() for line in options[1].splitlines()) if options else "none"
-        return f"{group}={option}: no such {group}; expected one of {choices} (vian_jax/conf/{group}/)"
+        where = "vian_jax/tasks/__init__.py NAMES" if group == "task" else f"vian_jax/conf/{group}/"
+        return f"{group}={option}: no such {group}; expected one of {choices} ({where})"
     cause = err.__cause__ if err.__cause__ is not None else err
     detail = str(cause)
     full_key = re.search(r"full_key: (\S+)", detail)

@@ -1,9 +1,9 @@
 """`python -m vian_jax.evaluate RUN_DIR`: a run's policy in its task's evaluation protocol (gaits: the
 paper's 20 randomized trials of "move forward 10 m").
 
-The protocol and its measures are the task's own (vian_jax.learn.tasks): for gaits success, speed, stamp
-and movement consistency (vian_jax.learn.tasks.gait), for the backflip its flip measures
-(vian_jax.learn.tasks.backflip). Results go to RUN_DIR/eval.json and a printed table.
+The protocol and its measures are the task's own (vian_jax.tasks): for gaits success, speed, stamp
+and movement consistency (vian_jax.tasks.gait.record), for the backflip its flip measures
+(vian_jax.tasks.backflip.record). Results go to RUN_DIR/eval.json and a printed table.
 
     python -m vian_jax.evaluate RUN_DIR                       # the run's own configuration -> eval.json
     python -m vian_jax.evaluate RUN_DIR env.sim_dt=0.005 eval.seed=99   # overrides -> eval_<overrides>.json
@@ -39,7 +39,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
     compiled during the epochs: vian_jax.learn.train.LaterEvaluation); `overrides` are only
     recorded (under "overrides"): the caller applies them to `cfg`.
     """
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     run_dir = Path(run_dir)
     cfg = cfg or runs.load_config(run_dir)
@@ -66,7 +66,7 @@ def _json_default(x):
 
 def format_table(results: dict) -> str:
     """The printed table of an eval.json, its task's (gaits: the paper's four measures)."""
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     return tasks.get(results.get("task", "gait")).format_table(results)
 

@@ -178,7 +178,7 @@ def deploy_spec(env, cfg: TrainConfig) -> dict:
     """
     import mujoco
 
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
     from vian_jax.sim.robot import constants as c, kinematics
 
     task = tasks.get(cfg.task)
@@ -211,7 +211,7 @@ def deploy_spec(env, cfg: TrainConfig) -> dict:
 def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> list[Path]:
     """Writes RUN_DIR/policy.onnx and, for a task with a deployed controller (`Task.deploy_spec`),
     RUN_DIR/policy_deploy.json (the controller's file set); returns the paths written."""
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     run_dir = Path(run_dir)
     paths = [export_onnx_policy(run_dir, params, env, cfg)]

@@ -2,9 +2,9 @@
 
 The robot is :class:`vian_jax.learn.sim2sim.Walk`: the run's deployed controller (policy.onnx through
 `vian_jax.sim.deploy`; a gait's :class:`~vian_jax.sim.deploy.Controller`, a backflip's
-:class:`~vian_jax.sim.deploy.BackflipController`) driving the full-collision model through MuJoCo
+:class:`~vian_jax.tasks.backflip.controller.BackflipController`) driving the full-collision model through MuJoCo
 sensors, unrandomized, as in the C-engine evaluation. What is drawn beside it, and for how long it
-plays, is the run's task's (``Task.play``, a `vian_jax.learn.tasks.base.Play`), 0.6 m to the robot's
+plays, is the run's task's (``Task.play``, a `vian_jax.tasks.base.Play`), 0.6 m to the robot's
 left (``PLAY_SIDE_OFFSET``), following its trunk:
 
 * a gait (10 s): four spheres play the animal's reference feet at the controller's phase (nominal
@@ -35,7 +35,7 @@ import numpy as np
 
 
 def add_markers(scene, markers) -> None:
-    """Appends ``markers`` (`vian_jax.learn.tasks.base.Marker`s) to an ``MjvScene`` as user geoms, as many as it holds."""
+    """Appends ``markers`` (`vian_jax.tasks.base.Marker`s) to an ``MjvScene`` as user geoms, as many as it holds."""
     import mujoco
 
     for m in markers:
@@ -57,22 +57,23 @@ def scene_option():
 
 
 def player_task(run_dir: str | Path):
-    """The run's configuration and task (`vian_jax.learn.tasks.base.Task`); ValueError naming the run
+    """The run's configuration and task (`vian_jax.tasks.base.Task`); ValueError naming the run
     folder and the field when the task has no player or no deployed controller."""
-    from vian_jax.learn import runs, tasks
+    from vian_jax import tasks
+    from vian_jax.learn import runs
 
     cfg = runs.load_config(Path(run_dir))
     task = tasks.get(cfg.task)
     if task.play is None or task.deploy_spec is None:
         raise ValueError(f"{Path(run_dir) / 'config.yaml'}: task {cfg.task!r} has nothing to play (its Task.play or"
-                         f" deploy_spec in vian_jax/learn/tasks/ is None)")
+                         f" deploy_spec in its vian_jax/tasks/<task>/record.py is None)")
     return cfg, task
 
 
 def player(run_dir: str | Path, seconds: float | None = None):
     """``(walk, markers, steps)``: the run's deployed controller in the C engine (a
     `vian_jax.learn.sim2sim.Walk`, unrandomized), its task's ``markers(walk, cmd, step)``
-    (`vian_jax.learn.tasks.base.Play`) and the control periods to play (``seconds``, default the task's)."""
+    (`vian_jax.tasks.base.Play`) and the control periods to play (``seconds``, default the task's)."""
     from vian_jax.learn import export, sim2sim
 
     run_dir = Path(run_dir)
@@ -90,7 +91,7 @@ def player(run_dir: str | Path, seconds: float | None = None):
 
 def _camera(walk, cam) -> None:
     """Points the video's camera at the middle of the robot and its reference, from the front right."""
-    from vian_jax.learn.tasks.base import PLAY_SIDE_OFFSET
+    from vian_jax.tasks.base import PLAY_SIDE_OFFSET
 
     cam.lookat[:] = walk.data.xpos[walk.trunk_id] + 0.5 * np.asarray(PLAY_SIDE_OFFSET)
 

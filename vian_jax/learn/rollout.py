@@ -1,6 +1,6 @@
 """Batched trials of a policy in an env: jitted scans over chunks of control steps, one model per trial.
 
-Shared by the tasks' evaluation protocols (vian_jax.learn.tasks); it knows nothing of any task: what is
+Shared by the tasks' evaluation protocols (vian_jax.tasks); it knows nothing of any task: what is
 recorded per step is the caller's `trace`.
 
 `precompile(evaluation, ...)` compiles the programs of the rollout an evaluation would run, without

@@ -46,13 +46,13 @@ def load_reference(run_dir: str | Path):
 
 
 def build_reference(cfg: TrainConfig, figures_dir: Path | None = None, draw=None):
-    """The run's reference from its clip, as its task builds it (`vian_jax.learn.tasks`: a gait's cycle by
+    """The run's reference from its clip, as its task builds it (`vian_jax.tasks`: a gait's cycle by
     X-11 or raw, played by phase or in time; a backflip's key frames), with the figures of the
     reference in `figures_dir` when given (the folded cycle and the clip's series, for gaits).
 
     `draw(ref, details, figures_dir)` draws them (default `vian_jax.motion.plots.reference_figures`,
     at once); training passes one that draws them later (`vian_jax.learn.train.LaterFigures`)."""
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
     from vian_jax.motion.keypoints import body_frame
 
     task = tasks.get(cfg.task)
@@ -95,9 +95,9 @@ def resolved_env(cfg: TrainConfig):
     applied to the task's defaults here, the one place that reads them. `cfg.randomize` is not
     applied (it stays its own switch). An unknown field is a ValueError naming it (the CLI prints
     it as one error line); another task's config object is a TypeError. The run's task is checked
-    first (`vian_jax.learn.tasks.for_run`: a registered name, a reference index it plays by).
+    first (`vian_jax.tasks.for_run`: a registered name, a reference index it plays by).
     """
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
     from vian_jax.sim.envs import base
 
     config_class = tasks.for_run(cfg).config_class
@@ -124,7 +124,7 @@ def prepare(cfg: TrainConfig) -> TrainConfig:
 
 def make_env(cfg: TrainConfig, reference, randomize: bool | None = None):
     """The task's environment for the run's env config; `randomize` (default cfg.randomize) switches every DR row."""
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     env_cfg = resolved_env(cfg)
     if not (cfg.randomize if randomize is None else randomize):
@@ -142,7 +142,7 @@ def eval_env(cfg: TrainConfig, reference, randomize: bool | None = None, env=Non
     (`Task.eval_env_config`, e.g. the gait's corridor from `cfg.eval`), randomized per `randomize`
     (default cfg.eval.randomize). `env`, the training env where the caller has it, is not needed:
     the evaluation's env follows from `cfg` alone."""
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     env_cfg = tasks.get(cfg.task).eval_env_config(resolved_env(cfg), cfg.eval)
     randomize = cfg.eval.randomize if randomize is None else randomize

@@ -40,7 +40,7 @@ class Selection:
     """
 
     def __init__(self, cfg: TrainConfig, num_epochs: int, eval_env: Callable[[], object]):
-        from vian_jax.learn import tasks
+        from vian_jax import tasks
 
         self.cfg = cfg
         self.task = tasks.get(cfg.task)

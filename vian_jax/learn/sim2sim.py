@@ -9,7 +9,7 @@
   function as in training (:func:`vian_jax.sim.randomize.domain_randomize`), one draw per trial, plus
   the per-episode latency (in whole physics steps) and constant trunk force;
 * the robot is driven only through the task's deployed controller (:class:`vian_jax.sim.deploy.Controller`
-  for a gait, :class:`vian_jax.sim.deploy.BackflipController` for a backflip; policy.onnx and
+  for a gait, :class:`vian_jax.tasks.backflip.controller.BackflipController` for a backflip; policy.onnx and
   policy_deploy.json, the deployed artefact): every 20 ms it gets the joint encoders, the IMU's
   orientation and gyro and the lateral position (the odometry of the heading command) from MuJoCo
   sensors, and its joint targets reach the position actuators ``latency`` physics steps later;
@@ -17,9 +17,9 @@
   ``xfrc_applied``), a slippery patch of floor, a payload on the trunk.
 
 What a trial records and how the trials are judged is the task's (``Task.c_engine``, a
-`vian_jax.learn.tasks.base.CEngine`): the gait's 10 m walk with the MJX evaluation's measures
-(:func:`vian_jax.learn.tasks.gait.c_engine_trial`), the environment's own fall and corridor tests and
-MuJoCo's contact list for the feet; the backflip's flip (:func:`vian_jax.learn.tasks.backflip.c_engine_trial`)
+`vian_jax.tasks.base.CEngine`): the gait's 10 m walk with the MJX evaluation's measures
+(:func:`vian_jax.tasks.gait.record.c_engine_trial`), the environment's own fall and corridor tests and
+MuJoCo's contact list for the feet; the backflip's flip (:func:`vian_jax.tasks.backflip.record.c_engine_trial`)
 with the env's pitch, crash and success definitions, plus the non-foot geoms that touch the floor.
 Trials run in ``workers`` processes.
 """
@@ -257,9 +257,9 @@ def env_config(cfg: TrainConfig):
 
 
 def c_engine_protocol(cfg: TrainConfig, where: str | Path = "sim2sim"):
-    """The run's task and its C-engine protocol (`vian_jax.learn.tasks.base.CEngine`); ValueError naming
+    """The run's task and its C-engine protocol (`vian_jax.tasks.base.CEngine`); ValueError naming
     ``where`` when the task has none or no deployed controller."""
-    from vian_jax.learn import tasks
+    from vian_jax import tasks
 
     task = tasks.get(cfg.task)
     if task.c_engine is None or task.deploy_spec is None:
@@ -346,7 +346,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
         "task": cfg.task, "clip": cfg.clip, "variant": cfg.variant,
         "engine": {"name": "mujoco", "version": mujoco.__version__, "model": "scene_full.xml (full collisions, default solver)",
                    "scene": env_config(cfg).scene, "physics_dt_s": physics_dt,
-                   "policy": f"policy.onnx via vian_jax.sim.deploy.{task.deploy_controller} (onnxruntime)"},
+                   "policy": f"policy.onnx via {task.deploy_controller} (onnxruntime)"},
         "perturbation": {**dataclasses.asdict(pert), "label": pert.label()},
         **protocol.results(traj, env, cfg, shared),
     }

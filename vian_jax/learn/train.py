@@ -322,7 +322,8 @@ class LaterEvaluation(_Later):
     _start_at_wait = False  # no epochs to hide it: the evaluation compiles in the main thread as before
 
     def _run(self, cfg, env, reference):
-        from vian_jax.learn import policy as policy_lib, rollout, runs, tasks
+        from vian_jax import tasks
+        from vian_jax.learn import policy as policy_lib, rollout, runs
 
         eval_env = runs.eval_env(cfg, reference, env=env)
         policy = policy_lib.make_jax_policy(policy_lib.template_params(eval_env, cfg), eval_env, cfg,

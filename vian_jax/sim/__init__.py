@@ -1,12 +1,13 @@
 """Simulation: the A1 in MJX and MuJoCo, its environments, and the controller that runs on the robot.
 
 * `robot`: the MJCF model's loaders, constants (names, gains, limits, timing) and leg kinematics.
-* `envs`: the MJX environments (`envs.base.A1Env`; the tasks' `envs.gait`, `envs.backflip`) and the
-  training wrappers (`envs.wrappers`).
+* `envs`: what the MJX environments share (`envs.base.A1Env`, `envs.base.A1EnvConfig`; each task's
+  own env is in its folder, `vian_jax/tasks/<task>/env.py`) and the training wrappers (`envs.wrappers`).
 * `rewards`: the paper's reward terms; `randomize`: its Table I (domain randomization).
 * `legs`: the one FK/IK definition, in both JAX and NumPy.
-* `deploy`: the deployed controllers (`Controller`, `BackflipController`, found by the class name a
-  run's deploy file gives: `deploy.controllers`): NumPy and onnxruntime only.
+* `deploy`: the deployed gait controller (`Controller`; a task's own subclass lives in its folder's
+  `controller.py`, found by the "module:Class" a run's deploy file gives: `deploy.controller_class`):
+  NumPy and onnxruntime only.
 
 Nothing here imports the learning (`tests/test_structure.py` checks it); the envs read the
 motion's `Reference`.
@@ -18,7 +19,7 @@ MODULES = ("robot", "envs", "rewards", "randomize", "legs", "deploy")
 NAMES = {
     "A1Env": "envs", "A1EnvConfig": "envs",
     "RandomizationConfig": "randomize", "domain_randomize": "randomize",
-    "Controller": "deploy", "BackflipController": "deploy", "Reading": "deploy",
+    "Controller": "deploy", "Reading": "deploy",
 }
 __getattr__, __dir__ = lazy_attributes(__name__, MODULES, NAMES)
 __all__ = [*MODULES, *NAMES]

@@ -8,18 +8,18 @@ control period (50 Hz) into joint position targets and PD gains::
     cmd = ctrl.step(Reading(time=t, q=q, dq=dq, quat=quat, gyro=gyro))   # each period
     motors.send(cmd.q, cmd.kp, cmd.kd)
 
-It repeats what vian_jax/sim/envs/gait.py does between two physics steps (docs/env.md, docs/deploy.md):
+It repeats what vian_jax/tasks/gait/env.py does between two physics steps (docs/env.md, docs/deploy.md):
 the observation (joint-position history, gravity direction and gyro from the IMU, heading relative
 to the corridor command, FK foot positions, gait phase, last action), the policy, the phase
 clock (advanced by the elapsed time and the policy's phase-rate action), the foot targets, the
 inverse kinematics (:mod:`vian_jax.sim.legs`, the environment's own definition) and the joint-target
 range. ``reset()`` starts a new walk: the next reading becomes the start (phase, history, heading).
 
-A backflip run folder (task=backflip) gets :class:`BackflipController` from the same
-``Controller.load(run_dir)`` (the file names its controller class; this module reads nothing of
-the training code): it repeats vian_jax/sim/envs/backflip.py instead (joint history, gravity and
-gyro, FK feet, the unwrapped pitch from the IMU, the key-frame clock, the next nominal pose, last
-action), and maps the 13 actions to the next key frame's joint targets and the segment's interval.
+A run of another task gets its own controller from the same ``Controller.load(run_dir)``: the
+file names its class as "module:Class" (:func:`controller_class`), a subclass of :class:`Controller`
+in the task's folder (`vian_jax.tasks.backflip.controller.BackflipController` for task=backflip).
+This module reads nothing of the training code, and the shared readers of a deploy file
+(:func:`spec_field`, :func:`read_sizes`, :func:`read_drive`) are the task controllers' too.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ class Command:
 
 
 # --------------------------------------------------------------------------------------------
-# The environment's formulas in NumPy (vian_jax/sim/envs/gait.py, vian_jax/sim/envs/base.py).
+# The environment's formulas in NumPy (vian_jax/tasks/gait/env.py, vian_jax/sim/envs/base.py).
 
 
 def quat_gravity_yaw(quat: np.ndarray) -> tuple[np.ndarray, float]:
@@ -112,7 +112,7 @@ def sample_foot(foot: np.ndarray, phase: float) -> np.ndarray:
 # The controller.
 
 
-def _field(spec: dict, key: str, path: Path, shape: tuple[int, ...] | None = None) -> Any:
+def spec_field(spec: dict, key: str, path: Path, shape: tuple[int, ...] | None = None) -> Any:
     if key not in spec:
         raise DeployFileError(f"{path}: field {key!r} missing; expected a file written by vian_jax.learn.export")
     value = spec[key]
@@ -123,24 +123,24 @@ def _field(spec: dict, key: str, path: Path, shape: tuple[int, ...] | None = Non
     return value
 
 
-def _read_sizes(spec: dict, path: Path) -> tuple[int, int, int]:
+def read_sizes(spec: dict, path: Path) -> tuple[int, int, int]:
     """A deploy file's format version (checked) and its (history, observation_size, action_size)."""
     if spec.get("format_version") != DEPLOY_VERSION:
         raise DeployFileError(f"{path}: format_version {spec.get('format_version')!r}, expected {DEPLOY_VERSION}")
-    return (int(_field(spec, "history", path)), int(_field(spec, "observation_size", path)),
-            int(_field(spec, "action_size", path)))
+    return (int(spec_field(spec, "history", path)), int(spec_field(spec, "observation_size", path)),
+            int(spec_field(spec, "action_size", path)))
 
 
-def _read_drive(ctrl, spec: dict, path: Path, onnx_path: str | Path) -> None:
+def read_drive(ctrl, spec: dict, path: Path, onnx_path: str | Path) -> None:
     """Sets the fields both controllers drive the robot with: joint target bounds (q_lo, q_hi), PD
     gains (kp, kd), torque_limit, and the ONNX session with its input name."""
     import onnxruntime
 
-    rng = _field(spec, "joint_target_range", path, (12, 2))
+    rng = spec_field(spec, "joint_target_range", path, (12, 2))
     ctrl.q_lo, ctrl.q_hi = rng[:, 0], rng[:, 1]
-    ctrl.kp = _field(spec, "kp", path, (12,))
-    ctrl.kd = _field(spec, "kd", path, (12,))
-    ctrl.torque_limit = _field(spec, "torque_limit", path, (12,))
+    ctrl.kp = spec_field(spec, "kp", path, (12,))
+    ctrl.kd = spec_field(spec, "kd", path, (12,))
+    ctrl.torque_limit = spec_field(spec, "torque_limit", path, (12,))
     ctrl.session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     ctrl.input_name = spec["onnx"]["input"]
 
@@ -150,35 +150,36 @@ class Controller:
 
     def __init__(self, spec: dict, onnx_path: str | Path, spec_path: str | Path = DEPLOY_FILE):
         path = Path(spec_path)
-        self.history, self.obs_size, self.action_size = _read_sizes(spec, path)
+        self.history, self.obs_size, self.action_size = read_sizes(spec, path)
         if self.obs_size != 12 * self.history + 43 or self.action_size != 21:
             raise DeployFileError(f"{path}: observation_size {self.obs_size} / action_size {self.action_size} do not"
                                   f" match the gait layout with history {self.history} (expected {12 * self.history + 43} / 21)")
-        self.dt = float(_field(spec, "control_dt_s", path))
-        self.init_phase = float(_field(spec, "init_phase", path))
-        action = _field(spec, "action", path)
+        self.dt = float(spec_field(spec, "control_dt_s", path))
+        self.init_phase = float(spec_field(spec, "init_phase", path))
+        action = spec_field(spec, "action", path)
         self.scale_range = tuple(action["scale_range"])
         self.offset_max = np.asarray(action["offset_max"], np.float64)
         self.rate_range = tuple(action["rate_range"])
-        steering = _field(spec, "steering", path)
+        steering = spec_field(spec, "steering", path)
         self.steer_gain, self.max_heading = float(steering["gain"]), float(steering["max_heading"])
-        ref = _field(spec, "reference", path)
+        ref = spec_field(spec, "reference", path)
         self.foot_ref = np.asarray(ref["foot"], np.float64)
         self.period = float(ref["period_s"])
         self.cycles = int(ref.get("cycles", 1))
         if self.foot_ref.ndim != 3 or self.foot_ref.shape[1:] != (4, 2) or not ref.get("periodic", False):
             raise DeployFileError(f"{path}: field 'reference' must be periodic with foot (n, 4, 2), got {self.foot_ref.shape}")
-        self.nominal_q = _field(spec, "nominal_joints", path, (12,))
-        self.nominal_feet = _field(spec, "nominal_feet", path, (4, 3))
-        self.geometry = legs.LegGeometry.from_json(_field(spec, "legs", path))
-        _read_drive(self, spec, path, onnx_path)
+        self.nominal_q = spec_field(spec, "nominal_joints", path, (12,))
+        self.nominal_feet = spec_field(spec, "nominal_feet", path, (4, 3))
+        self.geometry = legs.LegGeometry.from_json(spec_field(spec, "legs", path))
+        read_drive(self, spec, path, onnx_path)
         self.reset()
 
     @classmethod
     def load(cls, run_dir: str | Path) -> "Controller":
         """The controller of a run folder (its policy_deploy.json and policy.onnx): the class the file
-        names in its field ``controller`` (written from the task's ``Task.deploy_controller``): a
-        :class:`Controller` for a gait run, a :class:`BackflipController` for a task=backflip run."""
+        names in its field ``controller`` (written from the task's ``Task.deploy_controller``): this
+        :class:`Controller` for a gait run, a task's own subclass (in its folder's ``controller.py``,
+        e.g. `vian_jax.tasks.backflip.controller.BackflipController`) for another."""
         run_dir = Path(run_dir)
         spec_path = run_dir / DEPLOY_FILE
         if not spec_path.exists():
@@ -187,18 +188,13 @@ class Controller:
             spec = json.loads(spec_path.read_text())
         except json.JSONDecodeError as err:
             raise DeployFileError(f"{spec_path}: not JSON ({err})") from None
-        onnx_path = run_dir / _field(spec, "onnx", spec_path)["file"]
+        onnx_path = run_dir / spec_field(spec, "onnx", spec_path)["file"]
         if not onnx_path.exists():
             raise FileNotFoundError(f"{onnx_path}: the policy named by {spec_path} is missing")
         if "controller" not in spec:
             raise DeployFileError(f"{spec_path}: no field 'controller' (a file written by an older version of vian_jax);"
                                   f" write it again with python -m vian_jax.export {run_dir}")
-        known = controllers()
-        name = spec["controller"]
-        if name not in known:
-            raise DeployFileError(f"{spec_path}: field 'controller' is {name!r} (task {spec.get('task')!r}),"
-                                  f" expected one of {sorted(known)}")
-        return known[name](spec, onnx_path, spec_path)
+        return controller_class(spec["controller"], spec_path)(spec, onnx_path, spec_path)
 
     # ---- state -----------------------------------------------------------------------------
 
@@ -289,166 +285,26 @@ class Controller:
         return x
 
 
-# --------------------------------------------------------------------------------------------
-# The backflip controller (vian_jax/sim/envs/backflip.py).
+def controller_class(name: str, spec_path: str | Path = DEPLOY_FILE) -> type[Controller]:
+    """The controller class a deploy file names in its field ``controller``: ``"module:Class"``, a
+    module of vian_jax (this one for the gaits' :class:`Controller`, a task folder's ``controller.py``
+    for a task's own) and a subclass of :class:`Controller` in it. The module is imported by that
+    name: no table here lists the tasks, and a task's controller module, like this one, imports
+    neither JAX nor MuJoCo. A DeployFileError names the file, the field and what was expected."""
+    import importlib
 
-TWO_PI = 2.0 * np.pi
-_CLOCK_EPS = 1e-4  #: vian_jax.sim.envs.backflip._CLOCK_EPS (slack on reaching a key frame)
+    module_name, sep, class_name = str(name).partition(":")
+    expected = "'vian_jax.<module>:<Class>', a Controller class (Task.deploy_controller)"
+    if not sep or not module_name.startswith("vian_jax.") or not class_name.isidentifier():
+        raise DeployFileError(f"{spec_path}: field 'controller' is {name!r}; expected {expected}; a file written by an"
+                              " older version of vian_jax names a bare class: write it again with python -m vian_jax.export")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as err:
+        raise DeployFileError(f"{spec_path}: field 'controller' is {name!r}: cannot import {module_name} ({err})") from None
+    cls = getattr(module, class_name, None)
+    if not (isinstance(cls, type) and issubclass(cls, Controller)):
+        raise DeployFileError(f"{spec_path}: field 'controller' is {name!r}: {module_name} has no Controller class"
+                              f" {class_name!r}; expected {expected}")
+    return cls
 
-
-@dataclasses.dataclass
-class FlipCommand:
-    """What the backflip controller sends to the motors, with its clock for logs."""
-
-    q: np.ndarray
-    """(12,) joint position targets [rad], inside the joint-target range."""
-    kp: np.ndarray
-    """(12,) position gains [N m/rad]."""
-    kd: np.ndarray
-    """(12,) velocity gains [N m s/rad] (target velocity 0)."""
-    action: np.ndarray
-    """(13,) the policy's action in [-1, 1]."""
-    keyframe: int
-    """Index of the key frame being approached after this period (K once the last one is reached)."""
-    segment_progress: float
-    """Progress in that segment [-] (0 after the last key frame)."""
-    pitch: float
-    """Unwrapped pitch the observation used [rad] (nose up > 0; a full backward turn reads 2 pi)."""
-    observation: np.ndarray
-    """The policy's input this period."""
-
-
-def pitch_angle(quat: np.ndarray) -> float:
-    """Angle of the trunk's x axis above the horizon in the world x-z plane, nose up > 0 [rad]
-    (backflip.pitch_angle: atan2(R[2, 0], R[0, 0]) of a (w, x, y, z) quaternion)."""
-    w, x, y, z = np.asarray(quat, np.float64) / np.linalg.norm(quat)
-    return float(np.arctan2(2 * (x * z - w * y), 1 - 2 * (y * y + z * z)))
-
-
-def unwrap_step(beta_cum: float, beta_now: float) -> float:
-    """beta_cum plus the change to beta_now taken in (-pi, pi] (backflip.unwrap_step)."""
-    return float(beta_cum + (np.mod(beta_now - beta_cum + np.pi, TWO_PI) - np.pi))
-
-
-def advance_clock(seg: int, s: float, dt: float, interval: float, num_keys: int) -> tuple[int, float, bool]:
-    """One period of the key-frame clock (backflip.advance_clock): (seg, s, reached)."""
-    if seg >= num_keys:
-        return seg, 0.0, False
-    s = s + dt / interval
-    if s < 1.0 - _CLOCK_EPS:
-        return seg, s, False
-    seg += 1
-    return seg, (s - 1.0 if seg < num_keys else 0.0), True
-
-
-class BackflipController(Controller):
-    """The exported backflip policy with its joint history, pitch unwrapping, key-frame clock and bounds.
-
-    Per period: observation (history, gravity, gyro, FK feet, pitch, clock, next nominal pose, last
-    action) -> policy -> the next key frame's joint targets (nominal pose + offset, clipped) and the
-    segment's interval (nominal x factor) -> the clock advances by the elapsed time / interval ->
-    joint targets interpolated from the pose in force at the last key frame. ``reset()`` starts a
-    new flip from the standing key frame.
-    """
-
-    def __init__(self, spec: dict, onnx_path: str | Path, spec_path: str | Path = DEPLOY_FILE):
-        path = Path(spec_path)
-        self.history, self.obs_size, self.action_size = _read_sizes(spec, path)
-        self.dt = float(_field(spec, "control_dt_s", path))
-        plan = _field(spec, "plan", path)
-        self.poses = np.asarray(plan["poses"], np.float64)
-        self.intervals = np.asarray(plan["intervals"], np.float64)
-        self.num_keys = int(self.poses.shape[0])
-        if self.poses.ndim != 2 or self.poses.shape[1] != 12 or self.intervals.shape != (self.num_keys - 1,):
-            raise DeployFileError(f"{path}: field 'plan' must hold poses (K, 12) and intervals (K - 1,), got"
-                                  f" {self.poses.shape} and {self.intervals.shape}")
-        expected = 12 * self.history + 33 + self.num_keys + 1 + 13
-        if self.obs_size != expected or self.action_size != 13:
-            raise DeployFileError(f"{path}: observation_size {self.obs_size} / action_size {self.action_size} do not match"
-                                  f" the backflip layout with history {self.history} and {self.num_keys} key frames"
-                                  f" (expected {expected} / 13)")
-        action = _field(spec, "action", path)
-        self.joint_range = np.tile(np.asarray(action["joint_range"], np.float64), 4)
-        self.interval_range = tuple(action["interval_range"])
-        self.nominal_q = _field(spec, "nominal_joints", path, (12,))
-        self.geometry = legs.LegGeometry.from_json(_field(spec, "legs", path))
-        _read_drive(self, spec, path, onnx_path)
-        self.reset()
-
-    def reset(self) -> None:
-        """Starts a new flip: key frame 1 next, the standing pose in force, pitch 0, empty history."""
-        self.seg, self.s = 1, 0.0
-        self.q_from = np.clip(self.poses[0], self.q_lo, self.q_hi)
-        self.beta = 0.0
-        self.last_action = np.zeros(self.action_size)
-        self.q_hist: np.ndarray | None = None
-        self.last_time: float | None = None
-
-    def initial_targets(self) -> np.ndarray:
-        """(12,) the standing key frame's pose (the robot stands in it before the first period)."""
-        return np.clip(self.poses[0], self.q_lo, self.q_hi)
-
-    def next_nominal(self, seg: int) -> np.ndarray:
-        """Nominal pose (12,) of key frame ``seg`` (the last one once all are reached)."""
-        return self.poses[min(max(seg, 0), self.num_keys - 1)]
-
-    def clock_features(self) -> np.ndarray:
-        """One-hot of the key frame being approached (zeros after the last) and the segment progress."""
-        onehot = np.zeros(self.num_keys)
-        if self.seg < self.num_keys:
-            onehot[self.seg] = 1.0
-        return np.concatenate([onehot, [np.clip(self.s, 0.0, 1.0)]])
-
-    def observation(self, r: Reading) -> np.ndarray:
-        """The policy's observation for reading ``r`` (updates the joint history and the unwrapped pitch)."""
-        q = self._checked(r.q, (12,), "q")
-        self._checked(r.dq, (12,), "dq")
-        gyro = self._checked(r.gyro, (3,), "gyro")
-        quat = self._checked(r.quat, (4,), "quat")
-        gravity, _ = quat_gravity_yaw(quat)
-        if self.q_hist is None:
-            self.q_hist = np.tile(q, (self.history, 1))
-        else:
-            self.q_hist = np.concatenate([q[None], self.q_hist[:-1]])
-        self.beta = unwrap_step(self.beta, pitch_angle(quat))
-        return np.concatenate([
-            (self.q_hist - self.nominal_q).reshape(-1), gravity, gyro, self.feet_fk(q).reshape(-1),
-            [self.beta / TWO_PI, np.sin(self.beta), np.cos(self.beta)], self.clock_features(),
-            self.next_nominal(self.seg) - self.nominal_q, self.last_action,
-        ])
-
-    def map_action(self, action: np.ndarray) -> tuple[np.ndarray, float]:
-        """Joint offsets (12,) [rad] and the interval factor of an action (13,) (backflip.map_action)."""
-        action = np.clip(action, -1.0, 1.0)
-        return action[:12] * self.joint_range, float(unit_interval_map(action[12], self.interval_range, 1.0))
-
-    def step(self, r: Reading) -> FlipCommand:
-        """One control period: reading -> observation -> policy -> key-frame targets and clock -> joint targets."""
-        elapsed, obs, action = self._act(r)
-        offsets, factor = self.map_action(action)
-        interval = self.intervals[min(max(self.seg - 1, 0), self.num_keys - 2)] * factor
-        q_next = np.clip(self.next_nominal(self.seg) + offsets, self.q_lo, self.q_hi)
-        in_plan = self.seg < self.num_keys
-        seg, s, reached = advance_clock(self.seg, self.s, elapsed, interval, self.num_keys)
-        if in_plan:
-            q = self.q_from + np.clip(1.0 if reached else s, 0.0, 1.0) * (q_next - self.q_from)
-        else:
-            q = q_next
-        if reached:
-            self.q_from = q_next
-        self.seg, self.s = seg, s
-        self.last_action, self.last_time = action, float(r.time)
-        return FlipCommand(q=q, kp=self.kp.copy(), kd=self.kd.copy(), action=action, keyframe=seg, segment_progress=s,
-                           pitch=self.beta, observation=obs)
-
-
-def controllers() -> dict[str, type[Controller]]:
-    """The controllers by the class name a deploy file gives in its field ``controller``:
-    :class:`Controller` and every class below it (a task's controller is its class alone; the
-    task names it in ``Task.deploy_controller``, and no table here lists the tasks)."""
-    found, todo = {}, [Controller]
-    while todo:
-        cls = todo.pop()
-        found[cls.__name__] = cls
-        todo += cls.__subclasses__()
-    return found

@@ -2,7 +2,7 @@
 
 Every function broadcasts over leading axes (batch, feet) and works under jit, vmap and grad.
 The reading of each equation follows docs/paper.md; the environments combine the
-terms with weights from their configuration (vian_jax/sim/envs/gait.py).
+terms with weights from their configuration (vian_jax/tasks/gait/env.py).
 
 Besides the paper's terms this module holds two evaluation measures (not rewards) used by the
 environments' metrics: :func:`stamp_consistency` and :func:`movement_consistency`.

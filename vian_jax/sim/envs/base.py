@@ -7,7 +7,7 @@ targets, trunk state, observations, latency, contacts, non-finite states and the
 ``PipelineEnv``/``brax.mjx.pipeline``: that pipeline converts every physics step's data into Brax
 transforms, velocities and contacts, work nobody here reads. The model lives in ``self.sys`` (an
 ``mjx.Model``) so that a domain-randomization wrapper (``vian_jax.sim.envs.wrappers.RandomizedVmap``,
-or Brax's ``DomainRandomizationVmapWrapper``) can swap in the randomized models. Tasks (vian_jax/sim/envs/gait.py, vian_jax/sim/envs/backflip.py) subclass it and share its step's
+or Brax's ``DomainRandomizationVmapWrapper``) can swap in the randomized models. Tasks (vian_jax/tasks/gait/env.py, vian_jax/tasks/backflip/env.py) subclass it and share its step's
 parts: the standing start, the measurements after the physics, the consistency measures, the
 reward total, and the clean observation and metrics.
 """
@@ -66,7 +66,7 @@ class RewardConfig:
 class A1EnvConfig:
     """The fields every task's environment configuration shares (what :class:`A1Env` reads).
 
-    A task's config (vian_jax/sim/envs/gait.py ``GaitConfig``, vian_jax/sim/envs/backflip.py
+    A task's config (vian_jax/tasks/gait/env.py ``GaitConfig``, vian_jax/tasks/backflip/env.py
     ``BackflipConfig``) subclasses it, adds its own fields and sets its own defaults; its
     ``reward`` is a subclass of :class:`RewardConfig`. One object per run; it embeds in
     Hydra/OmegaConf structured configs, and config.yaml records every field.
@@ -140,7 +140,7 @@ def check_config_types(cfg: Any, where: str) -> None:
 def apply_overrides(cfg: Any, overrides: Mapping[str, Any], where: str) -> Any:
     """A copy of the dataclass ``cfg`` with ``overrides`` applied; nested dataclasses take dicts.
 
-    Unknown keys are an error naming ``where`` (e.g. "vian_jax/sim/envs/gait.py GaitConfig").
+    Unknown keys are an error naming ``where`` (e.g. "vian_jax/tasks/gait/env.py GaitConfig").
     A dict field (reward scales) is updated key by key, so ``env.reward.scales.rotation=0.5`` on the
     command line adds one term; a weight of 0 switches a term off.
     """

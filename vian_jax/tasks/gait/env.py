@@ -33,7 +33,7 @@ from vian_jax.sim.envs import base
 from vian_jax.sim.envs.base import A1EnvConfig, RewardConfig
 from vian_jax.sim.robot import constants as c
 
-_WHERE = "vian_jax/sim/envs/gait.py GaitConfig"
+_WHERE = "vian_jax/tasks/gait/env.py GaitConfig"
 
 #: Action layout: A (4 feet x (x, z)), then b (4 feet x (x, y, z)), then Delta T.
 ACTION_SCALE = slice(0, 8)
@@ -174,7 +174,7 @@ def foot_targets(nominal: jax.Array, foot_ref: jax.Array, scale: jax.Array, offs
 
 
 def _check_reference(ref: Reference) -> None:
-    where = "vian_jax/sim/envs/gait.py GaitEnv(reference=...)"
+    where = "vian_jax/tasks/gait/env.py GaitEnv(reference=...)"
     if not isinstance(ref, Reference):
         raise TypeError(f"{where}: expected a vian_jax.motion.reference.Reference, got {type(ref).__name__}")
     if not ref.periodic:

@@ -13,7 +13,7 @@ Per trial (definitions in docs/method.md):
 The same measures judge the C engine's trials (vian_jax.learn.sim2sim runs this module's ``c_engine_*``
 functions through the deployed controller, vian_jax.sim.deploy.Controller, whose file's gait fields are
 :func:`deploy_spec`). The env and its configuration are
-vian_jax.sim.envs.gait; the reference is the clip's gait cycle (X-11 or raw, by the variant), played by
+vian_jax.tasks.gait.env; the reference is the clip's gait cycle (X-11 or raw, by the variant), played by
 phase or, with ``reference.index=time``, as the clip's own cycles in time.
 """
 
@@ -27,8 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vian_jax.learn.tasks.base import PLAY_SIDE_OFFSET, CEngine, Marker, Play, Task
-from vian_jax.sim.envs.gait import GaitConfig, GaitEnv
+from vian_jax.tasks.base import PLAY_SIDE_OFFSET, CEngine, Marker, Play, Task
+from vian_jax.tasks.gait.env import GaitConfig, GaitEnv
 
 
 def gait_trace(first, nxt) -> dict:
@@ -140,7 +140,7 @@ def format_table(results: dict) -> str:
 
 def deploy_spec(env, cfg) -> dict:
     """The gait's fields of policy_deploy.json (vian_jax.learn.export.deploy_spec): the observation layout and
-    action mapping of vian_jax/sim/envs/gait.py, the reference foot trajectory and the nominal feet."""
+    action mapping of vian_jax/tasks/gait/env.py, the reference foot trajectory and the nominal feet."""
     from vian_jax.sim.robot import constants as c
 
     ecfg, ref = env.config, env.reference
@@ -277,7 +277,7 @@ def play_seconds(env_cfg, walk) -> float:
 
 
 # --------------------------------------------------------------------------------------------
-# The task's registration (vian_jax.learn.tasks.REGISTRY).
+# The task's registration (vian_jax.tasks.REGISTRY).
 
 
 def build_reference(cfg, track, keypoints):
@@ -315,7 +315,7 @@ def eval_env_config(env_cfg: GaitConfig, ev) -> GaitConfig:
 TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_reference=build_reference,
             index_reference=index_reference, evaluate=protocol, eval_env_config=eval_env_config, format_table=format_table,
             summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)",
-            deploy_spec=deploy_spec, deploy_controller="Controller",
+            deploy_spec=deploy_spec, deploy_controller="vian_jax.sim.deploy:Controller",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
                              results=c_engine_results),
             play=Play(markers=play_markers, seconds=play_seconds),

@@ -1,5 +1,5 @@
-# @package _global_
-# Aperiodic task from the built-in backflip clip's key frames (vian_jax/sim/envs/backflip.py, docs/backflip.md).
+# Hydra defaults of task=backflip, at the top level of the run config (vian_jax.tasks.register_defaults).
+# Aperiodic task from the built-in backflip clip's key frames (vian_jax/tasks/backflip/env.py, docs/backflip.md).
 task: backflip
 clip: backflip
 # the key frames are one pass, no cycles to play in time: the only index (its Task.reference_index)
@@ -27,5 +27,5 @@ ppo:
   policy_distribution: normal
   init_noise_std: 0.3
   num_epochs: 10
-# BackflipConfig overrides (vian_jax/sim/envs/backflip.py); the defaults are the tuned plan.
+# BackflipConfig overrides (vian_jax/tasks/backflip/env.py); the defaults are the tuned plan.
 env: {}

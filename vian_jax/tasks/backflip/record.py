@@ -1,6 +1,6 @@
 """The backflip task: its evaluation (randomized trials in MJX), the open-loop plan in the C engine, its registration.
 
-Per trial (the env's metrics, vian_jax/sim/envs/backflip.py; docs/backflip.md):
+Per trial (the env's metrics, vian_jax/tasks/backflip/env.py; docs/backflip.md):
 * success: the env's latched success flag (full backward turn, landing on the feet without any
   body-ground contact, then ``success.hold_time`` upright);
 * max_rotation: the largest unwrapped pitch reached [rad] (2 pi = one full backward turn);
@@ -13,7 +13,7 @@ Per trial (the env's metrics, vian_jax/sim/envs/backflip.py; docs/backflip.md):
   angle_error: mean |beta_ref - beta| [rad] (beta_ref on the env's key-frame clock);
 * crashed: the episode ended on a body-ground crash.
 
-The env and its configuration are vian_jax.sim.envs.backflip; the reference is the clip's aperiodic
+The env and its configuration are vian_jax.tasks.backflip.env; the reference is the clip's aperiodic
 key-frame reference (vian_jax.motion.reference.build_aperiodic_reference). ``python -m vian_jax.evaluate
 RUN_DIR`` evaluates a trained run (writes RUN_DIR/eval.json); ``python -m vian_jax.backflip_eval
 --open-loop`` plays the zero-action plan on the full-collision model in the MuJoCo C engine and
@@ -31,10 +31,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vian_jax.learn.tasks.base import PLAY_SIDE_OFFSET, CEngine, Marker, Play, Task
-from vian_jax.sim.envs.backflip import BackflipConfig, BackflipEnv
+from vian_jax.tasks.base import PLAY_SIDE_OFFSET, CEngine, Marker, Play, Task
+from vian_jax.tasks.backflip.env import BackflipConfig, BackflipEnv
 
-_FILE = "vian_jax/learn/tasks/backflip.py"
+_FILE = "vian_jax/tasks/backflip/record.py"
 
 #: Per-step metrics of the env that the evaluation reads.
 TRACE_KEYS: tuple[str, ...] = ("success", "max_rotation", "pitch_rotation", "landing", "landed", "tilt", "crash",
@@ -180,7 +180,7 @@ def open_loop_check(env=None, *, duration: float | None = None, mass_scale: floa
     """
     import mujoco
 
-    from vian_jax.sim.envs import backflip as bf
+    from vian_jax.tasks.backflip import env as bf
     from vian_jax.sim.robot import constants as c, kinematics
     from vian_jax.sim.robot.model import load_model
 
@@ -264,7 +264,7 @@ def open_loop_check(env=None, *, duration: float | None = None, mass_scale: floa
 
 
 # --------------------------------------------------------------------------------------------
-# The deployed controller (vian_jax.sim.deploy.BackflipController) and the protocol in the C engine
+# The deployed controller (vian_jax.tasks.backflip.controller.BackflipController) and the protocol in the C engine
 # (vian_jax.learn.sim2sim): the flat full-collision model, trials as long as the MJX evaluation's, and per
 # step the env's own definitions (unwrapped pitch, the geometric crash check, the success detector,
 # the reference angle) with MuJoCo's foot contacts, plus the C engine's record of non-foot geoms
@@ -273,7 +273,7 @@ def open_loop_check(env=None, *, duration: float | None = None, mass_scale: floa
 
 def deploy_spec(env, cfg) -> dict[str, Any]:
     """The backflip's fields of policy_deploy.json (vian_jax.learn.export.deploy_spec): the observation layout
-    and action mapping of vian_jax/sim/envs/backflip.py and its nominal key-frame plan (poses, segment
+    and action mapping of vian_jax/tasks/backflip/env.py and its nominal key-frame plan (poses, segment
     durations, roles, video times)."""
     ecfg, plan = env.config, env.plan
     return {
@@ -290,10 +290,10 @@ def deploy_spec(env, cfg) -> dict[str, Any]:
 
 def reference_pitch(reference, video_times, ecfg, step, seg, s):
     """beta_ref [rad], the clip's body angle after control period ``step`` (1, 2, ...) on the env's
-    reference clock (vian_jax/sim/envs/backflip.py ``step``): ``reward.reference_clock`` "time", the
+    reference clock (vian_jax/tasks/backflip/env.py ``step``): ``reward.reference_clock`` "time", the
     elapsed time over ``plan.time_scale``; "plan", the key-frame clock (``seg``, ``s``)."""
     from vian_jax.motion.reference import sample
-    from vian_jax.sim.envs import backflip as bf
+    from vian_jax.tasks.backflip import env as bf
 
     if ecfg.reward.reference_clock == "plan":
         tau = bf.video_time(seg, s, video_times)
@@ -307,7 +307,8 @@ def c_engine_measure(env, model):
     unwrapped pitch, roll, the geometric crash check (body clearance), the success detector and the
     reference angle on the env's clock (``model``: the C engine's, for the body ids of the crash check)."""
     from vian_jax.sim import rewards
-    from vian_jax.sim.envs import backflip as bf, base
+    from vian_jax.sim.envs import base
+    from vian_jax.tasks.backflip import env as bf
 
     ecfg = env.config
     ids = {k: (np.asarray(v) if not isinstance(v, float) else v) for k, v in bf.BackflipEnv._body_ids(model).items()}
@@ -337,7 +338,7 @@ def c_engine_trial(walk, env, measure, num_steps: int) -> dict[str, np.ndarray]:
     """One backflip trial in the C engine; per-step arrays (steps,) of :data:`TRACE_KEYS`, ``alive`` and
     ``done`` (as :func:`rollout_backflip` records them), plus ``keyframe``, ``body_clearance`` and
     ``body_contact`` (1 while a non-foot geom touches the floor; first names in ``body_contact_geoms``)."""
-    from vian_jax.sim.envs import backflip as bf
+    from vian_jax.tasks.backflip import env as bf
 
     ecfg = env.config
     data, ctrl, start = walk.data, walk.ctrl, walk.start
@@ -468,7 +469,7 @@ def play_seconds(env_cfg, walk) -> float:
 
 
 # --------------------------------------------------------------------------------------------
-# The task's registration (vian_jax.learn.tasks.REGISTRY).
+# The task's registration (vian_jax.tasks.REGISTRY).
 
 
 def build_reference(cfg, track, keypoints) -> tuple[Any, Any]:
@@ -489,7 +490,7 @@ def protocol(env, policy: Callable, cfg, num_trials: int | None = None) -> dict[
 TASK = Task(name="backflip", env_class=BackflipEnv, config_class=BackflipConfig, build_reference=build_reference,
             evaluate=protocol, format_table=format_backflip_table, reference_index="cycle",
             summary="a standing backflip from the clip's key frames (aperiodic reference)",
-            deploy_spec=deploy_spec, deploy_controller="BackflipController",
+            deploy_spec=deploy_spec, deploy_controller="vian_jax.tasks.backflip.controller:BackflipController",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
                              results=c_engine_results),
             play=Play(markers=play_markers, seconds=play_seconds))

@@ -51,7 +51,7 @@ from vian_jax.sim.envs.base import A1EnvConfig, RewardConfig
 from vian_jax.sim.randomize import RandomizationConfig
 from vian_jax.sim.robot import constants as c, kinematics
 
-_FILE = "vian_jax/sim/envs/backflip.py"
+_FILE = "vian_jax/tasks/backflip/env.py"
 _WHERE = f"{_FILE} BackflipConfig"
 _REF_WHERE = f"{_FILE} BackflipEnv(reference=...)"
 

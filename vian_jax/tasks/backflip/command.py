@@ -1,6 +1,6 @@
 """`python -m vian_jax.backflip_eval RUN_DIR | --open-loop`: a backflip run's evaluation and the open-loop check.
 
-The protocol, its measures and the open-loop check are the backflip task's (vian_jax.learn.tasks.backflip);
+The protocol, its measures and the open-loop check are the backflip task's (vian_jax.tasks.backflip.record);
 this module is :func:`evaluate_run` for a run folder and the command line:
 
 ``python -m vian_jax.backflip_eval RUN_DIR`` evaluates a trained run (writes RUN_DIR/eval.json, as
@@ -15,9 +15,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from vian_jax.learn.tasks.backflip import format_backflip_table, open_loop_check
+from vian_jax.tasks.backflip.record import format_backflip_table, open_loop_check
 
-_FILE = "vian_jax/learn/backflip_eval.py"
+_FILE = "vian_jax/tasks/backflip/command.py"
 
 
 def evaluate_run(run_dir: str | Path, *, cfg=None, env=None, reference=None, num_trials: int | None = None,

@@ -79,11 +79,11 @@ class Play:
 
 @dataclass(frozen=True)
 class Task:
-    """One task, registered once in :data:`vian_jax.learn.tasks.REGISTRY` under :attr:`name`.
+    """One task, registered once in :data:`vian_jax.tasks.REGISTRY` under :attr:`name`.
 
     The pipeline reads a run's task from here and nowhere else: training builds the reference and
     the env with it, evaluation runs its protocol and prints its table, the `--help` page lists
-    its env fields. Its Hydra defaults are ``vian_jax/conf/task/<name>.yaml``.
+    its env fields. Its Hydra defaults are ``vian_jax/tasks/<name>/defaults.yaml``.
     """
 
     name: str
