@@ -228,13 +228,21 @@ def _one_error_line(code: int, text: str, *expected: str) -> str:
     ("ppo.num_envs=7", ["must be a multiple of ppo.num_envs=7: e.g. ppo.num_envs="]),
     ("reference.index=foo", ["reference.index='foo': expected one of ('cycle', 'time')"]),
     ("mapping.hed=nose", ["mapping: unknown roles ['hed']"]),
+    # the evaluation's fields are the task's protocol's (Task.eval_class)
+    ("eval.num_trails=3", ["eval.num_trails: no such field of task=gait's evaluation (GaitEvalConfig)",
+                           "did you mean eval.num_trials?"]),
+    ("eval.seed=abc", ["eval.seed='abc':", "could not be converted to Integer"]),
+    ("eval.num_trials=0", ["eval.num_trials=0: expected a number > 0"]),
+    ("eval.distance=-1", ["eval.distance=-1.0: expected a length > 0 [m]"]),
+    ("task=backflip eval.distance=3", ["eval.distance: no such field of task=backflip's evaluation (EvalConfig)",
+                                       "expected one of num_trials, randomize, deterministic, seed, time_limit"]),
     ("clip=NOWHERE/walk.csv", ["walk.csv': no such file, and not a built-in clip"]),
 ])
 def test_bad_settings_are_one_line_exit_2_and_leave_nothing(tmp_path, capfd, override, expected):
     (tmp_path / "afile").write_text("")
     override = override.replace("AFILE", str(tmp_path / "afile")).replace("NOWHERE", str(tmp_path / "nowhere"))
     before = sorted(tmp_path.rglob("*"))
-    code, text = _train_cli(["preset=smoke", override], tmp_path, capfd)
+    code, text = _train_cli(["preset=smoke", *override.split(" ")], tmp_path, capfd)
     _one_error_line(code, text, *expected)
     assert sorted(tmp_path.rglob("*")) == before  # no run folder, no outputs/, nothing half written
 

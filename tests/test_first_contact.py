@@ -38,11 +38,12 @@ def test_help_shows_every_field_with_its_docstring(tmp_path):
 def test_help_of_the_backflip_task_lists_its_env():
     page = cli.train_help(["task=backflip"])
     assert "Environment fields of task=backflip (vian_jax.tasks.backflip.env.BackflipConfig)" in page
-    assert "task=gait --help lists the gait environment's fields." in page
+    assert "task=gait --help lists the gait environment's and evaluation's fields." in page
 
 
 @pytest.mark.parametrize("cls", [config_lib.TrainConfig, config_lib.PPOConfig, config_lib.EvalConfig,
-                                 *(type(tasks.default_config(name)) for name in tasks.NAMES)])
+                                 *(type(tasks.default_config(name)) for name in tasks.NAMES),
+                                 *{tasks.get(name).eval_class for name in tasks.NAMES} - {config_lib.EvalConfig}])
 def test_every_field_carries_a_docstring(cls):
     """The help page is only as good as the docstrings: a new field without one fails here."""
     instance = cls()
@@ -53,10 +54,12 @@ def test_every_field_carries_a_docstring(cls):
 
 
 def test_field_docs_reads_the_string_under_each_field():
-    docs = cli.field_docs(config_lib.EvalConfig)
+    gait_eval = tasks.get("gait").eval_class
+    docs = cli.field_docs(gait_eval)
     assert docs["distance"] == "Forward distance to reach for success [m]."
-    assert docs["time_limit"] == "Trial time limit [s]."
-    assert set(docs) == {f.name for f in dataclasses.fields(config_lib.EvalConfig)}
+    assert docs["time_limit"] == "A trial's length [s]."  # the gait's own, under its redefinition
+    assert docs["seed"] == "Seed of the evaluation trials (separate from training)."  # the shared base's
+    assert set(docs) == {f.name for f in dataclasses.fields(gait_eval)}
 
 
 _NOISY = """

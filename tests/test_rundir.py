@@ -165,7 +165,7 @@ def test_resume_never_lists_an_epoch_twice(resumed):
 def test_resume_applies_a_safe_override(resumed):
     run_dir, proc, _ = resumed
     assert "resume with eval.num_trials: 2 -> 4" in proc.stdout
-    assert config_lib.from_yaml(run_dir / "config.yaml").eval.num_trials == 4
+    assert config_lib.from_yaml(run_dir / "config.yaml").eval["num_trials"] == 4  # the recorded fields, as stored
     assert json.loads((run_dir / "eval.json").read_text())["num_trials"] == 4
 
 
@@ -365,7 +365,7 @@ def test_resume_extends_num_timesteps_in_whole_epochs_and_keeps_the_rest(tmp_pat
     (tmp_path / "checkpoints" / "2048").mkdir(parents=True)
     defaults = config_lib.TrainConfig()  # what the command line composes (the default preset), overrides applied
     given = config_lib.replace(defaults, resume=str(tmp_path), ppo=config_lib.replace(defaults.ppo, num_timesteps=5000),
-                               eval=config_lib.replace(defaults.eval, seed=7))
+                               eval={"seed": 7})
     config_lib.validate(given, check_paths=True)  # 5000 steps of the default batch would not do; the stored one's do
     cfg, run_dir, changes = train._prepare_run_dir(given, ["ppo.num_timesteps=5000", "eval.seed=7"])
     assert run_dir == tmp_path and (cfg.ppo.num_timesteps, cfg.ppo.num_epochs) == (5120, 5)

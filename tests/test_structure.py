@@ -495,25 +495,29 @@ def test_a_registry_line_is_all_the_factories_need(monkeypatch):
 
 
 # --------------------------------------------------------------------------------------------
-# The env config: resolved once (vian_jax.learn.runs.resolved_env), passed on as the task's object.
+# The env config and the evaluation protocol: resolved once (vian_jax.learn.runs.resolved_env,
+# resolved_eval), passed on as the task's objects.
 
-#: The functions that may apply a mapping of fields to an env config: the applier itself, the env
-#: factory's keyword overrides, and the one place that reads a run's `env` fields.
-ENV_MERGERS = {"sim.envs.base": {"apply_overrides"}, "tasks": {"make"}, "learn.runs": {"resolved_env"}}
+#: The functions that may apply a mapping of fields to an env config or an evaluation protocol: the
+#: appliers themselves, the env factory's keyword overrides, and the one place that reads each of a
+#: run's `env` and `eval` fields.
+ENV_MERGERS = {"sim.envs.base": {"apply_overrides"}, "config": {"typed_fields"}, "tasks": {"make"},
+               "learn.runs": {"resolved_env", "resolved_eval"}}
 
 
 def _env_merges(path: Path, allowed: set[str] = frozenset()) -> list[str]:
-    """Lines outside the functions `allowed` that merge fields onto an env config: a call of
-    `apply_overrides` (or a `_merge` helper), or a read of an `env` attribute as a mapping
-    (`dict(cfg.env)`, `{**cfg.env}`, `cfg.env.items()`, `cfg.env["sim_dt"]`)."""
+    """Lines outside the functions `allowed` that merge fields onto an env config or an evaluation
+    protocol: a call of `apply_overrides` or `typed_fields` (or a `_merge` helper), or a read of an
+    `env` or `eval` attribute as a mapping (`dict(cfg.env)`, `{**cfg.env}`, `cfg.eval.items()`,
+    `cfg.env["sim_dt"]`)."""
 
     def is_env(node: ast.expr) -> bool:
-        return isinstance(node, ast.Attribute) and node.attr == "env"
+        return isinstance(node, ast.Attribute) and node.attr in ("env", "eval")
 
     def merges(node: ast.AST) -> bool:
         if isinstance(node, ast.Call):
             name = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
-            if name in ("apply_overrides", "_merge"):
+            if name in ("apply_overrides", "typed_fields", "_merge"):
                 return True
             if name == "dict" and any(is_env(a) for a in node.args):
                 return True
@@ -537,12 +541,12 @@ def _env_merges(path: Path, allowed: set[str] = frozenset()) -> list[str]:
 
 
 def test_no_module_merges_the_env_fields_again():
-    """A run's `env` is applied to its task's config dataclass in one function (runs.resolved_env);
-    everything after it (the env factory, the evaluation's env, the C engine, the --help page) takes
-    that object."""
+    """A run's `env` is applied to its task's config dataclass in one function (runs.resolved_env), its
+    `eval` to its task's protocol dataclass in one other (runs.resolved_eval); everything after them
+    (the env factory, the evaluation and its env, the C engine, the --help page) takes those objects."""
     found = [hit for mod, path in module_files().items()
              for hit in _env_merges(path, ENV_MERGERS.get(mod.removeprefix(PACKAGE + "."), set()))]
-    assert not found, "env fields merged outside vian_jax.learn.runs.resolved_env:\n" + "\n".join(found)
+    assert not found, "env or eval fields merged outside vian_jax.learn.runs.resolved_env/resolved_eval:\n" + "\n".join(found)
 
 
 def test_the_merge_finder_sees_the_old_shapes(tmp_path):
@@ -551,9 +555,11 @@ def test_the_merge_finder_sees_the_old_shapes(tmp_path):
                     "def eval_env(cfg, extra):\n    return _merge(dict(cfg.env), extra)\n"
                     "x = {**cfg.env, 'scene': 'flat'}\ny = cfg.env['sim_dt']\nz = cfg.env.get('scene')\n"
                     "def resolved_env(cfg):\n    return base.apply_overrides(default, dict(cfg.env), 'env')\n"
-                    "fine = make(cfg.task, config=cfg.env)\nalso_fine = env.config.scene\n")
+                    "fine = make(cfg.task, config=cfg.env)\nalso_fine = env.config.scene\n"
+                    "ev = config.typed_fields(GaitEvalConfig, cfg.eval, 'eval')\nn = cfg.eval['num_trials']\n"
+                    "fine_too = cfg.eval.num_trials\n")
     assert [h.split(": ", 1)[0] for h in _env_merges(path, {"resolved_env"})] == [
-        "m.py:2", "m.py:2", "m.py:4", "m.py:4", "m.py:5", "m.py:6", "m.py:7"]
+        "m.py:2", "m.py:2", "m.py:4", "m.py:4", "m.py:5", "m.py:6", "m.py:7", "m.py:12", "m.py:13"]
 
 
 @pytest.mark.parametrize("modules", [("vian_jax.learn.runs",),

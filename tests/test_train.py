@@ -12,6 +12,7 @@ from experiments_util import experiment_path
 from smoke_run import GAIT_ARGS, smoke_run_dir, smoke_run_output
 
 from vian_jax import config as config_lib
+from vian_jax.learn import runs
 
 pytestmark = pytest.mark.slow
 
@@ -37,7 +38,7 @@ def test_smoke_trains_end_to_end(smoke_run, tmp_path_factory):
     assert "preset=smoke: every stage ran end to end" in out  # and what it cannot show
     noise = [n for n in ("No OpenGL_accelerate", "Failed to import warp", "Using JAX default device") if n in out]
     assert not noise, f"third-party start-up lines between ours: {noise}"
-    cfg = config_lib.from_yaml(run_dir / "config.yaml")
+    cfg = runs.load_config(run_dir)  # prepared: its env and evaluation as the task's dataclasses
     assert cfg.clip == "horse_walk" and cfg.variant == "vian"
     assert (run_dir / "reference.npz").exists()
     assert list((run_dir / "checkpoints").iterdir()), "no checkpoint written"
@@ -317,7 +318,7 @@ def test_paper_table_from_existing_runs(smoke_run, tmp_path):
     text = out.read_text()
     results = json.loads(out.with_suffix(".json").read_text())["vian:horse:cycle"][0]
     assert f"| VIAN(horse) | cycle | 1 | {results['success_rate']:.2f} (0.75) |" in text
-    assert results["num_trials"] == config_lib.from_yaml(run_dir / "config.yaml").eval.num_trials
+    assert results["num_trials"] == config_lib.from_yaml(run_dir / "config.yaml").eval["num_trials"]
     bad = subprocess.run([sys.executable, str(script), "--from-runs", str(tmp_path)], capture_output=True, text=True,
                          timeout=300, env=env)
     assert bad.returncode != 0 and "config.yaml not found" in bad.stderr

@@ -171,7 +171,9 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     cfg = config_lib.compose(list(overrides))
     values = dataclasses.asdict(cfg)
     env_values = OmegaConf.to_container(OmegaConf.structured(runs.resolved_env(cfg)))  # plain YAML values
-    rows = [row for row in field_rows(config_lib.TrainConfig, values) if row[0] != "env"]
+    ev = runs.resolved_eval(cfg)
+    eval_values = OmegaConf.to_container(OmegaConf.structured(ev))
+    rows = [row for row in field_rows(config_lib.TrainConfig, values) if row[0] not in ("env", "eval")]
     env_cls = type(tasks.default_config(cfg.task))
     shown = " ".join(overrides) or "none"
     others = [t for t in tasks.NAMES if t != cfg.task]
@@ -187,10 +189,13 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
         f"Run fields ({config_lib.TrainConfig.__module__}.{config_lib.TrainConfig.__name__}):",
         *_format_rows(rows),
         "",
+        f"Evaluation fields of task={cfg.task} ({type(ev).__module__}.{type(ev).__name__}), as eval.KEY=VALUE:",
+        *_format_rows(field_rows(type(ev), eval_values, "eval.")),
+        "",
         f"Environment fields of task={cfg.task} ({env_cls.__module__}.{env_cls.__name__}), as env.KEY=VALUE:",
         *_format_rows(field_rows(env_cls, env_values, "env.")),
         "",
-        *(f"task={t} --help lists the {t} environment's fields." for t in others),
+        *(f"task={t} --help lists the {t} environment's and evaluation's fields." for t in others),
         "Hydra's own options: --hydra-help.",
     ]
     return "\n".join(lines)
@@ -199,7 +204,9 @@ def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
 def smoke_note(cfg: Any) -> str:
     """What a run of preset=smoke has shown, and what it cannot (printed at its end)."""
     from vian_jax import tasks
+    from vian_jax.learn import runs
 
+    cfg = dataclasses.replace(cfg, eval=runs.resolved_eval(cfg))  # a composed cfg too: the task's protocol
     e = cfg.eval
     video = ", video" if cfg.video else ""  # video=false skips it
     note = (

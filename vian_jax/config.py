@@ -86,27 +86,58 @@ class PPOConfig:
 
 @dataclass
 class EvalConfig:
-    """The paper's task: move steadily forward 10 m; 20 trials with domain randomization."""
+    """What every task's evaluation shares: its trials, their seed, randomization and policy mode.
+    A task's protocol is a subclass with its own fields (its `Task.eval_class`: the gait's distance,
+    time limit and corridor, `vian_jax.tasks.gait.record.GaitEvalConfig`); `eval.KEY=VALUE` sets
+    either kind of field, and the run's task decides which exist (vian_jax.learn.runs.resolved_eval)."""
 
     num_trials: int = 20
     """Independent randomized trials."""
-    distance: float = 10.0
-    """Forward distance to reach for success [m]."""
-    time_limit: float = 40.0
-    """Trial time limit [s]."""
-    corridor: float = 1.0
-    """Allowed lateral deviation from the start line [m]."""
     randomize: bool = True
     """Domain randomization on during evaluation."""
     deterministic: bool = True
     """Use the policy's mean action."""
     seed: int = 1234
     """Seed of the evaluation trials (separate from training)."""
+    time_limit: Optional[float] = None
+    """A trial's length [s]; None: the task's own (the backflip's: its plan, the hold time and 1 s)."""
     precompile: Optional[bool] = None
     """Compile the evaluation's rollout in a thread while the training epochs run, so the evaluation
     after training starts at once (vian_jax.learn.train.LaterEvaluation); false: compiled when it
     starts. None: true where training runs on an accelerator (the epochs leave the host's cores
     free), false on the CPU (there the thread only takes the epochs' cores; docs/PERF.md)."""
+
+    def check(self, where: str = "eval") -> None:
+        """ValueError naming the field (``where.<field>``) of a value no evaluation runs with; a
+        task's protocol adds its own fields' checks."""
+        if not self.num_trials > 0:
+            raise ValueError(f"{where}.num_trials={self.num_trials}: expected a number > 0")
+        if self.time_limit is not None and not self.time_limit > 0:
+            raise ValueError(f"{where}.time_limit={self.time_limit}: expected a time > 0 [s] (or null: the task's own)")
+
+
+def typed_fields(cls: type, given: Any, where: str, owner: str = "") -> Any:
+    """An instance of the dataclass ``cls`` from its defaults and the fields ``given`` (a mapping, as
+    composed or read from config.yaml), each value converted to its field's type as Hydra does. A
+    field ``cls`` lacks, or a value of the wrong type, is one ValueError naming ``where.<key>`` and
+    what was expected (the fields of ``owner``, default ``cls``'s name, with the nearest name)."""
+    import difflib
+
+    from omegaconf.errors import ConfigKeyError, ValidationError
+
+    given = OmegaConf.to_container(given) if OmegaConf.is_config(given) else dict(given or {})
+    names = [f.name for f in dataclasses.fields(cls)]
+    for key in given:
+        if key not in names:
+            near = difflib.get_close_matches(key, names, n=1)
+            hint = f" (did you mean {where}.{near[0]}?)" if near else ""
+            raise ValueError(f"{where}.{key}: no such field of {owner or cls.__name__}{hint}; expected one of {', '.join(names)}")
+    try:
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cls), given))
+    except (ConfigKeyError, ValidationError) as err:
+        key = getattr(err, "full_key", None) or getattr(err, "key", None)
+        first = str(err).splitlines()[0]
+        raise ValueError(f"{where}.{key}={given.get(key)!r}: {first}" if key in given else f"{where} ({owner or cls.__name__}): {first}") from None
 
 
 @dataclass
@@ -216,8 +247,10 @@ class TrainConfig:
     itself (a `vian_jax.sim.envs.base.A1EnvConfig`: GaitConfig, BackflipConfig)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
-    eval: EvalConfig = field(default_factory=EvalConfig)
-    """Evaluation protocol."""
+    eval: Any = field(default_factory=dict)
+    """The evaluation protocol: composed, the fields given (`eval.KEY=VALUE`; config.yaml records them
+    all); once the run is prepared (vian_jax.learn.runs.prepare), the task's protocol dataclass itself
+    (its `Task.eval_class`: an `EvalConfig`, or the gait's `GaitEvalConfig`)."""
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     """Terrain curriculum of the training env (off by default)."""
     select: SelectConfig = field(default_factory=SelectConfig)
@@ -314,7 +347,7 @@ _POSITIVE = (
     "ppo.num_minibatches", "ppo.num_updates_per_batch", "ppo.num_epochs", "ppo.learning_rate",
     "ppo.clipping_epsilon", "ppo.reward_scaling", "ppo.max_grad_norm", "ppo.init_noise_std", "ppo.desired_kl",
     "ppo.min_learning_rate", "ppo.max_learning_rate", "ppo.checkpoint_every",
-    "eval.num_trials", "eval.distance", "eval.time_limit", "eval.corridor", "video_seconds",
+    "video_seconds",
 )
 _NON_NEGATIVE = ("ppo.entropy_cost", "select.every")
 
@@ -415,10 +448,11 @@ def to_object(node) -> TrainConfig:
 
 
 def env_overrides(overrides: list[str] | tuple[str, ...]) -> list[str]:
-    """`env.a.b=v` -> `++env.a.b=v`, `mapping.head=nose` -> `++mapping.head=nose`: `env` (environment-
-    config overrides, checked by vian_jax.sim.envs.make) and `mapping` (roles, checked by to_object) are
-    free dicts, so their keys need not exist in the schema."""
-    return [f"++{o}" if o.startswith(("env.", "mapping.")) else o for o in overrides]
+    """`env.a.b=v` -> `++env.a.b=v`, `mapping.head=nose` -> `++mapping.head=nose`: `env` and `eval`
+    (the task's environment and evaluation fields, checked where the run is prepared:
+    vian_jax.learn.runs.prepare) and `mapping` (roles, checked by to_object) are free dicts, so their
+    keys need not exist in the schema."""
+    return [f"++{o}" if o.startswith(("env.", "eval.", "mapping.")) else o for o in overrides]
 
 
 def compose_node(overrides: list[str] | tuple[str, ...] = ()):
@@ -450,12 +484,13 @@ def compose(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
     return to_object(compose_node(overrides))
 
 
-#: Fields whose values are free dicts (any key): the environment's overrides and a clip's mapping.
-FREE_DICTS = ("env", "mapping")
+#: Fields whose values are free dicts (any key): the environment's and the evaluation's fields (the
+#: task's dataclasses check them, vian_jax.learn.runs.prepare) and a clip's mapping.
+FREE_DICTS = ("env", "eval", "mapping")
 
 
 def schema_keys(cls: type | None = None, prefix: str = "") -> list[str]:
-    """Every dotted field name of `TrainConfig` (nested dataclasses expanded; `env` and `mapping` as one key each)."""
+    """Every dotted field name of `TrainConfig` (nested dataclasses expanded; `env`, `eval` and `mapping` as one key each)."""
     import typing
 
     cls = cls or TrainConfig

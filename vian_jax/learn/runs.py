@@ -5,8 +5,10 @@ What a run is made of, from its configuration (`TrainConfig`, RUN_DIR/config.yam
 * its clip (`load_clip`, `clip_path`) and the reference built from it (`build_reference`), stored
   as RUN_DIR/reference.npz (`load_reference`);
 * its environment: the run's `env` resolved once into the task's config dataclass
-  (`resolved_env`, where the run is prepared: `load_config`, training), then the env built from
-  that object (`make_env`, `make_randomization_fn`; the evaluation's env, as its task sets it: `eval_env`);
+  (`resolved_env`, where the run is prepared: `prepare`, by `load_config` and training), then the
+  env built from that object (`make_env`, `make_randomization_fn`; the evaluation's env, as its task
+  sets it: `eval_env`); its evaluation protocol likewise (`eval` into the task's `eval_class`:
+  `resolved_eval`);
 * its trained policy, RUN_DIR/policy/ (`load_policy`; the zero policy for variant x11);
 * where an evaluation's results go (`results_path`);
 * the compiled programs its commands reuse: JAX's persistent compilation cache in the run's
@@ -28,7 +30,7 @@ from vian_jax.config import TrainConfig
 from vian_jax.examples import clip_path
 
 __all__ = ["build_reference", "clip_path", "eval_env", "load_clip", "load_config", "load_policy", "load_reference",
-           "make_env", "make_randomization_fn", "prepare", "resolved_env", "results_path", "use_compilation_cache",
+           "make_env", "make_randomization_fn", "prepare", "resolved_env", "resolved_eval", "results_path", "use_compilation_cache",
            "zero_policy"]
 
 
@@ -114,12 +116,35 @@ def resolved_env(cfg: TrainConfig):
     return env_cfg
 
 
+def resolved_eval(cfg: TrainConfig):
+    """The run's evaluation protocol: its task's protocol dataclass (`Task.eval_class`, an
+    `EvalConfig`), checked (`EvalConfig.check`).
+
+    `cfg.eval` itself where it is one already (a prepared run); else `cfg.eval` holds fields (the
+    command line's `eval.KEY=VALUE`, a preset's, or the full record of a config.yaml), applied to the
+    task's defaults here, the one place that reads them, each converted to its field's type. A field
+    the task's protocol lacks (`eval.distance` of a backflip) or a bad value is a ValueError naming
+    it; another task's protocol object is a TypeError."""
+    from vian_jax import tasks
+
+    eval_class = tasks.for_run(cfg).eval_class
+    if isinstance(cfg.eval, eval_class):
+        ev = cfg.eval
+    elif dataclasses.is_dataclass(cfg.eval):
+        raise TypeError(f"vian_jax/learn/runs.py resolved_eval: task={cfg.task} expects eval as a {eval_class.__name__},"
+                        f" got a {type(cfg.eval).__name__}")
+    else:
+        ev = config_lib.typed_fields(eval_class, cfg.eval, "eval", f"task={cfg.task}'s evaluation ({eval_class.__name__})")
+    ev.check("eval")
+    return ev
+
+
 def prepare(cfg: TrainConfig) -> TrainConfig:
-    """`cfg` with its `env` resolved into the task's config object (:func:`resolved_env`), as a run
-    passes it on: to the env, the evaluation, export and video. config.yaml records every field
-    of that object (`vian_jax.config.to_yaml`), so that a run keeps its physics step, rewards and
-    ranges when a later version changes a default."""
-    return config_lib.replace(cfg, env=resolved_env(cfg))
+    """`cfg` with its `env` and `eval` resolved into the task's dataclasses (:func:`resolved_env`,
+    :func:`resolved_eval`), as a run passes it on: to the env, the evaluation, export and video.
+    config.yaml records every field of both (`vian_jax.config.to_yaml`), so that a run keeps its
+    physics step, rewards, ranges and protocol when a later version changes a default."""
+    return config_lib.replace(cfg, env=resolved_env(cfg), eval=resolved_eval(cfg))
 
 
 def make_env(cfg: TrainConfig, reference, randomize: bool | None = None):
@@ -144,8 +169,9 @@ def eval_env(cfg: TrainConfig, reference, randomize: bool | None = None, env=Non
     the evaluation's env follows from `cfg` alone."""
     from vian_jax import tasks
 
-    env_cfg = tasks.get(cfg.task).eval_env_config(resolved_env(cfg), cfg.eval)
-    randomize = cfg.eval.randomize if randomize is None else randomize
+    ev = resolved_eval(cfg)
+    env_cfg = tasks.get(cfg.task).eval_env_config(resolved_env(cfg), ev)
+    randomize = ev.randomize if randomize is None else randomize
     return make_env(config_lib.replace(cfg, env=env_cfg), reference, randomize=randomize)
 
 
@@ -171,7 +197,7 @@ def load_policy(run_dir: str | Path, env, cfg: TrainConfig):
     from vian_jax.learn import policy
 
     params = policy.load_params(Path(run_dir) / "policy", env, cfg)
-    return policy.make_jax_policy(params, env, cfg, deterministic=cfg.eval.deterministic)
+    return policy.make_jax_policy(params, env, cfg, deterministic=resolved_eval(cfg).deterministic)
 
 
 def results_path(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Path:

@@ -27,7 +27,7 @@ import numpy as np
 
 from vian_jax import config as config_lib
 from vian_jax.learn import rundir, timing
-from vian_jax.learn.runs import build_reference, make_env, make_randomization_fn, resolved_env, use_compilation_cache
+from vian_jax.learn.runs import build_reference, make_env, make_randomization_fn, prepare, use_compilation_cache
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
 from vian_jax.learn.timing import PhaseTimes
@@ -164,8 +164,8 @@ def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[T
 
     if not cfg.resume:
         run_dir = Path(cfg.run_dir or config_lib.default_run_dir(cfg))
-        env = resolved_env(cfg)  # an unknown env field is refused before the folder exists
-        return config_lib.replace(cfg, run_dir=str(run_dir), env=env), run_dir, []
+        prepared = prepare(cfg)  # an unknown env or eval field is refused before the folder exists
+        return config_lib.replace(prepared, run_dir=str(run_dir)), run_dir, []
     run_dir = Path(cfg.resume)
     stored_path = run_dir / "config.yaml"
     safe, refused = rundir.split_resume_overrides(overrides)
@@ -194,11 +194,11 @@ def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[T
                              f" already holds {trained} steps; expected at least that many")
         node.ppo.num_timesteps, node.ppo.num_epochs = epochs * per_epoch, epochs
     try:
-        new = config_lib.to_object(node)
+        new = prepare(config_lib.to_object(node))
     except ValueError as err:
         raise ValueError(f"resume={run_dir}: {err}") from None
-    old_flat, new_flat = config_lib.flat(OmegaConf.structured(stored)), config_lib.flat(OmegaConf.structured(new))
-    changes = [f"{k}: {old_flat[k]} -> {v}" for k, v in new_flat.items() if old_flat.get(k) != v]
+    old_flat, new_flat = (config_lib.flat(OmegaConf.structured(c)) for c in (prepare(stored), new))  # every field
+    changes = [f"{k}: {old_flat.get(k)} -> {v}" for k, v in new_flat.items() if old_flat.get(k) != v]
     return config_lib.replace(new, resume=str(run_dir), run_dir=str(run_dir)), run_dir, changes
 
 
@@ -557,7 +557,7 @@ def _check_command_line(args: list[str]) -> None:
         return
     cfg = config_lib.to_object(node)
     config_lib.validate(cfg, check_paths=True)  # the clip too
-    resolved_env(cfg)  # every field's value, the env's included
+    prepare(cfg)  # every field's value, the env's and the evaluation's included
     if node.get("run_dir"):
         config_lib.check_run_dir(node.run_dir)
 

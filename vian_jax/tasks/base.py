@@ -6,6 +6,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from vian_jax.config import EvalConfig
+
 
 def _same_reference(ref: Any, details: Any, cfg: Any) -> Any:
     return ref
@@ -97,15 +99,22 @@ class Task:
     details its figures draw (`vian_jax.motion.plots.reference_figures`)."""
     evaluate: Callable[[Any, Any, Any, Any], dict]
     """``(env, policy, cfg, num_trials) -> results``: the evaluation protocol in `env` (already the
-    evaluation's env), the summary first, then ``protocol`` and the per-trial ``trials``."""
+    evaluation's env) with the run's ``cfg.eval`` (an :attr:`eval_class`), the summary first, then
+    ``protocol`` and the per-trial ``trials``."""
     format_table: Callable[[dict], str]
     """The printed table of an eval.json of this task."""
     index_reference: Callable[[Any, Any, Any], Any] = _same_reference
     """``(reference, details, cfg) -> reference`` the env plays, after the figures are drawn
     (default: the same reference)."""
+    eval_class: type = EvalConfig
+    """The evaluation protocol's dataclass, `vian_jax.config.EvalConfig` (the fields every task shares:
+    trials, seed, randomization, policy mode, time limit) or a subclass with the task's own fields
+    (one docstring each, units in brackets; its ``check`` extends the shared one); ``eval.KEY=VALUE``
+    sets them (vian_jax.learn.runs.resolved_eval)."""
     eval_env_config: Callable[[Any, Any], Any] = _same_env_config
     """``(env_cfg, ev) -> env_cfg``: the env configuration the evaluation runs in, from the run's own
-    (an instance of :attr:`config_class`) and its `EvalConfig` ``ev`` (default: the run's own)."""
+    (an instance of :attr:`config_class`) and its protocol ``ev`` (an :attr:`eval_class`; default: the
+    run's own env configuration)."""
     reference_index: str | None = None
     """The only way the task's reference is played (``reference.index``): cycle for a reference with
     no cycles to play in time (the backflip's key frames), also set in its Hydra defaults; None: by

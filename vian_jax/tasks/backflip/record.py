@@ -377,8 +377,10 @@ def c_engine_trial(walk, env, measure, num_steps: int) -> dict[str, np.ndarray]:
 
 
 def c_engine_steps(env, cfg) -> int:
-    """A trial's control periods: those of :func:`evaluate_backflip` (the nominal plan, hold_time and 1 s)."""
-    return int(math.ceil(trial_duration(env) / env.dt))
+    """A trial's control periods: those of :func:`evaluate_backflip` (``eval.time_limit``, by default the
+    nominal plan, hold_time and 1 s)."""
+    duration = trial_duration(env) if cfg.eval.time_limit is None else cfg.eval.time_limit
+    return int(math.ceil(duration / env.dt))
 
 
 def c_engine_results(traj: dict, env, cfg, protocol: dict) -> dict[str, Any]:
@@ -480,9 +482,11 @@ def build_reference(cfg, track, keypoints) -> tuple[Any, Any]:
 
 
 def protocol(env, policy: Callable, cfg, num_trials: int | None = None) -> dict[str, Any]:
-    """:func:`evaluate_backflip` with the run's ``cfg.eval`` (trials, seed; the deterministic flag recorded)."""
+    """:func:`evaluate_backflip` with the run's ``cfg.eval`` (trials, seed, time limit: the shared
+    `vian_jax.config.EvalConfig`, the backflip's protocol has no fields of its own; the deterministic
+    flag recorded)."""
     ev = cfg.eval
-    results = evaluate_backflip(env, policy, num_trials=num_trials or ev.num_trials, seed=ev.seed)
+    results = evaluate_backflip(env, policy, num_trials=num_trials or ev.num_trials, seed=ev.seed, duration=ev.time_limit)
     results["protocol"]["deterministic"] = ev.deterministic
     return results
 

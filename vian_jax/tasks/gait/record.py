@@ -22,11 +22,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from vian_jax.config import EvalConfig
 from vian_jax.tasks.base import PLAY_SIDE_OFFSET, CEngine, Marker, Play, Task
 from vian_jax.tasks.gait.env import GaitConfig, GaitEnv
 
@@ -98,8 +98,28 @@ def summarize(trials: list[dict]) -> dict:
     }
 
 
+@dataclasses.dataclass
+class GaitEvalConfig(EvalConfig):
+    """The paper's task: move steadily forward 10 m within 40 s, in a corridor along the start line;
+    20 trials with domain randomization (the shared fields: `vian_jax.config.EvalConfig`)."""
+
+    time_limit: float = 40.0
+    """A trial's length [s]."""
+    distance: float = 10.0
+    """Forward distance to reach for success [m]."""
+    corridor: float = 1.0
+    """Allowed lateral deviation from the start line [m]."""
+
+    def check(self, where: str = "eval") -> None:
+        """The shared checks, then distance and corridor > 0."""
+        super().check(where)
+        for name in ("distance", "corridor"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{where}.{name}={getattr(self, name)}: expected a length > 0 [m]")
+
+
 def evaluate_gait(env, policy, ev, num_trials: int | None = None, randomization_fn=None) -> dict:
-    """The protocol of `ev` (an `EvalConfig`: distance, time_limit, corridor, seed, num_trials) run
+    """The protocol of `ev` (a :class:`GaitEvalConfig`: distance, time_limit, corridor, seed, num_trials) run
     with `policy` in `env` (already the evaluation's env: vian_jax.learn.runs.eval_env), one model per
     trial from `randomization_fn` (default: the env's own, None where its randomization is off);
     the summary, the protocol and the per-trial measures."""
@@ -313,7 +333,8 @@ def eval_env_config(env_cfg: GaitConfig, ev) -> GaitConfig:
 
 
 TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_reference=build_reference,
-            index_reference=index_reference, evaluate=protocol, eval_env_config=eval_env_config, format_table=format_table,
+            index_reference=index_reference, evaluate=protocol, eval_class=GaitEvalConfig, eval_env_config=eval_env_config,
+            format_table=format_table,
             summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)",
             deploy_spec=deploy_spec, deploy_controller="vian_jax.sim.deploy:Controller",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
