@@ -125,10 +125,14 @@ def test_in_axes_and_switches(steps_model, sampled):
 
 
 def test_terrain_steps_null_follows_the_scene():
-    """terrain_steps null (the gait's default) is on exactly in the steps scene; true and false stay as given."""
+    """terrain_steps null (the gait's default) is on exactly in a scene with box steps (its record's
+    terrain_steps, vian_jax.sim.robot.scenes); true and false stay as given."""
+    from vian_jax.sim.robot import scenes
+
     auto = RandomizationConfig(terrain_steps=None)
     assert auto.for_scene("steps").terrain_steps is True and auto.for_scene("flat").terrain_steps is False
-    assert auto.for_scene("full").terrain_steps is False and auto.terrain_steps is None  # a copy; auto unchanged
+    assert auto.for_scene(scenes.SCENES["steps"]).terrain_steps is True  # the record itself also does
+    assert auto.terrain_steps is None  # a copy; auto unchanged
     for given in (True, False):
         cfg = RandomizationConfig(terrain_steps=given)
         assert cfg.for_scene("steps") is cfg and cfg.for_scene("flat") is cfg

@@ -1,5 +1,6 @@
 """The package's shape: its module import graph has no cycle and follows the stages (motion -> sim ->
-learn), the stage folders name their modules, and no pipeline module branches on a task's name.
+learn), the stage folders name their modules, no pipeline module branches on a task's name, and no
+module but the scene registry branches on a scene's name.
 
 The import graph is read from the source with `ast` (nothing imported).
 
@@ -347,6 +348,71 @@ def test_the_branch_finder_sees_the_old_shapes(tmp_path):
     path.write_text('if cfg.task == "backflip":\n    pass\nok = results.get("task") != "gait"\nx = c["task"] in ("a", "b")\n'
                     'fine = cfg.task\nalso_fine = tasks.get(cfg.task)\n')
     assert [h.split(": ", 1)[0] for h in _task_name_branches(path)] == ["m.py:1", "m.py:3", "m.py:4"]
+
+
+# --------------------------------------------------------------------------------------------
+# Scenes: registered once (vian_jax.sim.robot.scenes.SCENES), read from their records elsewhere.
+
+#: The one module that may name scenes (tests/test_scenes.py checks it against vian_jax/conf/scene/).
+SCENE_REGISTRY = "sim.robot.scenes"
+
+
+def _scene_name_branches(path: Path) -> list[str]:
+    """`cfg.scene == "steps"`, `scene in ("flat", "full")`, `variant != "steps"`, `d.get("scene") == ...`,
+    `match scene: case "flat":` and the like in a module: lines. `scene` in any shape; `variant` as a bare
+    name only (the loaders' parameter; `cfg.variant` is the reference's variant, not a scene)."""
+
+    def names_scene(node: ast.expr) -> bool:
+        if isinstance(node, ast.Name):
+            return node.id in ("scene", "variant")
+        if isinstance(node, ast.Attribute):
+            return node.attr == "scene"
+        if isinstance(node, ast.Subscript):
+            return isinstance(node.slice, ast.Constant) and node.slice.value == "scene"
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get":
+            return bool(node.args) and isinstance(node.args[0], ast.Constant) and node.args[0].value == "scene"
+        return False
+
+    def is_text(node: ast.expr) -> bool:
+        if isinstance(node, ast.Constant):
+            return isinstance(node.value, str)
+        return isinstance(node, (ast.Tuple, ast.List, ast.Set)) and bool(node.elts) and all(is_text(e) for e in node.elts)
+
+    def text_pattern(node: ast.pattern) -> bool:
+        if isinstance(node, ast.MatchValue):
+            return is_text(node.value)
+        return isinstance(node, ast.MatchOr) and any(text_pattern(p) for p in node.patterns)
+
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Compare):
+            sides = [node.left, *node.comparators]
+            if any(names_scene(s) for s in sides) and any(is_text(s) for s in sides):
+                found.append((node.lineno, f"{path.name}:{node.lineno}: {ast.unparse(node)}"))
+        elif isinstance(node, ast.Match) and names_scene(node.subject) and any(text_pattern(c.pattern) for c in node.cases):
+            found.append((node.lineno, f"{path.name}:{node.lineno}: match {ast.unparse(node.subject)}"))
+    return [line for _, line in sorted(found)]
+
+
+def test_no_module_but_the_scene_registry_branches_on_a_scene_name():
+    """What differs per scene (its models, its box steps) is a field of its `Scene` record; every other
+    module reads the record (`scenes.get(cfg.scene)`), so that a scene is one record and one yaml."""
+    found = [hit for mod, path in module_files().items() if mod != f"{PACKAGE}.{SCENE_REGISTRY}"
+             for hit in _scene_name_branches(path)]
+    assert not found, ("scene-specific branches (they belong in the scene's record, vian_jax/sim/robot/scenes.py):\n"
+                       + "\n".join(found))
+
+
+def test_the_scene_branch_finder_sees_the_old_shapes(tmp_path):
+    path = tmp_path / "m.py"
+    path.write_text('if variant != "steps":\n    pass\nflag = scene == "steps"\n'
+                    'ok = cfg.scene != "steps"\nif scene in ("flat", "full"):\n    pass\n'
+                    'y = c["scene"] == "flat"\nz = d.get("scene") in ["flat"]\n'
+                    'match cfg.scene:\n    case "flat" | "steps":\n        pass\n'
+                    'fine = scenes.get(cfg.scene).terrain_steps\nalso_fine = cfg.variant == "rl"\n'
+                    'still_fine = "scene" in env\nno_text = variant not in _FILES\n')
+    assert [h.split(": ", 1)[0] for h in _scene_name_branches(path)] == [
+        "m.py:1", "m.py:3", "m.py:4", "m.py:5", "m.py:7", "m.py:8", "m.py:9"]
 
 
 #: The tasks' Hydra defaults: one <task>.yaml per registered task, and no other.
