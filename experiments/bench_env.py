@@ -119,13 +119,12 @@ def bench_gait(batch: int, steps: int, repeats: int, randomized: bool, overrides
 def bench_raw(batch: int, steps: int, repeats: int, from_file: bool, overrides: dict[str, Any]) -> dict[str, Any]:
     from mujoco import mjx
 
-    from vian_jax.sim.robot import constants as c
-    from vian_jax.sim.robot.model import load_model
+    from vian_jax.sim.robot import constants as c, scenes
 
     env = _gait_env(False, overrides)
     n_sub = env.n_substeps
     if from_file:
-        mj = load_model(env.config.scene)
+        mj = scenes.get(env.config.scene).training_model()
         mj.opt.timestep = env.config.sim_dt  # the file's solver settings, the env's physics step
         model = mjx.put_model(mj)
     else:

@@ -38,8 +38,6 @@ def test_each_task_trains_on_a_registered_scene():
 def test_each_scene_builds_both_models_with_the_steps_it_declares():
     """The training model: the A1 with feet-only contacts; the C-engine one: its body shapes collide too;
     both have box steps exactly where the record's terrain_steps says so."""
-    import mujoco
-
     from vian_jax.sim.robot import constants as c
     from vian_jax.sim.robot.model import step_geom_ids
 
@@ -49,9 +47,19 @@ def test_each_scene_builds_both_models_with_the_steps_it_declares():
             assert (m.nq, m.nu) == (19, 12), name
             assert (step_geom_ids(m).size > 0) == scene.terrain_steps, f"scene {name}: terrain_steps={scene.terrain_steps}"
         assert step_geom_ids(train).size == step_geom_ids(full).size, name
-        trunk = lambda m: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "trunk_box")  # noqa: E731
-        assert train.geom_contype[trunk(train)] == 0 and full.geom_contype[trunk(full)] != 0, name
-        assert mujoco.mj_name2id(train, mujoco.mjtObj.mjOBJ_GEOM, c.FLOOR_GEOM) >= 0
+        assert not _meets_floor(train, c.TRUNK_GEOM) and _meets_floor(full, c.TRUNK_GEOM), name
+        assert all(_meets_floor(m, foot) for m in (train, full) for foot in c.FEET_GEOMS), name
+
+
+def _meets_floor(m, geom: str) -> bool:
+    """Whether the contact bits of geom ``geom`` and the floor let them collide."""
+    import mujoco
+
+    from vian_jax.sim.robot import constants as c
+
+    g, f = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in (geom, c.FLOOR_GEOM))
+    assert g >= 0 and f >= 0, geom
+    return bool(m.geom_contype[g] & m.geom_conaffinity[f] or m.geom_contype[f] & m.geom_conaffinity[g])
 
 
 def _one_line_value_error(call, match: str) -> str:

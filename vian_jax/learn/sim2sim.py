@@ -86,16 +86,11 @@ class TrialSetup:
 
 
 def c_engine_model(scene: str, physics_dt: float = PHYSICS_DT) -> mujoco.MjModel:
-    """The full-collision model ("flat" or "steps" scene of the run) at ``physics_dt``."""
-    from vian_jax.sim.robot import constants as c
-    from vian_jax.sim.robot.model import load_model, steps_spec
+    """The full-collision model of the run's scene (``env.scene``: its record's ``c_engine_model`` in
+    vian_jax.sim.robot.scenes) at ``physics_dt``."""
+    from vian_jax.sim.robot import scenes
 
-    if scene == "steps":
-        model = steps_spec(scene_xml=c.SCENE_FULL_XML).compile()
-    elif scene in ("flat", "full"):
-        model = load_model("full")
-    else:
-        raise ValueError(f"env.scene={scene!r}: the C-engine evaluation knows 'flat' and 'steps'")
+    model = scenes.get(scene).c_engine_model()
     model.opt.timestep = physics_dt
     return model
 

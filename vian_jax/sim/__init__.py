@@ -1,6 +1,7 @@
 """Simulation: the A1 in MJX and MuJoCo, its environments, and the controller that runs on the robot.
 
-* `robot`: the MJCF model's loaders, constants (names, gains, limits, timing) and leg kinematics.
+* `robot`: the MJCF model's loaders, the scene registry (`robot.scenes`: what `env.scene` names),
+  constants (names, gains, limits, timing) and leg kinematics.
 * `envs`: the MJX environments (`envs.base.A1Env`; the tasks' `envs.gait`, `envs.backflip`) and the
   training wrappers (`envs.wrappers`).
 * `rewards`: the paper's reward terms; `randomize`: its Table I (domain randomization).

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from vian_jax.sim.robot import constants as c
+from vian_jax.sim.robot import constants as c, scenes
 
 _FILE = "vian_jax/sim/randomize.py"
 
@@ -82,8 +82,8 @@ class RandomizationConfig:
     external_force_range: tuple[float, float] = (-3.0, 3.0)
     """External force range per axis [N]."""
     terrain_steps: Optional[bool] = False
-    """Randomize the box steps (each step's height and width independently; true needs scene "steps");
-    null: on exactly when the scene has steps (the gait's default, so env.scene=flat alone turns it off)."""
+    """Randomize the box steps (each step's height and width independently; true needs a scene with them,
+    "steps"); null: on exactly when the scene has steps (the gait's default, so env.scene=flat alone turns it off)."""
     step_height_range: tuple[float, float] = (0.02, 0.06)
     """Step height range [m]."""
     step_width_range: tuple[float, float] = (0.18, 0.23)
@@ -130,9 +130,11 @@ class RandomizationConfig:
         """True when ``row`` (a switch field name) is randomized (master switch included)."""
         return bool(self.enabled and getattr(self, row))
 
-    def for_scene(self, scene: str) -> "RandomizationConfig":
-        """These rows in ``scene``: terrain_steps null becomes true for "steps" and false otherwise."""
-        return self if self.terrain_steps is not None else dataclasses.replace(self, terrain_steps=scene == "steps")
+    def for_scene(self, scene: "str | scenes.Scene") -> "RandomizationConfig":
+        """These rows in ``scene`` (a name in vian_jax.sim.robot.scenes.SCENES, or its record):
+        terrain_steps null becomes the scene's own ``terrain_steps`` (true where it has box steps)."""
+        record = scenes.get(scene) if isinstance(scene, str) else scene
+        return self if self.terrain_steps is not None else dataclasses.replace(self, terrain_steps=record.terrain_steps)
 
 
 # --------------------------------------------------------------------------------------------
@@ -214,7 +216,7 @@ def domain_randomize(model: Any, rng: jax.Array, cfg: RandomizationConfig) -> tu
     if cfg.on("terrain_steps") and steps.size == 0:
         raise ValueError(
             f"{_FILE} RandomizationConfig.terrain_steps: the model has no step geoms (step_0, ...); "
-            "use scene 'steps' or switch the row off"
+            f"use a scene with them ({', '.join(scenes.with_terrain_steps())}) or switch the row off"
         )
     steps = jnp.asarray(steps)
     nu = int(np.asarray(model.actuator_trnid).shape[0])

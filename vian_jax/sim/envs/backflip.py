@@ -491,9 +491,9 @@ class BackflipEnv(base.A1Env):
         reference = default_reference() if reference is None else reference
         _check_reference(reference)
         if mj_model is None:
-            from vian_jax.sim.robot.model import load_model
+            from vian_jax.sim.robot import scenes
 
-            mj_model = load_model(cfg.scene)
+            mj_model = scenes.get(cfg.scene).training_model()
         mj_model.opt.iterations = cfg.solver_iterations
         mj_model.opt.ls_iterations = cfg.solver_ls_iterations
         super().__init__(mj_model)

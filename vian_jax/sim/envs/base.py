@@ -29,7 +29,7 @@ import numpy as np
 from mujoco import mjx
 
 from vian_jax.sim import randomize, rewards
-from vian_jax.sim.robot import constants as c, kinematics
+from vian_jax.sim.robot import constants as c, kinematics, scenes
 
 _FILE = "vian_jax/sim/envs/base.py"
 
@@ -73,7 +73,7 @@ class A1EnvConfig:
     """
 
     scene: str = "flat"
-    """Scene variant for vian_jax.sim.robot.model.load_model: 'flat' (feet-only contacts), 'steps' (Table I's box steps), 'full'."""
+    """The ground: a scene of vian_jax.sim.robot.scenes.SCENES, 'flat' (feet-only contacts) or 'steps' (Table I's box steps)."""
     ctrl_dt: float = c.CTRL_DT
     """Control period [s] (50 Hz)."""
     sim_dt: float = c.SIM_DT
@@ -209,7 +209,7 @@ def unit_interval_map(a: jax.Array, bounds: tuple[float, float], neutral: float)
 def check_config(cfg: Any, where: str) -> None:
     """ValueError naming the field of an environment config (`where`: its file or its override
     prefix) whose value no environment can be built with: the physics and control steps, the
-    history, the contact mode, terrain steps on a scene without them."""
+    history, the contact mode, an unregistered scene, terrain steps on a scene without them."""
     for name in ("sim_dt", "ctrl_dt"):
         if not getattr(cfg, name) > 0:
             raise ValueError(f"{where}.{name}: expected a time step > 0 [s], got {getattr(cfg, name)}")
@@ -220,9 +220,11 @@ def check_config(cfg: Any, where: str) -> None:
         raise ValueError(f"{where}.history: expected >= 1, got {cfg.history}")
     if cfg.contact_mode not in ("distance", "height"):
         raise ValueError(f"{where}.contact_mode: expected 'distance' or 'height', got {cfg.contact_mode!r}")
-    if cfg.randomization.for_scene(cfg.scene).on("terrain_steps") and cfg.scene != "steps":
+    scene = scenes.get(cfg.scene, f"{where}.scene")
+    if cfg.randomization.for_scene(scene).on("terrain_steps") and not scene.terrain_steps:
+        stepped = " or ".join(f"scene={name!r}" for name in scenes.with_terrain_steps())
         raise ValueError(
-            f"{where}.randomization.terrain_steps: needs scene='steps' (box steps to randomize), got scene={cfg.scene!r};"
+            f"{where}.randomization.terrain_steps: needs {stepped} (box steps to randomize), got scene={cfg.scene!r};"
             " for flat ground set terrain_steps to null (it follows the scene) or false"
         )
 
@@ -248,16 +250,15 @@ class A1Env(brax_base.Env):
 
     def __init__(self, mj_model: mujoco.MjModel | None = None):
         cfg = self.config
-        # terrain_steps null follows the scene (RandomizationConfig.for_scene): the env keeps the decided rows
-        cfg = self.config = dataclasses.replace(cfg, randomization=cfg.randomization.for_scene(cfg.scene))
         check_config(cfg, self.config_where)
+        scene = scenes.get(cfg.scene)
+        # terrain_steps null follows the scene (RandomizationConfig.for_scene): the env keeps the decided rows
+        cfg = self.config = dataclasses.replace(cfg, randomization=cfg.randomization.for_scene(scene))
         self.n_substeps = int(round(cfg.ctrl_dt / cfg.sim_dt))
         self._check_reward_methods()
 
         if mj_model is None:
-            from vian_jax.sim.robot.model import load_model
-
-            mj_model = load_model(cfg.scene)
+            mj_model = scene.training_model()
         else:
             mj_model = copy.copy(mj_model)
         mj_model.opt.timestep = cfg.sim_dt

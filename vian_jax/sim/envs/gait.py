@@ -101,7 +101,7 @@ class GaitConfig(A1EnvConfig):
     """Configuration of the gait task: the shared fields (`A1EnvConfig`) on Table I's box steps, and the gait's own."""
 
     scene: str = "steps"
-    """Scene variant for vian_jax.sim.robot.model.load_model: 'steps' (Table I's box steps), 'flat', 'full'."""
+    """The ground: a scene of vian_jax.sim.robot.scenes.SCENES, 'steps' (Table I's box steps) or 'flat'."""
     init_phase: float = 0.0
     """Reference phase at the start of every episode [-] (the start pose follows it); a fraction of the
     whole grid, i.e. of the K cycles of a time-indexed reference."""

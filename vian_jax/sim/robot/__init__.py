@@ -1,5 +1,6 @@
-"""The simulated Unitree A1: MJCF loading (:mod:`.model`), constants (:mod:`.constants`) and
-analytic leg kinematics (:mod:`.kinematics`)."""
+"""The simulated Unitree A1: MJCF loading (:mod:`.model`), the scenes a run trains on (:mod:`.scenes`,
+the one list of ``env.scene`` names), constants (:mod:`.constants`) and analytic leg kinematics
+(:mod:`.kinematics`)."""
 
 from vian_jax.sim.robot import constants
 from vian_jax.sim.robot.kinematics import feet_fk, feet_ik, leg_fk, leg_ik

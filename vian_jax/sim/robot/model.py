@@ -1,5 +1,8 @@
 """Loading the A1 scenes (MuJoCo and MJX) and the geometry of the terrain steps.
 
+The low-level loaders: the MJCF files by variant. The grounds a run trains on (``env.scene``) are
+the records of :mod:`vian_jax.sim.robot.scenes`, which build their models with these.
+
 Variants:
     ``"flat"``: assets/a1_mjcf/scene.xml, feet-only contacts, MJX-tuned (training on flat ground).
     ``"full"``: assets/a1_mjcf/scene_full.xml, trunk/hip/thigh/calf also collide (C engine checks).
@@ -18,6 +21,7 @@ made the constraint solver five times larger than on flat ground (experiments/st
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 import jax
@@ -31,11 +35,21 @@ Variant = Literal["flat", "full", "steps"]
 #: Contact slots MJX keeps in the steps scenes (custom numeric ``max_contact_points``): 4 feet x (the
 #: floor + one step); a foot sphere cannot reach two steps, the floor gaps being >= 2 foot radii.
 STEPS_MAX_CONTACTS = 8
-_SCENES = {"flat": c.SCENE_XML, "full": c.SCENE_FULL_XML, "steps": c.SCENE_STEPS_XML}
+#: The MJCF file of each variant.
+_FILES = {"flat": c.SCENE_XML, "full": c.SCENE_FULL_XML, "steps": c.SCENE_STEPS_XML}
+#: The variants that are box steps on another file, with that file (``num_steps`` builds them with MjSpec).
+_STEPS_ON = {"steps": c.SCENE_XML}
+
+
+def compile_file(path: Path) -> mujoco.MjModel:
+    """Compiles the MJCF file ``path``; FileNotFoundError naming it if it is missing."""
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"vian_jax/sim/robot/model.py: scene file {path} is missing")
+    return mujoco.MjModel.from_xml_path(str(path))
 
 
 def load_model(variant: Variant = "flat", num_steps: int | None = None) -> mujoco.MjModel:
-    """Compiles one of the A1 scenes.
+    """Compiles one of the A1 scenes' MJCF files (a run's ground: :func:`vian_jax.sim.robot.scenes.get`).
 
     Args:
         variant: ``"flat"``, ``"full"`` or ``"steps"`` (see the module docstring).
@@ -45,16 +59,14 @@ def load_model(variant: Variant = "flat", num_steps: int | None = None) -> mujoc
     Returns:
         The compiled ``mujoco.MjModel``.
     """
-    if variant not in _SCENES:
-        raise ValueError(f"load_model: variant must be one of {sorted(_SCENES)}, got {variant!r}")
+    if variant not in _FILES:
+        raise ValueError(f"load_model: variant must be one of {sorted(_FILES)}, got {variant!r}")
     if num_steps is not None:
-        if variant != "steps":
-            raise ValueError(f"load_model: num_steps applies to variant 'steps' only, got {variant!r}")
-        return steps_spec(num_steps).compile()
-    path = _SCENES[variant]
-    if not path.is_file():
-        raise FileNotFoundError(f"load_model: scene file {path} for variant {variant!r} is missing")
-    return mujoco.MjModel.from_xml_path(str(path))
+        if variant not in _STEPS_ON:
+            raise ValueError(f"load_model: num_steps applies to variant {' or '.join(map(repr, _STEPS_ON))} only,"
+                             f" got {variant!r}")
+        return steps_spec(num_steps, scene_xml=_STEPS_ON[variant]).compile()
+    return compile_file(_FILES[variant])
 
 
 def load_mjx(variant: Variant = "flat", num_steps: int | None = None):
