@@ -1,6 +1,7 @@
 """Simulation: the A1 in MJX and MuJoCo, its environments, and the controller that runs on the robot.
 
-* `robot`: the MJCF model's loaders, constants (names, gains, limits, timing) and leg kinematics.
+* `robot`: the MJCF model's loaders, the scene registry (`robot.scenes`: what `env.scene` names),
+  constants (names, gains, limits, timing) and leg kinematics.
 * `envs`: what the MJX environments share (`envs.base.A1Env`, `envs.base.A1EnvConfig`; each task's
   own env is in its folder, `vian_jax/tasks/<task>/env.py`) and the training wrappers (`envs.wrappers`).
 * `rewards`: the paper's reward terms; `randomize`: its Table I (domain randomization).
