@@ -43,7 +43,7 @@ def test_help_of_the_backflip_task_lists_its_env():
 
 @pytest.mark.parametrize("cls", [config_lib.TrainConfig, config_lib.PPOConfig, config_lib.EvalConfig,
                                  *(type(tasks.default_config(name)) for name in tasks.NAMES),
-                                 *{tasks.get(name).eval_class for name in tasks.NAMES} - {config_lib.EvalConfig}])
+                                 *{tasks.get(name).eval_class for name in tasks.NAMES} - {None}])
 def test_every_field_carries_a_docstring(cls):
     """The help page is only as good as the docstrings: a new field without one fails here."""
     instance = cls()

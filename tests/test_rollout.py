@@ -8,8 +8,8 @@ from jax.tree_util import Partial
 
 from vian_jax import tasks
 from vian_jax.learn import timing
-from vian_jax.learn import rollout as rollout_lib
-from vian_jax.learn.rollout import rollout
+from vian_jax.sim import rollout as rollout_lib
+from vian_jax.sim.rollout import rollout
 from vian_jax.tasks.gait.record import gait_trace, outcomes_known, trial_metrics
 from vian_jax.motion.reference import sine_reference
 

@@ -245,12 +245,12 @@ def test_the_layer_check_sees_a_late_import_also_through_a_short_name():
              "vian_jax.motion.reference": {"vian_jax.config", "vian_jax.train"}, "vian_jax.sim.robot": set(),
              "vian_jax.sim.envs": {"vian_jax.motion.reference", "vian_jax.tasks"},
              "vian_jax.learn.train": {"vian_jax.sim.envs"}, "vian_jax.tasks": set(),
-             "vian_jax.tasks.pronk.env": {"vian_jax.sim.envs", "vian_jax.learn.rollout"},
-             "vian_jax.tasks.pronk.record": {"vian_jax.tasks.pronk.env", "vian_jax.learn.rollout"},
-             "vian_jax.tasks.pronk.controller": {"vian_jax.tasks"}, "vian_jax.learn.rollout": set()}
+             "vian_jax.tasks.pronk.env": {"vian_jax.sim.envs", "vian_jax.learn.ppo"},
+             "vian_jax.tasks.pronk.record": {"vian_jax.tasks.pronk.env", "vian_jax.learn.ppo"},
+             "vian_jax.tasks.pronk.controller": {"vian_jax.tasks"}, "vian_jax.learn.ppo": set()}
     assert layer_breaks(graph) == ["motion.reference (motion) -> train (learn)", "sim.envs (sim) -> tasks (learn)",
                                    "tasks.pronk.controller (sim) -> tasks (learn)",
-                                   "tasks.pronk.env (sim) -> learn.rollout (learn)"]
+                                   "tasks.pronk.env (sim) -> learn.ppo (learn)"]
     graph["vian_jax.motion.reference"] = {"vian_jax.config"}
     graph["vian_jax.sim.envs"] = {"vian_jax.motion.reference"}
     graph["vian_jax.tasks.pronk.env"] = {"vian_jax.sim.envs"}
@@ -454,6 +454,7 @@ def test_every_task_is_one_folder_registered_once():
     import yaml
 
     from vian_jax import tasks
+    from vian_jax.config import EvalConfig
     from vian_jax.sim import deploy
     from vian_jax.sim.envs.base import A1Env, A1EnvConfig
 
@@ -469,6 +470,8 @@ def test_every_task_is_one_folder_registered_once():
         assert issubclass(task.env_class, A1Env) and issubclass(task.config_class, A1EnvConfig)
         assert isinstance(tasks.default_config(name), task.config_class)
         assert all(callable(f) for f in (task.build_reference, task.index_reference, task.evaluate, task.format_table))
+        assert task.eval_class is None or (issubclass(task.eval_class, EvalConfig)
+                                            and task.eval_class.__module__ == f"{PACKAGE}.tasks.{name}.record")
         defaults = yaml.safe_load(tasks.defaults_path(name).read_text())
         assert defaults["task"] == name
         assert (defaults.get("reference") or {}).get("index") == task.reference_index, (

@@ -65,7 +65,8 @@ def test_the_evaluation_compiled_during_training_fits_the_trained_policy(smoke_r
     """Training compiles its evaluation's rollout with the network's initial parameters
     (train.LaterEvaluation); the trained policy, loaded from the run folder, must have the same
     program key, or the evaluation compiles again (and the time saved is lost)."""
-    from vian_jax.learn import policy, rollout, runs
+    from vian_jax.learn import policy, runs
+    from vian_jax.sim import rollout
     from vian_jax.tasks.gait.record import gait_trace
 
     run_dir, _ = smoke_run

@@ -7,7 +7,8 @@
   (the folder's lock and atomic writes), `timing` and `training_plots`; `sweep` (``python -m
   vian_jax.sweep``, and Hydra's multirun through hydra_plugins/vian_jax_launcher: several trainings at
   once and their seed table).
-* `evaluate` (``python -m vian_jax.evaluate``), with `rollout` (the batched trials) and `sim2sim` (the deployed controller in the MuJoCo C engine).
+* `evaluate` (``python -m vian_jax.evaluate``), with `sim2sim` (the deployed controller in the MuJoCo C engine;
+  the batched MJX trials are `vian_jax.sim.rollout`).
 * `policy` and `export` (the parameters, the NumPy and ONNX policies, the controller's file set),
   `video` and `play`.
 
@@ -17,7 +18,7 @@ This stage reads the simulation and the motion; neither of them reads it.
 from vian_jax._lazy import lazy_attributes
 
 MODULES = ("runs", "train", "ppo", "checkpoints", "distributed", "rundir", "timing", "training_plots", "evaluate",
-           "rollout", "sim2sim", "policy", "export", "video", "play", "selection", "sweep")
+           "sim2sim", "policy", "export", "video", "play", "selection", "sweep")
 NAMES = {"run": "train"}
 __getattr__, __dir__ = lazy_attributes(__name__, MODULES, NAMES)
 __all__ = [*MODULES, *NAMES]

@@ -92,7 +92,7 @@ def make_jax_policy(params: tuple, env, cfg: TrainConfig, deterministic: bool = 
 
 # The inference function of each env's network, by (ppo configuration, deterministic): one object per
 # network, so that two policies of one network have the same tree structure (a compiled rollout of
-# one runs the other: vian_jax.learn.rollout.precompile).
+# one runs the other: vian_jax.sim.rollout.precompile).
 _INFERENCE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 

@@ -127,8 +127,8 @@ def resolved_eval(cfg: TrainConfig):
     it; another task's protocol object is a TypeError."""
     from vian_jax import tasks
 
-    eval_class = tasks.for_run(cfg).eval_class
-    if isinstance(cfg.eval, eval_class):
+    eval_class = tasks.for_run(cfg).eval_class or config_lib.EvalConfig
+    if type(cfg.eval) is eval_class:  # exactly: another task's protocol may be a subclass of the shared one
         ev = cfg.eval
     elif dataclasses.is_dataclass(cfg.eval):
         raise TypeError(f"vian_jax/learn/runs.py resolved_eval: task={cfg.task} expects eval as a {eval_class.__name__},"

@@ -314,7 +314,7 @@ class LaterFigures(_Later):
 class LaterEvaluation(_Later):
     """The evaluation's rollout compiled in a thread while the epochs run (`add(cfg, env, reference)`,
     the run's training env): its env is built and its programs compiled
-    (`vian_jax.learn.rollout.precompile`) with the network's initial parameters; the trained ones run
+    (`vian_jax.sim.rollout.precompile`) with the network's initial parameters; the trained ones run
     in them. `wait` returns that evaluation env (pass it to `evaluate.evaluate(eval_env=...)`), or
     None when it was never started or failed (one line; the evaluation then compiles as before)."""
 
@@ -323,7 +323,8 @@ class LaterEvaluation(_Later):
 
     def _run(self, cfg, env, reference):
         from vian_jax import tasks
-        from vian_jax.learn import policy as policy_lib, rollout, runs
+        from vian_jax.learn import policy as policy_lib, runs
+        from vian_jax.sim import rollout
 
         eval_env = runs.eval_env(cfg, reference, env=env)
         policy = policy_lib.make_jax_policy(policy_lib.template_params(eval_env, cfg), eval_env, cfg,

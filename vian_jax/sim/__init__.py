@@ -6,6 +6,8 @@
   own env is in its folder, `vian_jax/tasks/<task>/env.py`) and the training wrappers (`envs.wrappers`).
 * `rewards`: the paper's reward terms; `randomize`: its Table I (domain randomization).
 * `legs`: the one FK/IK definition, in both JAX and NumPy.
+* `rollout`: batched trials of an env under a policy, one randomized model each (what every task's
+  evaluation runs; compiled once per program, also ahead of time: `rollout.precompile`).
 * `deploy`: the deployed gait controller (`Controller`; a task's own subclass lives in its folder's
   `controller.py`, found by the "module:Class" a run's deploy file gives: `deploy.controller_class`):
   NumPy and onnxruntime only.
@@ -16,7 +18,7 @@ motion's `Reference`.
 
 from vian_jax._lazy import lazy_attributes
 
-MODULES = ("robot", "envs", "rewards", "randomize", "legs", "deploy")
+MODULES = ("robot", "envs", "rewards", "randomize", "legs", "rollout", "deploy")
 NAMES = {
     "A1Env": "envs", "A1EnvConfig": "envs",
     "RandomizationConfig": "randomize", "domain_randomize": "randomize",

@@ -6,8 +6,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from vian_jax.config import EvalConfig
-
 
 def _same_reference(ref: Any, details: Any, cfg: Any) -> Any:
     return ref
@@ -106,11 +104,11 @@ class Task:
     index_reference: Callable[[Any, Any, Any], Any] = _same_reference
     """``(reference, details, cfg) -> reference`` the env plays, after the figures are drawn
     (default: the same reference)."""
-    eval_class: type = EvalConfig
-    """The evaluation protocol's dataclass, `vian_jax.config.EvalConfig` (the fields every task shares:
-    trials, seed, randomization, policy mode, time limit) or a subclass with the task's own fields
-    (one docstring each, units in brackets; its ``check`` extends the shared one); ``eval.KEY=VALUE``
-    sets them (vian_jax.learn.runs.resolved_eval)."""
+    eval_class: type | None = None
+    """The evaluation protocol's dataclass: a subclass of `vian_jax.config.EvalConfig` (the fields every
+    task shares: trials, seed, randomization, policy mode, time limit) with the task's own fields (one
+    docstring each, units in brackets; its ``check`` extends the shared one); None: `EvalConfig`
+    itself. ``eval.KEY=VALUE`` sets them (vian_jax.learn.runs.resolved_eval)."""
     eval_env_config: Callable[[Any, Any], Any] = _same_env_config
     """``(env_cfg, ev) -> env_cfg``: the env configuration the evaluation runs in, from the run's own
     (an instance of :attr:`config_class`) and its protocol ``ev`` (an :attr:`eval_class`; default: the

@@ -310,7 +310,7 @@ class A1Env(brax_base.Env):
     def randomization_fn(self):
         """Brax ``randomization_fn(model, rng)`` for this env's rows, or None when randomization is off.
         The same function object on every call while the rows stay the same object (a compiled rollout
-        that closes over it is found again: vian_jax.learn.rollout.precompile)."""
+        that closes over it is found again: vian_jax.sim.rollout.precompile)."""
         rows = self.config.randomization
         if not rows.enabled:
             return None

@@ -49,7 +49,7 @@ def rollout_backflip(env, policy: Callable, rng: jax.Array, num_trials: int, num
     Brax's ``(model, rng) -> (model, in_axes)``, one model per trial. Keys: :data:`TRACE_KEYS`, and
     ``alive`` (1 while the trial's episode has not ended before the step) and ``done``.
     """
-    from vian_jax.learn.rollout import rollout
+    from vian_jax.sim.rollout import rollout
 
     if num_trials < 1 or num_steps < 1:
         raise ValueError(f"{_FILE} rollout_backflip: expected num_trials >= 1 and num_steps >= 1, got {num_trials}, {num_steps}")

@@ -123,7 +123,7 @@ def evaluate_gait(env, policy, ev, num_trials: int | None = None, randomization_
     with `policy` in `env` (already the evaluation's env: vian_jax.learn.runs.eval_env), one model per
     trial from `randomization_fn` (default: the env's own, None where its randomization is off);
     the summary, the protocol and the per-trial measures."""
-    from vian_jax.learn.rollout import rollout
+    from vian_jax.sim.rollout import rollout
 
     n = num_trials or ev.num_trials
     steps = int(round(ev.time_limit / env.dt))
