@@ -440,3 +440,18 @@ def test_a_labelled_data_clip_names_its_run_folder_after_the_video():
     assert config_lib.clip_stem("proj/labeled-data/walk1/CollectedData_anna.csv") == "walk1"
     assert config_lib.clip_stem("videos/walk1DLC_resnet50.h5") == "walk1DLC_resnet50"
     assert config_lib.clip_stem("horse_walk") == "horse_walk"
+
+
+def test_a_run_folder_recording_a_field_its_task_has_not_is_refused_by_file_and_field(tmp_path):
+    """config.yaml of a backflip run from before the tasks owned their evaluation recorded the gait's
+    eval.distance and eval.corridor: loading it names the file and the field, and drops nothing."""
+    from vian_jax import config as config_lib
+    from vian_jax.learn import runs
+
+    text = config_lib.to_yaml(runs.prepare(config_lib.compose(["task=backflip"])))
+    (tmp_path / "config.yaml").write_text(text.replace("eval:\n", "eval:\n  distance: 10.0\n  corridor: 1.0\n", 1))
+    with pytest.raises(ValueError, match=rf"^{tmp_path}/config.yaml: eval.distance: no such field of task=backflip's"
+                                         r" evaluation \(EvalConfig\); expected one of num_trials, "):
+        runs.load_config(tmp_path)
+    (tmp_path / "config.yaml").write_text(text)
+    assert runs.load_config(tmp_path, ["eval.seed=5"]).eval.seed == 5

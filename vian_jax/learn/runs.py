@@ -36,8 +36,15 @@ __all__ = ["build_reference", "clip_path", "eval_env", "load_clip", "load_config
 
 def load_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
     """RUN_DIR/config.yaml as a checked `TrainConfig`, with `key=value` `overrides` applied and its
-    `env` resolved (:func:`prepare`)."""
-    return prepare(config_lib.from_yaml(Path(run_dir) / "config.yaml", list(overrides)))
+    `env` and `eval` resolved (:func:`prepare`); a field its task has not (an override's, or one that
+    an older version recorded) is a ValueError naming the file and the field."""
+    path = Path(run_dir) / "config.yaml"
+    cfg = config_lib.from_yaml(path, list(overrides))
+    try:
+        return prepare(cfg)
+    except ValueError as err:  # a field the run's task has not: name the file it came from
+        text = str(err)
+        raise ValueError(text if text.startswith(str(path)) else f"{path}: {text}") from None
 
 
 def load_reference(run_dir: str | Path):
