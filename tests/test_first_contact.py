@@ -102,3 +102,14 @@ def test_smoke_note_says_what_the_preset_cannot_show():
     note = cli.smoke_note(config_lib.compose(["gait=horse", "preset=smoke"]))
     assert "4 trials" in note and "a trial of 2 s cannot cover the task's 10 m" in note
     assert "success 0.00 is expected" in note and "20 randomized trials" in note
+
+
+def test_help_of_a_multirun_composes_the_first_of_each_sweep():
+    """`python -m vian_jax.train -m gait=dog,horse seed=0,1,2 --help` shows the first job's values
+    (it used to end in a Hydra lexer traceback on `-m`)."""
+    assert cli.first_of_each_sweep(["gait=dog,horse", "seed=0,1,2", "ppo.num_envs=64", "seed=range(3)"]) == [
+        "gait=dog", "seed=0", "ppo.num_envs=64", "seed=0"]
+    with pytest.raises(ValueError, match=r"seed=\[1: not a valid override"):
+        cli.first_of_each_sweep(["seed=[1"])
+    page = cli.train_help(cli.first_of_each_sweep(["gait=dog,horse", "seed=3,4"]))
+    assert "clip=dog_trot" in page and "\n  seed=3\n" in page

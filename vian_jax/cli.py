@@ -158,6 +158,26 @@ def config_groups() -> dict[str, list[str]]:
     }
 
 
+def first_of_each_sweep(overrides: list[str]) -> list[str]:
+    """`overrides` with each of Hydra's sweeps (`seed=0,1,2`, `gait=horse,dog`, `x=range(3)`) replaced
+    by its first value: what the `--help` page of a multirun (`-m`) composes. An override Hydra's
+    parser refuses is a ValueError naming it."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser, out = OverridesParser.create(), []
+    for text in overrides:
+        try:
+            override = parser.parse_override(text)
+        except HydraException as err:
+            raise ValueError(f"{text}: not a valid override ({str(err).splitlines()[0]})") from None
+        if override.is_sweep_override():
+            first = next(iter(override.sweep_string_iterator()))
+            text = f"{override.get_key_element()}={first}"
+        out.append(text)
+    return out
+
+
 def train_help(overrides: list[str] | tuple[str, ...] = ()) -> str:
     """The page of `python -m vian_jax.train [overrides] --help`: groups, then every field of the
     run's configuration and of its task's environment, each with its value as composed from

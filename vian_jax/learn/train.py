@@ -586,7 +586,8 @@ def main(argv: list[str] | None = None) -> None:
     if argv is not None:
         sys.argv = [sys.argv[0], *argv]
     if "--help" in sys.argv[1:] or "-h" in sys.argv[1:]:  # our fields and their docstrings, not Hydra's page
-        print(cli.train_help([a for a in sys.argv[1:] if a not in ("--help", "-h")]))
+        with cli.cli_errors(ValueError):
+            print(cli.train_help(cli.first_of_each_sweep([a for a in sys.argv[1:] if not a.startswith("-")])))
         return
     with cli.cli_errors(ValueError):
         _check_command_line(sys.argv[1:])  # before Hydra makes the run folder or prints its own errors
