@@ -249,10 +249,14 @@ def test_play_of_a_backflip_ghosts_the_reference_on_the_env_clock(flip_run_dir):
     from vian_jax import config as config_lib
     from vian_jax.learn import play, sim2sim
 
+    from vian_jax.learn import runs
+    from vian_jax.tasks.backflip import record
+
     walk, markers, steps = play.player(flip_run_dir)
     assert type(walk.ctrl).__name__ == "BackflipController"
-    mjx = json.loads((flip_run_dir / "eval.json").read_text())
-    assert steps == round(mjx["protocol"]["duration_s"] / walk.ctrl.dt)  # the plan, hold_time and 1 s
+    cfg = runs.load_config(flip_run_dir, ["eval.time_limit=null"])  # the backflip's own trial (smoke's is 2 s)
+    env = runs.eval_env(cfg, runs.load_reference(flip_run_dir), randomize=False)
+    assert steps == record.c_engine_steps(env, cfg)  # the env's plan, hold_time and 1 s: the deploy file's plan agrees
     ecfg = sim2sim.env_config(config_lib.from_yaml(flip_run_dir / "config.yaml"))
     assert ecfg.reward.reference_clock == "time"
     ref = np.load(flip_run_dir / "reference.npz")

@@ -294,7 +294,9 @@ def _trial_job(args) -> dict[str, np.ndarray]:
 def rollouts(run_dir: str | Path, cfg: TrainConfig, num_trials: int, num_steps: int, physics_dt: float = PHYSICS_DT,
              pert: Perturbation = Perturbation(), workers: int = 2) -> dict[str, np.ndarray]:
     """All trials' per-step arrays stacked as (steps, trials, ...), trials over ``workers`` processes."""
-    ev, rcfg = cfg.eval, _randomization(cfg)
+    from vian_jax.learn import runs
+
+    ev, rcfg = runs.resolved_eval(cfg), _randomization(cfg)
     setups = sample_trials(c_engine_model(env_config(cfg).scene, physics_dt), rcfg, num_trials, ev.seed, physics_dt)
     jobs = [(str(run_dir), cfg, s, num_steps, physics_dt, pert) for s in setups]
     if workers > 1 and num_trials > 1:
@@ -310,8 +312,10 @@ def rollouts(run_dir: str | Path, cfg: TrainConfig, num_trials: int, num_steps: 
 
 def _randomization(cfg: TrainConfig):
     """The evaluation's randomization rows: the run's, all off unless both cfg.randomize and eval.randomize."""
+    from vian_jax.learn import runs
+
     rcfg = env_config(cfg).randomization
-    return dataclasses.replace(rcfg, enabled=rcfg.enabled and cfg.randomize and cfg.eval.randomize)
+    return dataclasses.replace(rcfg, enabled=rcfg.enabled and cfg.randomize and runs.resolved_eval(cfg).randomize)
 
 
 def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = None, out: str | Path | None = None,
@@ -324,6 +328,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
     from vian_jax.learn import export, runs
     from vian_jax.motion.reference import load_reference
 
+    cfg = runs.prepare(cfg)  # a config.yaml read as it is stored, too
     task, protocol = c_engine_protocol(cfg, run_dir)
     run_dir = Path(run_dir)
     if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():

@@ -84,11 +84,11 @@ class BackflipController(deploy.Controller):
         self.intervals = np.asarray(plan["intervals"], np.float64)
         self.num_keys = int(self.poses.shape[0])
         if self.poses.ndim != 2 or self.poses.shape[1] != 12 or self.intervals.shape != (self.num_keys - 1,):
-            raise DeployFileError(f"{path}: field 'plan' must hold poses (K, 12) and intervals (K - 1,), got"
+            raise deploy.DeployFileError(f"{path}: field 'plan' must hold poses (K, 12) and intervals (K - 1,), got"
                                   f" {self.poses.shape} and {self.intervals.shape}")
         expected = 12 * self.history + 33 + self.num_keys + 1 + 13
         if self.obs_size != expected or self.action_size != 13:
-            raise DeployFileError(f"{path}: observation_size {self.obs_size} / action_size {self.action_size} do not match"
+            raise deploy.DeployFileError(f"{path}: observation_size {self.obs_size} / action_size {self.action_size} do not match"
                                   f" the backflip layout with history {self.history} and {self.num_keys} key frames"
                                   f" (expected {expected} / 13)")
         action = deploy.spec_field(spec, "action", path)
@@ -129,7 +129,7 @@ class BackflipController(deploy.Controller):
         self._checked(r.dq, (12,), "dq")
         gyro = self._checked(r.gyro, (3,), "gyro")
         quat = self._checked(r.quat, (4,), "quat")
-        gravity, _ = quat_gravity_yaw(quat)
+        gravity, _ = deploy.quat_gravity_yaw(quat)
         if self.q_hist is None:
             self.q_hist = np.tile(q, (self.history, 1))
         else:
@@ -144,7 +144,7 @@ class BackflipController(deploy.Controller):
     def map_action(self, action: np.ndarray) -> tuple[np.ndarray, float]:
         """Joint offsets (12,) [rad] and the interval factor of an action (13,) (backflip.map_action)."""
         action = np.clip(action, -1.0, 1.0)
-        return action[:12] * self.joint_range, float(unit_interval_map(action[12], self.interval_range, 1.0))
+        return action[:12] * self.joint_range, float(deploy.unit_interval_map(action[12], self.interval_range, 1.0))
 
     def step(self, r: deploy.Reading) -> FlipCommand:
         """One control period: reading -> observation -> policy -> key-frame targets and clock -> joint targets."""
