@@ -106,7 +106,7 @@ def for_run(cfg: Any) -> Task:
     """The task of the run configuration ``cfg`` (a `vian_jax.config.TrainConfig`), checked against
     it: a registered name and a reference index the task plays by; a ValueError naming the field
     and what was expected otherwise. The registry is the one list of task names: the configuration
-    itself does not know them (vian_jax.config imports no task)."""
+    itself does not know them (vian_jax.config reads this registry's names for the Hydra defaults alone)."""
     if cfg.task not in REGISTRY:
         raise ValueError(f"task={cfg.task!r}: expected one of {', '.join(REGISTRY)} (vian_jax.tasks.REGISTRY)")
     task = REGISTRY[cfg.task]
