@@ -168,7 +168,7 @@ class BackflipConfig(A1EnvConfig):
     """Configuration of the backflip task: the shared fields (`A1EnvConfig`) on flat ground, and the backflip's own."""
 
     scene: str = "flat"
-    """Scene variant for vian_jax.sim.robot.model.load_model ('flat': feet-only contacts + geometric crash check)."""
+    """The ground: a scene of vian_jax.sim.robot.scenes.SCENES ('flat': feet-only contacts + geometric crash check)."""
     contact_threshold: float = 0.005
     """A foot touches when its clearance (or contact distance) is below this [m]."""
     solver_iterations: int = 2

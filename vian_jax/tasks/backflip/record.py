@@ -114,9 +114,12 @@ def summarize_backflip(trials: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def trial_duration(env) -> float:
-    """A trial's default length [s]: the nominal plan, ``success.hold_time`` and 1 s."""
-    return float(env.nominal_duration + env.config.success.hold_time + 1.0)
+def trial_steps(env, duration: float | None = None) -> int:
+    """A trial's control periods: ``duration`` [s], by default the nominal plan, ``success.hold_time``
+    and 1 s, in whole periods (rounded up)."""
+    if duration is None:
+        duration = float(env.nominal_duration + env.config.success.hold_time + 1.0)
+    return int(math.ceil(duration / env.dt))
 
 
 def evaluate_backflip(env, policy: Callable, *, num_trials: int = 20, seed: int = 1234, duration: float | None = None,
@@ -140,7 +143,7 @@ def evaluate_backflip(env, policy: Callable, *, num_trials: int = 20, seed: int 
         the ``protocol`` and ``trials`` (per-trial dicts of :func:`trial_metrics`).
     """
     cfg = env.config
-    steps = int(math.ceil((trial_duration(env) if duration is None else duration) / env.dt))
+    steps = trial_steps(env, duration)
     rfn = env.randomization_fn if randomization_fn is None else randomization_fn
     traj = rollout_backflip(env, policy, jax.random.PRNGKey(seed), num_trials, steps, rfn)
     trials = trial_metrics(traj, float(env.dt), float(cfg.success.hold_time))
@@ -181,14 +184,13 @@ def open_loop_check(env=None, *, duration: float | None = None, mass_scale: floa
     import mujoco
 
     from vian_jax.tasks.backflip import env as bf
-    from vian_jax.sim.robot import constants as c, kinematics
-    from vian_jax.sim.robot.model import load_model
+    from vian_jax.sim.robot import constants as c, kinematics, scenes
 
     if env is None:
         plain = BackflipConfig()
         env = BackflipEnv(config=dataclasses.replace(plain, randomization=dataclasses.replace(plain.randomization, enabled=False)))
     cfg = env.config
-    m = load_model("full")
+    m = scenes.get(cfg.scene).c_engine_model()  # the full-collision model of the env's ground
     m.opt.timestep = cfg.sim_dt
     if mass_scale != 1.0:
         m.body_mass[1:] *= mass_scale
@@ -205,7 +207,7 @@ def open_loop_check(env=None, *, duration: float | None = None, mass_scale: floa
 
     n_sub = env.n_substeps
     delay = int(round(latency_s / cfg.sim_dt))
-    steps = int(math.ceil((trial_duration(env) if duration is None else duration) / cfg.ctrl_dt))
+    steps = trial_steps(env, duration)
     seg, s = jnp.ones((), jnp.int32), jnp.zeros(())
     q_from = jnp.asarray(q0, jnp.float32)
     poses = jnp.asarray(env.plan.poses)
@@ -379,8 +381,7 @@ def c_engine_trial(walk, env, measure, num_steps: int) -> dict[str, np.ndarray]:
 def c_engine_steps(env, cfg) -> int:
     """A trial's control periods: those of :func:`evaluate_backflip` (``eval.time_limit``, by default the
     nominal plan, hold_time and 1 s)."""
-    duration = trial_duration(env) if cfg.eval.time_limit is None else cfg.eval.time_limit
-    return int(math.ceil(duration / env.dt))
+    return trial_steps(env, cfg.eval.time_limit)
 
 
 def c_engine_results(traj: dict, env, cfg, protocol: dict) -> dict[str, Any]:
