@@ -337,16 +337,20 @@ TASK_FREE = ("learn.train", "learn.evaluate", "learn.video", "learn.runs", "lear
              "sim.deploy", "config", "cli")
 
 
-def _task_name_branches(path: Path) -> list[str]:
-    """`x.task == "..."`, `x.task in (...)`, `d.get("task") != "..."` and the like in a module: lines."""
+def _text_branches(path: Path, field: str, bare_names: tuple[str, ...] = ()) -> list[str]:
+    """Lines of a module that compare ``field`` to text: `x.<field> == "..."`, `x.<field> in (...)`,
+    `d["<field>"] != ...`, `d.get("<field>") == ...`, a bare name of ``bare_names`` compared so, and
+    `match x.<field>: case "...":`."""
 
-    def names_task(node: ast.expr) -> bool:
+    def names_field(node: ast.expr) -> bool:
+        if isinstance(node, ast.Name):
+            return node.id in bare_names
         if isinstance(node, ast.Attribute):
-            return node.attr == "task"
+            return node.attr == field
         if isinstance(node, ast.Subscript):
-            return isinstance(node.slice, ast.Constant) and node.slice.value == "task"
+            return isinstance(node.slice, ast.Constant) and node.slice.value == field
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get":
-            return bool(node.args) and isinstance(node.args[0], ast.Constant) and node.args[0].value == "task"
+            return bool(node.args) and isinstance(node.args[0], ast.Constant) and node.args[0].value == field
         return False
 
     def is_text(node: ast.expr) -> bool:
@@ -354,13 +358,25 @@ def _task_name_branches(path: Path) -> list[str]:
             return isinstance(node.value, str)
         return isinstance(node, (ast.Tuple, ast.List, ast.Set)) and all(is_text(e) for e in node.elts)
 
+    def text_pattern(node: ast.pattern) -> bool:
+        if isinstance(node, ast.MatchValue):
+            return is_text(node.value)
+        return isinstance(node, ast.MatchOr) and any(text_pattern(p) for p in node.patterns)
+
     found = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Compare):
             sides = [node.left, *node.comparators]
-            if any(names_task(s) for s in sides) and any(is_text(s) for s in sides):
-                found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
-    return found
+            if any(names_field(s) for s in sides) and any(is_text(s) for s in sides):
+                found.append((node.lineno, f"{path.name}:{node.lineno}: {ast.unparse(node)}"))
+        elif isinstance(node, ast.Match) and names_field(node.subject) and any(text_pattern(c.pattern) for c in node.cases):
+            found.append((node.lineno, f"{path.name}:{node.lineno}: match {ast.unparse(node.subject)}"))
+    return [line for _, line in sorted(found)]
+
+
+def _task_name_branches(path: Path) -> list[str]:
+    """`x.task == "..."`, `x.task in (...)`, `d.get("task") != "..."` and the like in a module: lines."""
+    return _text_branches(path, "task")
 
 
 def test_the_pipeline_modules_do_not_branch_on_the_task():
@@ -387,37 +403,7 @@ def _scene_name_branches(path: Path) -> list[str]:
     """`cfg.scene == "steps"`, `scene in ("flat", "full")`, `variant != "steps"`, `d.get("scene") == ...`,
     `match scene: case "flat":` and the like in a module: lines. `scene` in any shape; `variant` as a bare
     name only (the loaders' parameter; `cfg.variant` is the reference's variant, not a scene)."""
-
-    def names_scene(node: ast.expr) -> bool:
-        if isinstance(node, ast.Name):
-            return node.id in ("scene", "variant")
-        if isinstance(node, ast.Attribute):
-            return node.attr == "scene"
-        if isinstance(node, ast.Subscript):
-            return isinstance(node.slice, ast.Constant) and node.slice.value == "scene"
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "get":
-            return bool(node.args) and isinstance(node.args[0], ast.Constant) and node.args[0].value == "scene"
-        return False
-
-    def is_text(node: ast.expr) -> bool:
-        if isinstance(node, ast.Constant):
-            return isinstance(node.value, str)
-        return isinstance(node, (ast.Tuple, ast.List, ast.Set)) and bool(node.elts) and all(is_text(e) for e in node.elts)
-
-    def text_pattern(node: ast.pattern) -> bool:
-        if isinstance(node, ast.MatchValue):
-            return is_text(node.value)
-        return isinstance(node, ast.MatchOr) and any(text_pattern(p) for p in node.patterns)
-
-    found = []
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.Compare):
-            sides = [node.left, *node.comparators]
-            if any(names_scene(s) for s in sides) and any(is_text(s) for s in sides):
-                found.append((node.lineno, f"{path.name}:{node.lineno}: {ast.unparse(node)}"))
-        elif isinstance(node, ast.Match) and names_scene(node.subject) and any(text_pattern(c.pattern) for c in node.cases):
-            found.append((node.lineno, f"{path.name}:{node.lineno}: match {ast.unparse(node.subject)}"))
-    return [line for _, line in sorted(found)]
+    return _text_branches(path, "scene", bare_names=("scene", "variant"))
 
 
 def test_no_module_but_the_scene_registry_branches_on_a_scene_name():
