@@ -42,3 +42,35 @@ def test_brax_ppo_trains_on_current_jax():
     assert "eval/episode_reward" in metrics
     flat = jax.tree_util.tree_leaves(params)
     assert all(bool(jnp.all(jnp.isfinite(x))) for x in flat)
+
+
+def test_the_running_versions_are_in_the_declared_ranges():
+    """pyproject's ranges are the tested ones: the suite fails where it runs on a Python, JAX, MuJoCo,
+    MJX or Brax outside them (CI's Python 3.11, the GPU machine's Python 3.12)."""
+    import platform
+    import tomllib
+    from importlib import metadata
+    from pathlib import Path
+
+    from packaging.requirements import Requirement
+    from packaging.specifiers import SpecifierSet
+
+    project = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]
+    assert platform.python_version() in SpecifierSet(project["requires-python"])
+    declared = {Requirement(r).name: Requirement(r).specifier for r in project["dependencies"]}
+    for name in ("jax", "mujoco", "mujoco-mjx", "brax"):
+        assert declared[name], f"{name}: no version range declared"
+        assert metadata.version(name) in declared[name], (name, metadata.version(name), str(declared[name]))
+
+
+def test_the_shim_is_needed_on_the_declared_jax():
+    """Brax 0.14.2's PPO calls jax.device_put_replicated, which every JAX of the declared range lacks
+    (checked in a fresh interpreter: nothing here has installed the shim there)."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import jax; print(hasattr(jax, 'device_put_replicated'))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr[-2000:]

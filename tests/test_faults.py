@@ -374,16 +374,16 @@ def test_a_truncated_h5_says_it_is_cut_short(tmp_path, capfd):
 
 
 def test_export_without_the_deploy_extra_gives_the_install_line(tmp_path, monkeypatch, capfd):
-    """Before: a bare `from jax2onnx import to_onnx` traceback. (sys.modules[name] = None is how Python
-    itself marks a module that cannot be imported: the import raises ModuleNotFoundError naming it.)"""
+    """Before: a bare import traceback. (sys.modules[name] = None is how Python itself marks a module
+    that cannot be imported: the import raises ModuleNotFoundError naming it.)"""
     from vian_jax.learn import export
 
     (tmp_path / "config.yaml").write_text("")  # a run folder, for the argument check; nothing of it is read
-    monkeypatch.setitem(sys.modules, "jax2onnx", None)
+    monkeypatch.setitem(sys.modules, "onnx", None)
     with pytest.raises(SystemExit) as exit_info:
         export.main([str(tmp_path)])
     out, err = capfd.readouterr()
-    line = _one_error_line(exit_info.value.code, out + err, "jax2onnx", "pip install -e '.[deploy]'")
+    line = _one_error_line(exit_info.value.code, out + err, "onnx", "pip install -e '.[deploy]'")
     assert "the deploy extra" in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml"]
 

@@ -94,3 +94,38 @@ def test_a_launcher_setting_out_of_range_is_one_error_line(tmp_path):
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert proc.stderr.strip().splitlines() == ["[vian_jax] error: hydra.launcher.par=0: expected a number of trainings at a time >= 1"]
     assert not (tmp_path / "sweep").exists()
+
+
+def test_a_run_whose_export_failed_is_a_row_with_its_mjx_result_and_no_c_engine(tmp_path):
+    """The training ended done with its policy and eval.json; its export failed (timings.json
+    failed_steps): the table keeps its MJX success, marks the C engine 'export failed' and says why."""
+    run = _run_folder(tmp_path, "a0", seed=0, mjx=0.95, engine=None, seconds=120, epoch=62)
+    timings = json.loads((run / "timings.json").read_text())
+    cause = "TypeError: Var.__init__() takes 2 positional arguments but 4 were given"
+    (run / "timings.json").write_text(json.dumps({**timings, "failed_steps": {"export": cause}}))
+    assert sweep.export_failure(run) == cause
+    summary = sweep.summarize(sweep.find_runs([tmp_path]))
+    table = sweep.format_table(summary)
+    row = next(line for line in table.splitlines() if line.startswith("| gait horse_walk vian |"))
+    assert "| 0.95 | export failed | 0: 0.95/- |" in row, row
+    assert f"seed 0: export failed ({cause}); no C-engine evaluation" in row
+    (run / "policy.onnx").write_bytes(b"written since by python -m vian_jax.export")
+    assert sweep.export_failure(run) is None
+
+
+def test_the_table_shows_each_seed_and_the_versions_that_differ_between_rows(tmp_path):
+    for name, seed, lr, jax_version in (("a0", 0, 1e-3, "0.10.2"), ("a1", 1, 1e-3, "0.10.2"), ("b0", 0, 3e-4, "0.11.2")):
+        run = _run_folder(tmp_path, name, seed=seed, lr=lr, mjx=0.9 + 0.05 * seed, engine=1.0, seconds=100, epoch=62)
+        timings = json.loads((run / "timings.json").read_text())
+        timings["versions"] = {"python": "3.11.7", "jax": jax_version, "mujoco": "4.2.0"}
+        (run / "timings.json").write_text(json.dumps(timings))
+    table = sweep.format_table(sweep.summarize(sweep.find_runs([tmp_path])))
+    assert "| per seed (MJX/C engine) |" in table and "| versions |" in table
+    a = next(line for line in table.splitlines() if "learning_rate=0.001" in line)
+    assert "| 0: 0.90/1.00, 1: 0.95/1.00 |" in a and a.endswith("| jax 0.10.2 |"), a
+    b = next(line for line in table.splitlines() if "learning_rate=0.0003" in line)
+    assert b.endswith("| jax 0.11.2 |"), b
+    assert "Versions of every run: mujoco 4.2.0, python 3.11.7." in table
+    # one version everywhere: no versions column
+    for run in (tmp_path / "a0", tmp_path / "a1"):
+        assert "| versions |" not in sweep.format_table(sweep.summarize([run]))

@@ -67,3 +67,14 @@ def test_later_figures_draw_in_a_thread_and_a_failure_is_one_line(tmp_path, caps
     assert broken.wait() == []  # never started: drawn (and failed) at the wait, the run goes on
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"[vian_jax] figures not written to {tmp_path / 'broken'}: "), err
+
+
+def test_package_versions_are_read_from_the_installed_metadata():
+    from importlib import metadata
+
+    from vian_jax.learn.timing import RECORDED_PACKAGES, package_versions
+
+    versions = package_versions()
+    assert set(versions) == {"python", *RECORDED_PACKAGES}
+    assert versions["jax"] == metadata.version("jax") and versions["brax"] == metadata.version("brax")
+    assert package_versions(("no-such-distribution-here",))["no-such-distribution-here"] is None

@@ -360,3 +360,44 @@ def test_a_real_near_side_clip_trains_end_to_end(tmp_path):
     assert results["num_trials"] == 4 and np.isfinite(results["mean_speed"])
     cfg = config_lib.from_yaml(run_dir / "config.yaml")
     assert cfg.fps == 100 and set(cfg.mapping) == {"head", "rump", "FL", "RL"}
+
+
+#: What jax2onnx 0.12.5 raised on jax 0.11.2 (the GPU machine, 2026-12-24) in every run's export.
+_JAX2ONNX_ERROR = "Var.__init__() takes 2 positional arguments but 4 were given"
+
+
+def test_a_failed_export_or_video_never_fails_the_trained_run(tmp_path):
+    """The export and the video raise (the export as jax2onnx did on jax 0.11): the run still ends done
+    (exit 0) with its policy, eval.json and timings.json, one line per failed step naming the command
+    that writes its files once fixed, the failures recorded; the seed table marks the export; the
+    export command then writes policy.onnx."""
+    run_dir = tmp_path / "broken_export"
+    code = ("import sys\n"
+            "from vian_jax.learn import export, video\n"
+            f"def broken(*args, **kwargs): raise TypeError({_JAX2ONNX_ERROR!r})\n"
+            "def no_gl(*args, **kwargs): raise RuntimeError('no OpenGL context')\n"
+            "export.export_deploy, video.rollout_video = broken, no_gl\n"
+            "from vian_jax.learn import train\n"
+            "train.main(sys.argv[1:])\n")
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.run([sys.executable, "-c", code, *GAIT_ARGS, "preset=smoke", f"run_dir={run_dir}"],
+                          capture_output=True, text=True, timeout=1200, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    lines = proc.stdout.strip().splitlines()
+    assert (f"[vian_jax] export failed (TypeError: {_JAX2ONNX_ERROR}); the trained policy and eval.json are kept; once"
+            f" fixed, python -m vian_jax.export {run_dir} writes its files; traceback in {run_dir / 'failed_export.txt'}") in lines
+    assert any(line.startswith("[vian_jax] video failed (RuntimeError: no OpenGL context)") for line in lines), lines[-8:]
+    done = [line for line in lines if line.startswith("[vian_jax] done in ")]
+    assert len(done) == 1 and done[0].endswith("(without export, video: see the lines above)"), lines[-8:]
+    assert "Traceback" not in proc.stderr and _JAX2ONNX_ERROR in (run_dir / "failed_export.txt").read_text()
+    for name in ("eval.json", "policy/params.msgpack", "policy_export.npz", "selection.json"):
+        assert (run_dir / name).exists(), name
+    assert not (run_dir / "FAILED").exists() and not (run_dir / "policy.onnx").exists()
+    timings = json.loads((run_dir / "timings.json").read_text())
+    assert timings["failed_steps"] == {"export": f"TypeError: {_JAX2ONNX_ERROR}", "video": "RuntimeError: no OpenGL context"}
+    assert timings["versions"]["jax"] == timings["jax"] and timings["versions"]["mujoco-mjx"]
+    table = _cli("vian_jax.sweep", str(run_dir)).stdout
+    assert "| export failed |" in table and f"seed 0: export failed (TypeError: {_JAX2ONNX_ERROR}); no C-engine evaluation" in table
+    out = _cli("vian_jax.export", str(run_dir)).stdout
+    assert f"[vian_jax] wrote {run_dir / 'policy.onnx'}" in out and (run_dir / "policy_deploy.json").exists()
+    assert "export failed" not in _cli("vian_jax.sweep", str(run_dir)).stdout

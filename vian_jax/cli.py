@@ -2,7 +2,7 @@
 
 :func:`quiet_third_party` silences what the libraries under us print on every run and that says
 nothing about it (PyOpenGL's missing accelerator, MJX's optional Warp backend, MJX's device
-choice, JAX's TPU probe, the ONNX exporter's progress); warnings and errors of every library, and
+choice, JAX's TPU probe); warnings and errors of every library, and
 all of our own lines, still show. :func:`train_help` is `python -m vian_jax.train --help`: every configuration field with its
 composed value and the docstring that the dataclass carries under it, the env's fields included.
 :func:`cli_errors` turns a command's expected errors into one line and an exit code.
@@ -29,12 +29,11 @@ ERROR_EXIT = 2
 #: Set to 1 to see the traceback of an error that the command line otherwise prints as one line.
 DEBUG_ENV = "VIAN_DEBUG"
 #: Loggers whose INFO lines we drop (their warnings still show): PyOpenGL's "No OpenGL_accelerate
-#: module loaded", JAX's "Unable to initialize backend 'tpu'", and jax2onnx's and onnx_ir's lines
-#: of the policy's ONNX export ("JAX2ONNX_MAXTEXT_SRC not set", "Removed 14 unused nodes").
-QUIET_LOGGERS: tuple[str, ...] = ("OpenGL.acceleratesupport", "jax._src.xla_bridge", "jax2onnx", "onnx_ir")
+#: module loaded", JAX's "Unable to initialize backend 'tpu'".
+QUIET_LOGGERS: tuple[str, ...] = ("OpenGL.acceleratesupport", "jax._src.xla_bridge")
 #: Packages that log INFO lines on the root logger itself: MJX ("Using JAX default device: cpu:0.",
-#: once per model put on the device) and jax2onnx ("Converting JAX function to ONNX model ...").
-ROOT_INFO_SOURCES: tuple[str, ...] = ("/mujoco/mjx/", "/jax2onnx/")
+#: once per model put on the device).
+ROOT_INFO_SOURCES: tuple[str, ...] = ("/mujoco/mjx/",)
 #: Lines that `import mujoco.mjx` prints where the optional Warp backend is not installed.
 WARP_LINES: tuple[str, ...] = ("Failed to import warp:", "Failed to import mujoco_warp:")
 
@@ -252,7 +251,7 @@ def cli_errors(*kinds: type[BaseException]):
 
 #: The optional extras (pyproject.toml's [project.optional-dependencies]) and the modules each brings.
 EXTRAS: dict[str, tuple[str, ...]] = {
-    "deploy": ("jax2onnx", "onnx", "onnxruntime"), "h5": ("tables", "pandas"), "tb": ("tensorboard",),
+    "deploy": ("onnx", "onnxruntime"), "h5": ("tables", "pandas"), "tb": ("tensorboard",),
     "formats": ("movement",),
 }
 

@@ -139,31 +139,168 @@ def onnx_policy_fn(params: tuple, env, cfg: TrainConfig):
     return fn
 
 
-def export_onnx_policy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> Path:
-    """Converts the policy (:func:`onnx_policy_fn`) with jax2onnx and writes RUN_DIR/policy.onnx.
+#: The ONNX operator set the graph is written in (onnxruntime 1.19 and later run it).
+ONNX_OPSET = 17
+#: The largest |ONNX - JAX| action difference a written policy.onnx may have (float32 both).
+ONNX_TOLERANCE = 1e-5
+
+
+class ExportError(ValueError):
+    """A policy that cannot be exported as asked (non-finite weights, a graph that does not match the
+    JAX policy); the message names the file."""
+
+
+def _normalizer_arrays(params: tuple, cfg: TrainConfig, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The observation normalizer's (mean, std) for the 'state' observation, float32 (identity where the
+    run trained without normalization)."""
+    normalizer = jax.device_get(params[0])
+    mean, std = normalizer.mean, normalizer.std
+    if isinstance(mean, dict):
+        mean, std = mean["state"], std["state"]
+    if not cfg.ppo.normalize_observations:
+        return np.zeros(n, np.float32), np.ones(n, np.float32)
+    return np.asarray(mean, np.float32), np.asarray(std, np.float32)
+
+
+def policy_graph(params: tuple, env, cfg: TrainConfig):
+    """The deterministic policy as an ONNX model, written directly from the parameters.
+
+    What Brax's inference function computes (:func:`onnx_policy_fn`), node by node:
+    ``(observation - mean) / std`` (the running statistics), each hidden layer ``Gemm`` then swish
+    (``x * Sigmoid(x)``), the last layer's ``Gemm``, then the distribution's mode: ``Tanh`` of the
+    first action-size outputs (tanh_normal: the rest are the scale) or the outputs themselves (normal:
+    the mean), and ``Clip`` to [-1, 1] as the environment applies. Input ``observation`` (batch,
+    state size) float32, output ``action`` (batch, action size). Needs only the ``onnx`` package: no
+    tracing of JAX, so it works on every JAX version the package allows.
+    """
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    sizes = obs_size_of(env)
+    n = int(sizes["state"][0] if isinstance(sizes, dict) else sizes)
+    action_size = int(env.action_size)
+    mean, std = _normalizer_arrays(params, cfg, n)
+    layers = _dense_layers(jax.device_get(params[1]))
+    inits = [numpy_helper.from_array(mean, "obs_mean"), numpy_helper.from_array(std, "obs_std")]
+    nodes = [helper.make_node("Sub", [ONNX_INPUT, "obs_mean"], ["centred"]),
+             helper.make_node("Div", ["centred", "obs_std"], ["x0"])]
+    x = "x0"
+    for i, (w, b) in enumerate(layers):
+        inits += [numpy_helper.from_array(np.asarray(w, np.float32), f"w{i}"),
+                  numpy_helper.from_array(np.asarray(b, np.float32), f"b{i}")]
+        nodes.append(helper.make_node("Gemm", [x, f"w{i}", f"b{i}"], [f"z{i}"]))
+        x = f"z{i}"
+        if i < len(layers) - 1:  # swish between layers (Brax's MLP default), none after the last
+            nodes += [helper.make_node("Sigmoid", [x], [f"s{i}"]), helper.make_node("Mul", [x, f"s{i}"], [f"h{i}"])]
+            x = f"h{i}"
+    if cfg.ppo.policy_distribution == "tanh_normal":  # (loc, scale) side by side: the mode is tanh(loc)
+        inits += [numpy_helper.from_array(np.array([0], np.int64), "loc_start"),
+                  numpy_helper.from_array(np.array([action_size], np.int64), "loc_end"),
+                  numpy_helper.from_array(np.array([1], np.int64), "loc_axis")]
+        nodes += [helper.make_node("Slice", [x, "loc_start", "loc_end", "loc_axis"], ["loc"]),
+                  helper.make_node("Tanh", ["loc"], ["mode"])]
+        x = "mode"
+    elif int(layers[-1][0].shape[1]) != action_size:
+        raise ExportError(f"the policy's last layer has {layers[-1][0].shape[1]} outputs; a normal policy of"
+                          f" this env has {action_size}")
+    inits += [numpy_helper.from_array(np.array(-1.0, np.float32), "low"),
+              numpy_helper.from_array(np.array(1.0, np.float32), "high")]
+    nodes.append(helper.make_node("Clip", [x, "low", "high"], [ONNX_OUTPUT]))
+    graph = helper.make_graph(
+        nodes, "vian_jax_policy",
+        [helper.make_tensor_value_info(ONNX_INPUT, TensorProto.FLOAT, ["batch", n])],
+        [helper.make_tensor_value_info(ONNX_OUTPUT, TensorProto.FLOAT, ["batch", action_size])],
+        initializer=inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)],
+                              producer_name="vian_jax", doc_string=f"{cfg.task} {cfg.clip} {cfg.variant}")
+    model.ir_version = min(model.ir_version, 8)  # what onnxruntime 1.19 reads
+    onnx.checker.check_model(model)
+    return model
+
+
+def run_graph(model, obs: np.ndarray) -> np.ndarray:
+    """`model`'s action for `obs` (batch, state size): onnxruntime where installed (what the robot runs),
+    else onnx's reference evaluator."""
+    obs = np.asarray(obs, np.float32)
+    try:
+        import onnxruntime
+    except ImportError:
+        from onnx.reference import ReferenceEvaluator
+
+        return np.asarray(ReferenceEvaluator(model).run([ONNX_OUTPUT], {ONNX_INPUT: obs})[0])
+    session = onnxruntime.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    return np.asarray(session.run([ONNX_OUTPUT], {ONNX_INPUT: obs})[0])
+
+
+def parity_observations(params: tuple, env, cfg: TrainConfig, count: int = 512, seed: int = 0) -> np.ndarray:
+    """Observations to check the graph on: the normalizer's mean, and draws of mean + k std with k
+    standard normal times 1, 3 and 10 (the range the running statistics say the robot senses, and far
+    outside it, where tanh and Clip saturate)."""
+    sizes = obs_size_of(env)
+    n = int(sizes["state"][0] if isinstance(sizes, dict) else sizes)
+    mean, std = _normalizer_arrays(params, cfg, n)
+    rng = np.random.default_rng(seed)
+    k = rng.standard_normal((count, n)) * np.repeat([1.0, 3.0, 10.0, 1.0], -(-count // 4))[:count, None]
+    k[0] = 0.0
+    return (mean + k * std).astype(np.float32)
+
+
+def exact_policy_actions(params: tuple, env, cfg: TrainConfig, obs: np.ndarray) -> np.ndarray:
+    """The JAX policy's actions for `obs` in full float32, what the ONNX graph computes: on the CPU where
+    JAX has it, and at "highest" matmul precision (a GPU's default float32 matmul is TF32, whose
+    actions differ from float32's by up to 7e-3 for a trained gait policy, measured on an H100)."""
+    try:
+        device = jax.devices("cpu")[0]
+    except RuntimeError:  # JAX_PLATFORMS without cpu: the default device, at full precision
+        device = None
+    with jax.default_matmul_precision("highest"), jax.default_device(device):
+        if device is not None:
+            params = jax.device_put(params, device)
+        return np.asarray(onnx_policy_fn(params, env, cfg)(jnp.asarray(obs)))
+
+
+def check_finite_policy(params: tuple, where: str | Path) -> None:
+    """ExportError naming `where` when any normalizer or policy parameter is not finite."""
+    for name, tree in (("observation normalizer", params[0]), ("policy network", params[1])):
+        leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
+        bad = sum(int(np.size(x) - np.isfinite(x).sum()) for x in leaves if np.issubdtype(x.dtype, np.floating))
+        if bad:
+            raise ExportError(f"{where}: {bad} non-finite values in the {name}'s parameters; expected finite weights"
+                              " (a diverged or damaged policy is not exported)")
+
+
+def export_onnx_policy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig,
+                       observations: np.ndarray | None = None, where: str | Path | None = None) -> Path:
+    """Writes RUN_DIR/policy.onnx (:func:`policy_graph`) once it matches the JAX policy
+    (:func:`onnx_policy_fn`) within `ONNX_TOLERANCE` on `observations` (real ones, when the caller has
+    them) and on :func:`parity_observations`; an `ExportError` naming `where` (the parameters' file)
+    otherwise, and the old policy.onnx, if any, stays.
 
     The graph takes ``observation`` (batch, state size) float32 and returns ``action`` (batch,
     action size) in [-1, 1]; the observation normalizer is part of it.
     """
-    import logging
-
     import onnx
-    from jax2onnx import to_onnx
 
-    # jax2onnx imports all its plugins; those for other libraries (dm_pix) warn on this JAX version
-    logging.getLogger("jax2onnx.plugins.plugin_system").setLevel(logging.ERROR)
-    sizes = obs_size_of(env)
-    n = sizes["state"][0] if isinstance(sizes, dict) else int(sizes)
-    model = to_onnx(onnx_policy_fn(params, env, cfg), [("batch", n)], model_name="vian_jax_policy")
-    graph = model.graph
-    rename = {graph.input[0].name: ONNX_INPUT, graph.output[0].name: ONNX_OUTPUT}
-    for node in graph.node:
-        node.input[:] = [rename.get(x, x) for x in node.input]
-        node.output[:] = [rename.get(x, x) for x in node.output]
-    graph.input[0].name, graph.output[0].name = ONNX_INPUT, ONNX_OUTPUT
-    onnx.checker.check_model(model)
+    where = where or "the policy's parameters"
+    check_finite_policy(params, where)
+    model = policy_graph(params, env, cfg)
+    obs = parity_observations(params, env, cfg)
+    if observations is not None:
+        obs = np.concatenate([np.asarray(observations, np.float32).reshape(-1, obs.shape[-1]), obs])
+    want = exact_policy_actions(params, env, cfg, obs)
+    got = run_graph(model, obs)
+    diff = float(np.max(np.abs(got - want))) if got.shape == want.shape else float("inf")
+    if not diff <= ONNX_TOLERANCE:
+        raise ExportError(f"{where}: the ONNX graph differs from the JAX policy by {diff:.3g} on {len(obs)}"
+                          f" observations; expected at most {ONNX_TOLERANCE:g}; policy.onnx not written")
     path = Path(run_dir) / ONNX_FILE
-    onnx.save(model, str(path))
+    partial = path.with_name(f".{ONNX_FILE}.tmp")
+    try:
+        onnx.save(model, str(partial))
+        partial.replace(path)  # never a cut policy.onnx, even when the disk fills
+    finally:
+        partial.unlink(missing_ok=True)
     return path
 
 
@@ -208,16 +345,19 @@ def deploy_spec(env, cfg: TrainConfig) -> dict:
     }
 
 
-def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig) -> list[Path]:
-    """Writes RUN_DIR/policy.onnx and, for a task with a deployed controller (`Task.deploy_spec`),
-    RUN_DIR/policy_deploy.json (the controller's file set); returns the paths written."""
+def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig,
+                  observations: np.ndarray | None = None, where: str | Path | None = None) -> list[Path]:
+    """Writes RUN_DIR/policy.onnx (checked against the JAX policy, :func:`export_onnx_policy`) and, for a
+    task with a deployed controller (`Task.deploy_spec`), RUN_DIR/policy_deploy.json (the controller's
+    file set); returns the paths written. Each file is written whole under a temporary name, then renamed."""
     from vian_jax import tasks
+    from vian_jax.learn import rundir
 
     run_dir = Path(run_dir)
-    paths = [export_onnx_policy(run_dir, params, env, cfg)]
+    paths = [export_onnx_policy(run_dir, params, env, cfg, observations=observations, where=where)]
     if tasks.get(cfg.task).deploy_spec is not None:
         paths.append(run_dir / DEPLOY_FILE)
-        paths[-1].write_text(json.dumps(deploy_spec(env, cfg), indent=1))
+        rundir.write_text_atomic(paths[-1], json.dumps(deploy_spec(env, cfg), indent=1))
     return paths
 
 
@@ -228,7 +368,8 @@ def export_run(run_dir: str | Path) -> list[Path]:
     run_dir = Path(run_dir)
     cfg = runs.load_config(run_dir)
     env = runs.make_env(cfg, runs.load_reference(run_dir))
-    return export_deploy(run_dir, load_params(run_dir / "policy", env, cfg), env, cfg)
+    where = run_dir / "policy" / "params.msgpack"
+    return export_deploy(run_dir, load_params(run_dir / "policy", env, cfg), env, cfg, where=where)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -246,7 +387,7 @@ def main(argv: list[str] | None = None) -> None:
     from vian_jax import cli
 
     with cli.cli_errors(ValueError, OSError, ImportError):  # a missing deploy extra: its install line
-        import jax2onnx  # noqa: F401  (before the run is loaded: the ONNX exporter is the deploy extra)
+        import onnx  # noqa: F401  (before the run is loaded: the ONNX writer is the deploy extra)
 
         for path in export_run(args.run_dir):
             print(f"[vian_jax] wrote {path}")

@@ -44,6 +44,7 @@ class Job:
     log: Path
     returncode: int | None = None
     c_engine_returncode: int | None = None
+    c_engine_skipped: str | None = None  # why the C-engine evaluation did not run (an export that failed)
     seconds: float = 0.0
     errors: list[str] = field(default_factory=list)
 
@@ -80,7 +81,11 @@ def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_frac
             running.remove(item)
             if stage == "train":
                 job.returncode, job.seconds = proc.returncode, time.perf_counter() - t0
-                if proc.returncode == 0 and c_engine:
+                failed_export = export_failure(job.run_dir) if proc.returncode == 0 and c_engine else None
+                if failed_export is not None:  # the controller's files are not there: nothing to run
+                    job.c_engine_skipped = f"export failed ({failed_export}): no C-engine evaluation"
+                    handle.write(f"\n[vian_jax] sweep: {job.c_engine_skipped}\n")
+                elif proc.returncode == 0 and c_engine:
                     cmd = [sys.executable, "-m", "vian_jax.evaluate", str(job.run_dir), "engine=mujoco"]
                     handle.write("\n" + " ".join(cmd) + "\n")
                     handle.flush()
@@ -95,6 +100,7 @@ def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_frac
             done.append(job)
             echo(f"[vian_jax] sweep: {status} {' '.join(job.overrides) or '(defaults)'} in {job.seconds:.0f} s"
                  f" ({len(done)}/{len(jobs)}, {time.perf_counter() - t_start:.0f} s so far)"
+                 + (f"; {job.c_engine_skipped}" if job.c_engine_skipped else "")
                  + ("" if status == "done" else f"; see {job.log}"))
     return list(jobs)
 
@@ -104,6 +110,17 @@ def _read_json(path: Path) -> dict | None:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
+
+
+def export_failure(run_dir: Path) -> str | None:
+    """The cause recorded for a run whose export failed after training (timings.json "failed_steps"),
+    None when the export did not fail or policy.onnx has been written since (python -m vian_jax.export)."""
+    from vian_jax.learn.export import ONNX_FILE
+
+    failed = (_read_json(Path(run_dir) / "timings.json") or {}).get("failed_steps") or {}
+    if "export" not in failed or (Path(run_dir) / ONNX_FILE).exists():
+        return None
+    return str(failed["export"])
 
 
 def find_runs(paths: Sequence[str | Path]) -> list[Path]:
@@ -136,7 +153,8 @@ def run_record(run_dir: Path) -> dict:
         "speed": mjx.get("mean_speed"), "kept_epoch": (selection.get("kept") or {}).get("epoch"),
         "last_epoch": selection.get("last_epoch"),
         "to_evaluated_policy_s": timings.get("to_evaluated_policy_s"), "device": timings.get("device"),
-        "jax": timings.get("jax"), "commit": timings.get("commit"),
+        "jax": timings.get("jax"), "commit": timings.get("commit"), "versions": timings.get("versions") or {},
+        "failed_steps": timings.get("failed_steps") or {}, "export_failed": export_failure(run_dir),
     }
 
 
@@ -165,8 +183,12 @@ def summarize(run_dirs: Sequence[Path]) -> dict:
         rows.setdefault(_label(r["config"], differ), []).append(r)
     table = []
     for label, rs in rows.items():
+        rs.sort(key=lambda r: (r["seed"] is None, r["seed"]))
         table.append({
-            "row": label, "seeds": sorted(r["seed"] for r in rs if r["seed"] is not None),
+            "row": label, "seeds": [r["seed"] for r in rs if r["seed"] is not None],
+            "per_seed": [{"seed": r["seed"], "success_mjx": r["success_mjx"], "success_c_engine": r["success_c_engine"]}
+                         for r in rs],
+            "notes": _notes(rs),
             "success_mjx": _stats([r["success_mjx"] for r in rs]),
             "success_c_engine": _stats([r["success_c_engine"] for r in rs]),
             "speed": _stats([r["speed"] for r in rs]), "kept_epoch": _stats([r["kept_epoch"] for r in rs]),
@@ -175,7 +197,38 @@ def summarize(run_dirs: Sequence[Path]) -> dict:
         })
     meta = {key: sorted({str(r[key]) for r in records if r[key] is not None})
             for key in ("commit", "device", "jax")}
-    return {"rows": table, **meta, "runs": records}
+    return {"rows": table, **meta, "versions": _versions(records, rows), "runs": records}
+
+
+def _notes(records: list[dict]) -> list[str]:
+    """What a row's reader must know of its runs: an export that failed (the MJX result stands, the C
+    engine could not evaluate it), another step after the evaluation that failed."""
+    notes = []
+    for r in records:
+        who = f"seed {r['seed']}" if r["seed"] is not None else r["run_dir"]
+        if r["export_failed"]:
+            notes.append(f"{who}: export failed ({r['export_failed']}); no C-engine evaluation")
+        for step, cause in r["failed_steps"].items():
+            if step != "export":
+                notes.append(f"{who}: {step} failed ({cause})")
+    return notes
+
+
+def _versions(records: list[dict], rows: dict[str, list[dict]]) -> dict:
+    """{"same": {package: version}, "differ": {row label: {package: version}}}: the versions that every
+    run recorded alike, and per row those that differ between rows (or between a row's runs: joined
+    with ' / ')."""
+    names = sorted({k for r in records for k in r["versions"]})
+    same = {}
+    differ: dict[str, dict[str, str]] = {label: {} for label in rows}
+    for name in names:
+        seen = {str(r["versions"].get(name)) for r in records}
+        if len(seen) == 1:
+            same[name] = seen.pop()
+            continue
+        for label, rs in rows.items():
+            differ[label][name] = " / ".join(sorted({str(r["versions"].get(name)) for r in rs}))
+    return {"same": same, "differ": {k: v for k, v in differ.items() if v}}
 
 
 def _cell(s: dict | None, fmt: str = "{:.2f}") -> str:
@@ -186,18 +239,36 @@ def _cell(s: dict | None, fmt: str = "{:.2f}") -> str:
     return f"{fmt.format(s['mean'])} ({fmt.format(s['min'])}-{fmt.format(s['max'])})"
 
 
+def _per_seed(row: dict) -> str:
+    """Each seed's 'MJX / C engine' success, '-' where there is none."""
+    def one(v):
+        return "-" if v is None else f"{v:.2f}"
+    return ", ".join(f"{p['seed']}: {one(p['success_mjx'])}/{one(p['success_c_engine'])}" for p in row.get("per_seed", []))
+
+
 def format_table(summary: dict) -> str:
-    """The summary as a Markdown table: mean (min-max) over the seeds."""
-    head = ("| row | seeds | success MJX | success C engine | speed m/s | epoch kept | to evaluated policy s |\n"
-            "|---|---|---|---|---|---|---|")
-    lines = [head]
+    """The summary as a Markdown table: mean (min-max) over the seeds, each seed's success, the notes
+    (failed exports), and the package versions where they differ between rows."""
+    versions = summary.get("versions") or {"same": {}, "differ": {}}
+    with_versions = bool(versions["differ"])
+    head = ("| row | seeds | success MJX | success C engine | per seed (MJX/C engine) | speed m/s | epoch kept |"
+            " to evaluated policy s | notes |" + (" versions |" if with_versions else ""))
+    lines = [head, "|" + "---|" * head.count(" |")]
     for r in summary["rows"]:
-        lines.append(f"| {r['row']} | {','.join(map(str, r['seeds'])) or '-'} | {_cell(r['success_mjx'])} |"
-                     f" {_cell(r['success_c_engine'])} | {_cell(r['speed'], '{:.3f}')} | {_cell(r['kept_epoch'], '{:.0f}')} |"
-                     f" {_cell(r['to_evaluated_policy_s'], '{:.0f}')} |")
+        engine = _cell(r["success_c_engine"])
+        if engine == "-" and any("export failed" in n for n in r.get("notes", [])):
+            engine = "export failed"
+        cells = [r["row"], ",".join(map(str, r["seeds"])) or "-", _cell(r["success_mjx"]), engine, _per_seed(r),
+                 _cell(r["speed"], "{:.3f}"), _cell(r["kept_epoch"], "{:.0f}"), _cell(r["to_evaluated_policy_s"], "{:.0f}"),
+                 "; ".join(r.get("notes", [])) or "-"]
+        if with_versions:
+            cells.append(", ".join(f"{k} {v}" for k, v in versions["differ"].get(r["row"], {}).items()) or "-")
+        lines.append("| " + " | ".join(cells) + " |")
     meta = "; ".join(f"{k}: {', '.join(v) or 'not recorded'}" for k, v in
                      (("commit", summary["commit"]), ("card", summary["device"]), ("jax", summary["jax"])))
-    return "\n".join(lines) + f"\n\nMean (min-max) over seeds; {meta}.\n"
+    common = ", ".join(f"{k} {v}" for k, v in versions["same"].items() if v != "None")
+    return ("\n".join(lines) + f"\n\nMean (min-max) over seeds; {meta}."
+            + (f"\nVersions of every run: {common}." if common else "") + "\n")
 
 
 def write_table(run_dirs: Sequence[Path], out: Path) -> dict:

@@ -63,6 +63,27 @@ def source_commit() -> str | None:
     return head.stdout.strip() + ("+changes" if dirty else "")
 
 
+#: The distributions whose versions a run records (timings.json "versions"; the sweep table shows those
+#: that differ between its rows).
+RECORDED_PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "brax", "flax", "optax", "orbax-checkpoint", "numpy",
+                     "onnx", "onnxruntime")
+
+
+def package_versions(names: tuple[str, ...] = RECORDED_PACKAGES) -> dict[str, str | None]:
+    """{"python": ..., name: installed version or None} for `names` (distribution names), read from the
+    installed metadata (nothing is imported)."""
+    import platform
+    from importlib import metadata
+
+    versions: dict[str, str | None] = {"python": platform.python_version()}
+    for name in names:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
 def process_age() -> float | None:
     """Seconds since this process started (Linux /proc), None where that cannot be read."""
     try:
@@ -165,7 +186,9 @@ class PhaseTimes:
     def write(self, path: str | Path, **extra) -> Path:
         """timings.json: {"phases_s": {...}, "jit_s": {...}, "total_s": ..., **extra}."""
         path = Path(path)
-        path.write_text(json.dumps({"phases_s": {k: round(v, 3) for k, v in self.seconds.items()},
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps({"phases_s": {k: round(v, 3) for k, v in self.seconds.items()},
                                     "jit_s": {k: round(v, 3) for k, v in self.jit.items()},
                                     "total_s": round(self.total(), 3), **extra}, indent=2) + "\n")
+        tmp.replace(path)
         return path

@@ -372,18 +372,58 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
         return run_dir
     figures.start()  # variant x11 trains nothing: drawn during its evaluation
     evaluated = _evaluate_in_folder(cfg, run_dir, times, env, reference, selection, later_eval, t0)
+    # After the evaluated policy nothing turns the trained run into a failed one: a step that fails says
+    # so in one line (its traceback in RUN_DIR/failed_<step>.txt), is recorded in timings.json, and the
+    # run ends done.
+    failed: dict[str, str] = {}
     if result is not None:  # the robot's file sets, after the evaluation: its figures come first
-        _export_in_folder(cfg, run_dir, times, env, result)
+        _after_evaluation("export", run_dir, failed, lambda: _export_in_folder(cfg, run_dir, times, env, result))
     if cfg.video:
         from vian_jax.learn import video
 
-        with times.phase("video"):
-            video.rollout_video(run_dir, cfg=cfg, env=env, reference=reference)
+        def render() -> None:
+            with times.phase("video"):
+                video.rollout_video(run_dir, cfg=cfg, env=env, reference=reference)
+
+        _after_evaluation("video", run_dir, failed, render)
     with times.phase("figures"):
-        figures.wait()
-    _write_timings(run_dir, times, evaluated)
-    print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}", flush=True)
+        figures.wait()  # (a failure there is already one line: LaterFigures)
+    _after_evaluation("timings", run_dir, failed, lambda: _write_timings(run_dir, times, evaluated, failed))
+    without = f" (without {', '.join(failed)}: see the lines above)" if failed else ""
+    print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}{without}", flush=True)
     return run_dir
+
+
+#: What writes each step's files again once the cause of its failure is fixed.
+_REDO = {"export": "python -m vian_jax.export {run}", "video": "python -m vian_jax.video {run}"}
+
+
+def _after_evaluation(step: str, run_dir: Path, failed: dict[str, str], job) -> None:
+    """Runs `job` (a step after the evaluated policy); an exception is not raised but reported in one
+    line (what failed, and the command that writes the step's files once fixed), its traceback written
+    to RUN_DIR/failed_<step>.txt, and `failed[step]` set to the line. Ctrl-C still stops the run."""
+    import traceback
+
+    try:
+        job()
+    except Exception as err:  # noqa: BLE001 - the trained policy and eval.json are kept whatever failed here
+        text = str(err).strip().splitlines()
+        cause = f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
+        hint = getattr(err, "install_hint", None)
+        if isinstance(err, ImportError):
+            from vian_jax import cli
+
+            hint = cli.install_hint(err) or None
+        failed[step] = cause
+        trace = run_dir / f"failed_{step}.txt"
+        try:
+            trace.write_text("".join(traceback.format_exception(err)))
+            where = f"; traceback in {trace}"
+        except OSError:
+            where = ""
+        redo = _REDO.get(step, "").format(run=run_dir)
+        print(f"[vian_jax] {step} failed ({cause}){'; ' + hint if hint else ''}; the trained policy and eval.json are"
+              f" kept{'; once fixed, ' + redo + ' writes its files' if redo else ''}{where}", flush=True)
 
 
 def _folder_reference(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, figures: LaterFigures):
@@ -518,25 +558,22 @@ def _evaluate_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env,
 
 
 def _export_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, result) -> None:
-    """The trained policy's file sets for the robot: policy_export.npz/.json, and policy.onnx with
-    policy_deploy.json where the deploy extra is installed (else one line saying how to write them)."""
+    """The trained policy's file sets for the robot: policy_export.npz/.json, then policy.onnx (checked
+    against the JAX policy) with policy_deploy.json; a missing deploy extra (onnx) is an ImportError that
+    the caller reports with its install line."""
     from vian_jax.learn import export
 
     with times.phase("export"):
         export.export_numpy_policy(run_dir, result.params, env, cfg)
-        try:
-            export.export_deploy(run_dir, result.params, env, cfg)
-        except ImportError as err:  # the deploy extra (jax2onnx) is optional where training runs
-            print(f"[vian_jax] policy.onnx not written ({err}); pip install -e '.[deploy]', then python -m vian_jax.export {run_dir}",
-                  flush=True)
+        export.export_deploy(run_dir, result.params, env, cfg, where=run_dir / "policy" / "params.msgpack")
 
 
-def _write_timings(run_dir: Path, times: PhaseTimes, evaluated: float) -> None:
-    """RUN_DIR/timings.json (each phase, the time to the evaluated policy, device, versions, commit)
-    and the line that says where the time went."""
+def _write_timings(run_dir: Path, times: PhaseTimes, evaluated: float, failed: dict[str, str] | None = None) -> None:
+    """RUN_DIR/timings.json (each phase, the time to the evaluated policy, device, the package versions,
+    commit, the steps after the evaluation that failed) and the line that says where the time went."""
     times.write(run_dir / "timings.json", to_evaluated_policy_s=round(evaluated, 3),
                 device=f"{jax.device_count()} x {jax.devices()[0].device_kind}", jax=jax.__version__,
-                commit=timing.source_commit())
+                commit=timing.source_commit(), versions=timing.package_versions(), failed_steps=dict(failed or {}))
     print(f"[vian_jax] where the time went: {times.line()} ({evaluated:.1f} s to the evaluated policy;"
           f" {run_dir / 'timings.json'})", flush=True)
 
