@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -21,5 +22,6 @@ def load_experiment(name: str) -> ModuleType:
     """experiments/<name>.py executed as a fresh module named `name` (its `main` is not run)."""
     spec = importlib.util.spec_from_file_location(name, experiment_path(name))
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # as an import does: dataclasses look their module up there
     spec.loader.exec_module(module)
     return module

@@ -129,3 +129,28 @@ def test_the_table_shows_each_seed_and_the_versions_that_differ_between_rows(tmp
     # one version everywhere: no versions column
     for run in (tmp_path / "a0", tmp_path / "a1"):
         assert "| versions |" not in sweep.format_table(sweep.summarize([run]))
+
+
+def _check(path: str) -> str:
+    from vian_jax.config import check_run_dir
+
+    try:
+        check_run_dir(path)
+        return ""
+    except ValueError as e:
+        return str(e)
+
+
+def test_runs_started_together_under_one_new_folder_all_pass_the_run_dir_check(tmp_path):
+    """A sweep starts its jobs at once, each checking that its run_dir can be made (made, then removed
+    again) under the same new parent: measured on a GPU machine, 3 of 5 jobs failed 7 s in with
+    "cannot make this folder (File exists: .../runs)" or "(No such file or directory: ...)"."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(8) as pool:
+        for round_ in range(15):
+            parent = tmp_path / f"sweep{round_}" / "runs"
+            errors = [e for e in pool.map(_check, [str(parent / f"job{i}") for i in range(8)]) if e]
+            assert errors == [], errors  # (an empty parent may stay where two checks overlapped)
+    assert _check(str(tmp_path / "alone" / "runs" / "job")) == "" and not (tmp_path / "alone").exists()

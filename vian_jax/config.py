@@ -592,17 +592,28 @@ def check_run_dir(run_dir: str | Path, key: str = "run_dir") -> None:
         raise ValueError(f"{key}={run_dir}: a file, not a folder")
     if path.is_dir():
         return
-    made = []
-    try:
-        for parent in [*reversed(path.parents), path]:
-            if not parent.exists():
-                parent.mkdir()
-                made.append(parent)
-    except OSError as err:
-        raise ValueError(f"{key}={run_dir}: cannot make this folder ({err.strerror or type(err).__name__}: {err.filename})") from None
-    finally:
-        for folder in reversed(made):
-            folder.rmdir()
+    for attempt in range(5):  # runs started together (a sweep) make and remove the same parents
+        made = []
+        try:
+            for parent in [*reversed(path.parents), path]:
+                if not parent.exists():
+                    try:
+                        parent.mkdir()
+                    except FileExistsError:  # another process made it just now
+                        continue
+                    made.append(parent)
+            return
+        except (FileExistsError, FileNotFoundError) as err:
+            if attempt == 4:
+                raise ValueError(f"{key}={run_dir}: cannot make this folder ({err.strerror}: {err.filename})") from None
+        except OSError as err:
+            raise ValueError(f"{key}={run_dir}: cannot make this folder ({err.strerror or type(err).__name__}: {err.filename})") from None
+        finally:
+            for folder in reversed(made):
+                try:
+                    folder.rmdir()
+                except OSError:  # another process's folder is in it now: it stays
+                    pass
 
 
 def to_yaml(cfg: TrainConfig) -> str:

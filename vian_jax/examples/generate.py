@@ -593,15 +593,19 @@ def gait_truth(p: GaitParams, n: int) -> dict:
     }
 
 
+def simulate_gait(p: GaitParams, sources: Sequence[str] = ()) -> Clip:
+    """A gait clip of any `GaitParams` (deterministic: its corruption's seed), e.g. a variant of one of
+    `GAITS` made with ``dataclasses.replace``; `sources` go into its truth."""
+    world, contact, beta = gait_kinematics(p)
+    return _clip(p.name, p.animal, gait_truth(p, world.shape[0]), world, contact, beta, p.camera, p.corruption,
+                 p.facing, p.fps, list(sources))
+
+
 def simulate(name: str) -> Clip:
     """Generate one example clip (deterministic)."""
     if name in GAITS:
-        p = GAITS[name]
-        world, contact, beta = gait_kinematics(p)
-        truth = gait_truth(p, world.shape[0])
-        cam, corr, facing, fps = p.camera, p.corruption, p.facing, p.fps
-        animal = p.animal
-    elif name == BACKFLIP.name:
+        return simulate_gait(GAITS[name], SOURCES[name])
+    if name == BACKFLIP.name:
         p = BACKFLIP
         world, contact, beta, facts = backflip_kinematics(p)
         n = world.shape[0]
@@ -617,15 +621,18 @@ def simulate(name: str) -> Clip:
             "body_length_m": p.body_length_m,
             "pixels_per_metre": p.camera.ppm,
         }
-        cam, corr, facing, fps = p.camera, p.corruption, p.facing, p.fps
-        animal = p.animal
-    else:
-        raise KeyError(f"unknown example {name!r}; examples are {list(NAMES)}")
+        return _clip(name, p.animal, truth, world, contact, beta, p.camera, p.corruption, p.facing, p.fps, SOURCES[name])
+    raise KeyError(f"unknown example {name!r}; examples are {list(NAMES)}")
+
+
+def _clip(name: str, animal: str, truth: dict, world: np.ndarray, contact: np.ndarray, beta: np.ndarray, cam: Camera,
+          corr: Corruption, facing: int, fps: float, sources: list[str]) -> Clip:
+    """The camera's view and the pose estimator's errors of kinematics `world`, as a `Clip`."""
     clean = project(world, cam, facing, fps)
     xy, lik, report = corrupt(clean, world, corr)
     truth["contact_fraction"] = {f: round(float(contact[:, i].mean()), 6) for i, f in enumerate(FEET)}
     truth["tracking"] = report
-    truth["sources"] = SOURCES[name]
+    truth["sources"] = sources
     truth["animal"] = animal
     return Clip(
         name=name,
@@ -643,10 +650,16 @@ def simulate(name: str) -> Clip:
 
 def write_example(name: str, out_dir: str | Path = DATA_DIR) -> Path:
     """Generate `name` and write ``<out_dir>/<name>.csv`` and its ``.json`` sidecar."""
-    clip = simulate(name)
+    return write_clip(simulate(name), Path(out_dir) / f"{name}.csv")
+
+
+def write_clip(clip: Clip, path: str | Path) -> Path:
+    """`clip` as a DeepLabCut CSV at `path` with its ``.json`` sidecar (fps, image size, the "vian"
+    mapping and the truth)."""
+    name = clip.name
     scorer = "DLC_resnet50_vian" + "".join(w.capitalize() for w in name.split("_")) + "Jan1shuffle1_100000"
     return write_dlc_csv(
-        Path(out_dir) / f"{name}.csv",
+        Path(path),
         clip.xy_px,
         clip.likelihood,
         BODYPARTS,

@@ -17,7 +17,6 @@ own evaluation, is never overwritten by a changed one.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from vian_jax.config import TrainConfig
@@ -52,16 +51,8 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig | None = None, env=None, r
                **task.evaluate(eval_env, policy, cfg, num_trials)}
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or runs.results_path(run_dir)).write_text(json.dumps(results, indent=2, default=_json_default))
+    runs.write_results(results, out or runs.results_path(run_dir))
     return results
-
-
-def _json_default(x):
-    import numpy as np
-
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(f"not JSON serializable: {type(x).__name__}")
 
 
 def format_table(results: dict) -> str:

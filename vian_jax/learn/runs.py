@@ -22,6 +22,7 @@ export, play, sim2sim) and imports none of them; importing it loads neither JAX 
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 from pathlib import Path
 
@@ -239,3 +240,29 @@ def use_compilation_cache(directory: str | None) -> Path | None:
         # programs that compile in half a second are cached too (X-11's, the evaluation's small ones)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     return path
+
+
+def write_results(results: dict, out: str | Path) -> Path:
+    """Writes an evaluation's `results` to `out` (eval.json, eval_engine-mujoco.json, ...) and, where the
+    task draws one (`Task.trials_figure`), the figure of its trials beside it (``<out stem>_trials.png``);
+    a figure that fails is one line, the results stay. Returns `out`."""
+    from vian_jax import tasks
+
+    out = Path(out)
+    out.write_text(json.dumps(results, indent=2, default=_json_default))
+    draw = tasks.get(results.get("task", "gait")).trials_figure
+    if draw is not None:
+        png = out.with_name(f"{out.stem}_trials.png")
+        try:
+            draw(results, png)
+        except Exception as e:  # noqa: BLE001 (a figure never fails an evaluation: its numbers are written)
+            print(f"[vian_jax] warning: the trials figure {png} failed ({type(e).__name__}: {e})", flush=True)
+    return out
+
+
+def _json_default(x):
+    import numpy as np
+
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON serializable: {type(x).__name__}")

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import math
 import multiprocessing
 from pathlib import Path
@@ -352,7 +351,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
     }
     if overrides:
         results["overrides"] = list(overrides)
-    Path(out or runs.results_path(run_dir, [ENGINE_SUFFIX])).write_text(json.dumps(results, indent=2))
+    runs.write_results(results, out or runs.results_path(run_dir, [ENGINE_SUFFIX]))
     return results
 
 

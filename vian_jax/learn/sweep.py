@@ -64,6 +64,7 @@ def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_frac
         while pending and len(running) < par:
             job = pending.pop(0)
             job.log.parent.mkdir(parents=True, exist_ok=True)
+            job.run_dir.parent.mkdir(parents=True, exist_ok=True)  # jobs started together never race to make it
             cmd = [sys.executable, "-m", "vian_jax.train", *job.overrides, f"run_dir={job.run_dir}"]
             if not any(o.startswith("video=") for o in job.overrides):
                 cmd.append("video=false")

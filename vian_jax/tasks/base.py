@@ -101,6 +101,9 @@ class Task:
     ``protocol`` and the per-trial ``trials``."""
     format_table: Callable[[dict], str]
     """The printed table of an eval.json of this task."""
+    trials_figure: Callable[[dict, Any], Any] | None = None
+    """``(results, out_png) -> path or None``: a figure of an eval file's trials, written beside it
+    (`vian_jax.learn.runs.write_results`); None: the task draws none."""
     index_reference: Callable[[Any, Any, Any], Any] = _same_reference
     """``(reference, details, cfg) -> reference`` the env plays, after the figures are drawn
     (default: the same reference)."""

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -44,8 +45,24 @@ def gait_trace(first, nxt) -> dict:
     }
 
 
+#: A trial's outcomes: it succeeded, or why it did not (fell: terminated by a fall; left the corridor:
+#: |y| beyond the corridor; out of time: still walking at the time limit, short of the distance).
+OUTCOMES = ("success", "fell", "left_corridor", "out_of_time")
+#: Seconds between two points of a trial's recorded path (eval.json's "path", the paths figure).
+PATH_INTERVAL_S = 0.25
+
+
+def trial_path(xy: np.ndarray, stop: int, dt: float, interval: float = PATH_INTERVAL_S) -> list[list[float]]:
+    """The trunk's (x, y) from the start [m] every `interval` seconds up to step `stop` and at `stop`
+    itself, rounded to the millimetre: the path a top view draws."""
+    every = max(1, int(round(interval / dt)))
+    idx = sorted(set(range(0, stop + 1, every)) | {stop})
+    return np.round(np.asarray(xy)[idx], 3).tolist()
+
+
 def trial_metrics(traj: dict, dt: float, distance: float, corridor: float) -> dict:
-    """Per-trial success, speed and consistencies from `rollout`'s arrays with :func:`gait_trace` (see module docstring)."""
+    """Per-trial success, speed and consistencies from `rollout`'s arrays with :func:`gait_trace` (see module
+    docstring), each trial's outcome (:data:`OUTCOMES`) and its path (:func:`trial_path`)."""
     x, y = traj["xy"][..., 0], traj["xy"][..., 1]
     alive = traj["alive"] > 0  # alive when the step was taken
     steps, trials = x.shape
@@ -72,6 +89,8 @@ def trial_metrics(traj: dict, dt: float, distance: float, corridor: float) -> di
                 "speed": float(x[stop, j] / elapsed),
                 "fell": bool(terminated and not left),
                 "left_corridor": bool(left),
+                "outcome": "success" if success else "left_corridor" if left else "fell" if terminated else "out_of_time",
+                "path": trial_path(traj["xy"][:, j], stop, dt),
                 "stamp_consistency": float(np.nanmean(traj["stamp"][: stop + 1, j][live])),
                 "movement_consistency": float(np.nansum(motion * w) / max(np.sum(w), 1e-9)),
             }
@@ -88,14 +107,37 @@ def outcomes_known(traj: dict, distance: float, corridor: float) -> bool:
     return bool(event.any(axis=0).all())
 
 
+def outcome_of(trial: dict) -> str:
+    """A trial's outcome (:data:`OUTCOMES`), also for trials recorded before outcomes were (success, fell, left_corridor)."""
+    if "outcome" in trial:
+        return trial["outcome"]
+    return "success" if trial["success"] else "left_corridor" if trial["left_corridor"] else "fell" if trial["fell"] else "out_of_time"
+
+
 def summarize(trials: list[dict]) -> dict:
-    """Success rate and the means of the per-trial measures."""
+    """Success rate, the means of the per-trial measures and the count of each failure cause."""
     keys = ("success", "speed", "stamp_consistency", "movement_consistency", "distance")
+    outcomes = [outcome_of(t) for t in trials]
     return {
         "success_rate": float(np.mean([t["success"] for t in trials])),
         **{f"mean_{k}": float(np.mean([t[k] for t in trials])) for k in keys if k != "success"},
         "num_trials": len(trials),
+        "failures": {k: outcomes.count(k) for k in OUTCOMES[1:]},
     }
+
+
+def failures_line(results: dict) -> str:
+    """One line of an eval file's failed trials by cause, with the forward distances where each ended,
+    e.g. "failures: fell 2 (at 2.7, 4.4 m), left the corridor 4 (at 2.7-4.9 m), out of time 0"."""
+    words = {"fell": "fell", "left_corridor": "left the corridor", "out_of_time": "out of time"}
+    parts = []
+    for cause, word in words.items():
+        at = sorted(t["distance"] for t in results.get("trials", []) if outcome_of(t) == cause)
+        where = ""
+        if at:
+            where = f" (at {', '.join(f'{d:.1f}' for d in at)} m)" if len(at) <= 3 else f" (at {at[0]:.1f}-{at[-1]:.1f} m)"
+        parts.append(f"{word} {len(at)}{where}")
+    return "failures: " + ", ".join(parts)
 
 
 @dataclasses.dataclass
@@ -151,7 +193,51 @@ def format_table(results: dict) -> str:
         f" {results['mean_speed']:>10.3f} {results['mean_stamp_consistency']:>7.3f}"
         f" {results['mean_movement_consistency']:>9.3f} {results['num_trials']:>7d}"
     )
-    return head + "\n" + row
+    return head + "\n" + row + ("\n" + failures_line(results) if "trials" in results else "")
+
+
+def trials_figure(results: dict, out_png: str | Path) -> Path | None:
+    """A top view of every trial's path (eval.json's "path"): the corridor's bounds, the distance to
+    reach, and a mark where each failed trial ended, coloured by cause; None for results without paths."""
+    trials = [t for t in results.get("trials", []) if t.get("path")]
+    if not trials:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from vian_jax.config import clip_stem
+
+    proto = results.get("protocol", {})
+    corridor, distance = float(proto.get("corridor_m", 1.0)), float(proto.get("distance_m", 10.0))
+    colors = {"success": "tab:green", "fell": "tab:red", "left_corridor": "tab:orange", "out_of_time": "tab:purple"}
+    words = {"success": "reached the distance", "fell": "fell", "left_corridor": "left the corridor", "out_of_time": "out of time"}
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    ax.axhspan(-corridor, corridor, color="0.93", zorder=0)
+    for y in (-corridor, corridor):
+        ax.axhline(y, color="0.5", lw=0.8, ls="--")
+    ax.axvline(distance, color="0.3", lw=0.8)
+    seen = set()
+    for t in trials:
+        cause = outcome_of(t)
+        xy = np.asarray(t["path"])
+        label = None if cause in seen else f"{words[cause]} ({sum(outcome_of(u) == cause for u in trials)})"
+        seen.add(cause)
+        ax.plot(xy[:, 0], xy[:, 1], color=colors[cause], lw=1.0, alpha=0.8, label=label)
+        if cause != "success":
+            ax.plot(*xy[-1], "x", color=colors[cause], ms=7, mew=2)
+    engine = results.get("engine", {}).get("name", "mjx")
+    ax.set(xlabel="forward x from the start [m]", ylabel="lateral y [m]", xlim=(-0.5, distance + 0.5),
+           ylim=(-1.6 * corridor, 1.6 * corridor),
+           title=f"{clip_stem(results.get('clip', ''))} ({results.get('variant', '')}), {engine}: {len(trials)} trials,"
+                 f" success {results.get('success_rate', float('nan')):.2f}")
+    ax.legend(loc="upper left", fontsize=8, ncol=4)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+    return out_png
 
 
 # --------------------------------------------------------------------------------------------
@@ -334,7 +420,7 @@ def eval_env_config(env_cfg: GaitConfig, ev) -> GaitConfig:
 
 TASK = Task(name="gait", env_class=GaitEnv, config_class=GaitConfig, build_reference=build_reference,
             index_reference=index_reference, evaluate=protocol, eval_class=GaitEvalConfig, eval_env_config=eval_env_config,
-            format_table=format_table,
+            format_table=format_table, trials_figure=trials_figure,
             summary="a periodic gait from the clip's cycle (walk, trot, pace, canter)",
             deploy_spec=deploy_spec, deploy_controller="vian_jax.sim.deploy:Controller",
             c_engine=CEngine(measure=c_engine_measure, trial=c_engine_trial, num_steps=c_engine_steps,
