@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from vian_jax.config import TrainConfig
-from vian_jax.sim.deploy import DEPLOY_FILE, DEPLOY_VERSION
+from vian_jax.sim.deploy import DEPLOY_FILE, DEPLOY_VERSION, file_sha256
 from vian_jax.learn.policy import load_params, make_jax_policy, obs_size_of
 
 EXPORT_VERSION = 1
@@ -349,15 +349,18 @@ def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig,
                   observations: np.ndarray | None = None, where: str | Path | None = None) -> list[Path]:
     """Writes RUN_DIR/policy.onnx (checked against the JAX policy, :func:`export_onnx_policy`) and, for a
     task with a deployed controller (`Task.deploy_spec`), RUN_DIR/policy_deploy.json (the controller's
-    file set); returns the paths written. Each file is written whole under a temporary name, then renamed."""
+    file set, with policy.onnx's SHA-256 as ``onnx.sha256``); returns the paths written. Each file is
+    written whole under a temporary name, then renamed."""
     from vian_jax import tasks
     from vian_jax.learn import rundir
 
     run_dir = Path(run_dir)
     paths = [export_onnx_policy(run_dir, params, env, cfg, observations=observations, where=where)]
     if tasks.get(cfg.task).deploy_spec is not None:
+        spec = deploy_spec(env, cfg)
+        spec["onnx"]["sha256"] = file_sha256(paths[0])  # the controller refuses a policy.onnx of other bytes
         paths.append(run_dir / DEPLOY_FILE)
-        rundir.write_text_atomic(paths[-1], json.dumps(deploy_spec(env, cfg), indent=1))
+        rundir.write_text_atomic(paths[-1], json.dumps(spec, indent=1))
     return paths
 
 

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vian_jax.sim import deploy, legs
+from vian_jax.sim import deploy
 
 TWO_PI = 2.0 * np.pi
 _CLOCK_EPS = 1e-4  #: vian_jax.tasks.backflip.env._CLOCK_EPS (slack on reaching a key frame)
+_MAX_JOINT_OFFSET = 1.0  #: [rad] the action's joint offsets (action.joint_range; the env's: 0.1, 0.3, 0.3)
 
 
 @dataclasses.dataclass
@@ -78,25 +79,21 @@ class BackflipController(deploy.Controller):
     def __init__(self, spec: dict, onnx_path: str | Path, spec_path: str | Path = deploy.DEPLOY_FILE):
         path = Path(spec_path)
         self.history, self.obs_size, self.action_size = deploy.read_sizes(spec, path)
-        self.dt = float(deploy.spec_field(spec, "control_dt_s", path))
-        plan = deploy.spec_field(spec, "plan", path)
-        self.poses = np.asarray(plan["poses"], np.float64)
-        self.intervals = np.asarray(plan["intervals"], np.float64)
-        self.num_keys = int(self.poses.shape[0])
-        if self.poses.ndim != 2 or self.poses.shape[1] != 12 or self.intervals.shape != (self.num_keys - 1,):
-            raise deploy.DeployFileError(f"{path}: field 'plan' must hold poses (K, 12) and intervals (K - 1,), got"
-                                  f" {self.poses.shape} and {self.intervals.shape}")
+        poses = deploy.spec_field(spec, "plan.poses", path)
+        num_keys = len(poses) if isinstance(poses, list) else 0
+        if num_keys < 2:
+            raise deploy.DeployFileError(f"{path}: field 'plan.poses' has {num_keys} key frame(s); expected (K, 12) with K >= 2")
+        self.poses = deploy.spec_array(spec, "plan.poses", path, (num_keys, 12))
+        self.intervals = deploy.spec_array(spec, "plan.intervals", path, (num_keys - 1,), 0.0, lo_open=True)
+        self.num_keys = num_keys
         expected = 12 * self.history + 33 + self.num_keys + 1 + 13
         if self.obs_size != expected or self.action_size != 13:
             raise deploy.DeployFileError(f"{path}: observation_size {self.obs_size} / action_size {self.action_size} do not match"
                                   f" the backflip layout with history {self.history} and {self.num_keys} key frames"
                                   f" (expected {expected} / 13)")
-        action = deploy.spec_field(spec, "action", path)
-        self.joint_range = np.tile(np.asarray(action["joint_range"], np.float64), 4)
-        self.interval_range = tuple(action["interval_range"])
-        self.nominal_q = deploy.spec_field(spec, "nominal_joints", path, (12,))
-        self.geometry = legs.LegGeometry.from_json(deploy.spec_field(spec, "legs", path))
-        deploy.read_drive(self, spec, path, onnx_path)
+        self.joint_range = np.tile(deploy.spec_array(spec, "action.joint_range", path, (3,), 0.0, _MAX_JOINT_OFFSET), 4)
+        self.interval_range = deploy.spec_interval(spec, "action.interval_range", path, 0.0, 1.0, lo_open=True)
+        deploy.read_common(self, spec, path, Path(onnx_path))
         self.reset()
 
     def reset(self) -> None:
@@ -105,6 +102,7 @@ class BackflipController(deploy.Controller):
         self.q_from = np.clip(self.poses[0], self.q_lo, self.q_hi)
         self.beta = 0.0
         self.last_action = np.zeros(self.action_size)
+        self.last_targets: np.ndarray | None = None
         self.q_hist: np.ndarray | None = None
         self.last_time: float | None = None
 
@@ -124,11 +122,9 @@ class BackflipController(deploy.Controller):
         return np.concatenate([onehot, [np.clip(self.s, 0.0, 1.0)]])
 
     def observation(self, r: deploy.Reading) -> np.ndarray:
-        """The policy's observation for reading ``r`` (updates the joint history and the unwrapped pitch)."""
-        q = self._checked(r.q, (12,), "q")
-        self._checked(r.dq, (12,), "dq")
-        gyro = self._checked(r.gyro, (3,), "gyro")
-        quat = self._checked(r.quat, (4,), "quat")
+        """The policy's observation for reading ``r``, checked by :meth:`check_reading` (updates the joint
+        history and the unwrapped pitch, replacing them, never changing them in place)."""
+        q, gyro, quat = r.q, r.gyro, r.quat
         gravity, _ = deploy.quat_gravity_yaw(quat)
         if self.q_hist is None:
             self.q_hist = np.tile(q, (self.history, 1))
@@ -147,8 +143,9 @@ class BackflipController(deploy.Controller):
         return action[:12] * self.joint_range, float(deploy.unit_interval_map(action[12], self.interval_range, 1.0))
 
     def step(self, r: deploy.Reading) -> FlipCommand:
-        """One control period: reading -> observation -> policy -> key-frame targets and clock -> joint targets."""
-        elapsed, obs, action = self._act(r)
+        """One control period: reading -> observation -> policy -> key-frame targets and clock -> joint targets.
+        A refused reading raises deploy.ControllerFault (send its ``hold``; the next good reading goes on)."""
+        elapsed, r, obs, action = self._act(r)
         offsets, factor = self.map_action(action)
         interval = self.intervals[min(max(self.seg - 1, 0), self.num_keys - 2)] * factor
         q_next = np.clip(self.next_nominal(self.seg) + offsets, self.q_lo, self.q_hi)
@@ -161,6 +158,6 @@ class BackflipController(deploy.Controller):
         if reached:
             self.q_from = q_next
         self.seg, self.s = seg, s
-        self.last_action, self.last_time = action, float(r.time)
+        self.last_action, self.last_time, self.last_targets = action, r.time, q
         return FlipCommand(q=q, kp=self.kp.copy(), kd=self.kd.copy(), action=action, keyframe=seg, segment_progress=s,
                            pitch=self.beta, observation=obs)

@@ -247,12 +247,12 @@ def trials_figure(results: dict, out_png: str | Path) -> Path | None:
 def deploy_spec(env, cfg) -> dict:
     """The gait's fields of policy_deploy.json (vian_jax.learn.export.deploy_spec): the observation layout and
     action mapping of vian_jax/tasks/gait/env.py, the reference foot trajectory and the nominal feet."""
+    from vian_jax.sim.deploy import GAIT_OBSERVATION_LAYOUT
     from vian_jax.sim.robot import constants as c
 
     ecfg, ref = env.config, env.reference
     return {
-        "observation_layout": ["joint_pos_history - nominal (newest first)", "gravity_trunk", "sin_cos_heading_error",
-                               "gyro_trunk", "feet_fk_trunk", "sin_cos_2pi_phase", "last_action"],
+        "observation_layout": list(GAIT_OBSERVATION_LAYOUT),
         "init_phase": float(ecfg.init_phase),
         "action": {"scale_range": list(ecfg.action.scale_range), "offset_max": list(ecfg.action.offset_max),
                    "rate_range": list(ecfg.action.rate_range)},
