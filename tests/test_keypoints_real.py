@@ -370,3 +370,36 @@ def test_reference_cli_on_the_mouse_clip(tmp_path, capsys):
     ref = R.load_reference(tmp_path / "m.npz")
     assert "FR=inferred" in dict(ref.meta)["mapping"] and "frames 248..443 (auto)" in dict(ref.meta)["mapping"]
     assert (tmp_path / "fig" / "cycle.png").is_file()
+
+
+# ---------------------------------------------------------------------------------------------- #
+# Your own clip, as a new user walks it
+
+
+def test_mapping_guess_knows_feet_in_users_words():
+    """Paws, hooves, feet and toes with or without side words; a file with one side's feet only gets
+    a near-side guess, on the side the camera sees."""
+    from vian_jax.motion.keypoints import guess_mapping
+
+    assert guess_mapping(["nose", "tailbase", "forepaw_L", "forepaw_R", "hindpaw_L", "hindpaw_R"]) == {
+        "head": "nose", "rump": "tailbase", "FR": "forepaw_R", "FL": "forepaw_L", "RR": "hindpaw_R", "RL": "hindpaw_L"}
+    assert guess_mapping(["Snout", "Rump", "Front hoof", "Rear hoof"], facing=1) == {
+        "head": "Snout", "rump": "Rump", "FR": "Front hoof", "RR": "Rear hoof"}
+    assert guess_mapping(["head", "tail_base", "fore_foot", "hind_toe"], facing=-1) == {
+        "head": "head", "rump": "tail_base", "FL": "fore_foot", "RL": "hind_toe"}
+
+
+@needs_mouse
+@pytest.mark.parametrize("path,side,facing", [(MOUSE15, "R", "right"), (MOUSE17, "L", "left")])
+def test_no_mapping_proposes_the_near_side_of_the_mouse_in_both_syntaxes(path, side, facing):
+    with pytest.raises(KeypointsError) as e:
+        load_keypoints(path, fps=MOUSE_FPS)
+    msg = str(e.value)
+    assert f"faces {facing} in the image" in msg and f"the camera sees its {facing} side" in msg
+    assert (f"python -m vian_jax.train: mapping.head=Nose mapping.rump='Tail base' mapping.F{side}='Front paw tao' "
+            f"mapping.R{side}='Hind paw tao'") in msg
+    assert f"--mapping 'head=Nose,rump=Tail base,F{side}=Front paw tao,R{side}=Hind paw tao'" in msg
+    assert "?" not in msg.split("A guess")[1]
+    guessed = msg.split("--mapping ")[1].strip("'")
+    kp = load_keypoints(path, dict(p.split("=") for p in guessed.split(",")), fps=MOUSE_FPS, period=0.4)
+    assert kp.inferred == tuple(f"{e}{'L' if side == 'R' else 'R'}" for e in "FR")

@@ -275,7 +275,9 @@ def load_keypoints(
     _check_options(src, likelihood_cutoff, max_gap, image_height)
     table = read_table(path, skip_bad_rows=skip_bad_rows, source_software=source_software)
     ind = choose_individual(table, individual)
-    name, chosen = resolve_mapping(mapping, table.bodyparts(ind), src)
+    name, chosen = resolve_mapping(
+        mapping, table.bodyparts(ind), src, facing=lambda head, rump: _facing_in_file(table, ind, head, rump, likelihood_cutoff)
+    )
     side_path, side = read_sidecar(path)
     fps, fps_source = _frame_rate(fps, side_path, side, src)
     image_size = _image_size(side_path, side)
@@ -380,6 +382,16 @@ def _image_size(side_path: Path | None, side: Mapping) -> tuple[int, int] | None
         raise KeypointsError(
             f"{side_path}: 'image_size' must be [width, height], got {side['image_size']!r}"
         ) from None
+
+
+def _facing_in_file(table: DlcTable, ind: str | None, head: str, rump: str, cutoff: float) -> int | None:
+    """+1 where the animal faces right in the file (the head's x above the rump's in most frames where
+    both are seen above the likelihood cut-off), -1 left, None where no frame shows both."""
+    (hx, hl), (rx, rl) = table.series(ind, head), table.series(ind, rump)
+    ok = (hl >= cutoff) & (rl >= cutoff) & np.isfinite(hx[:, 0]) & np.isfinite(rx[:, 0])
+    if not ok.any():
+        return None
+    return 1 if np.median(hx[ok, 0] - rx[ok, 0]) >= 0 else -1
 
 
 def _read_roles(

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from vian_jax.motion.keypoints.errors import KeypointsError
@@ -91,6 +91,7 @@ def resolve_mapping(
     mapping: str | Mapping[str, str | Sequence[str]] | None,
     bodyparts: Sequence[str],
     source: str = "<keypoints>",
+    facing: Callable[[str, str], int | None] | None = None,
 ) -> tuple[str, dict[str, str]]:
     """Pick the body part for every role.
 
@@ -100,6 +101,8 @@ def resolve_mapping(
             superanimal_quadruped, horse10) that finds all six roles.
         bodyparts: the file's body parts.
         source: the file, for error messages.
+        facing: ``facing(head, rump)``: +1 / -1 where the animal faces right / left in the file (None
+            unknown), asked only when no mapping fits and the guess is a near-side one (`guess_mapping`).
 
     Returns (mapping name or "custom", {role: bodypart}). Matching is exact first, then
     case-insensitive.
@@ -117,11 +120,18 @@ def resolve_mapping(
                 return name, {r: _find(spec[r], bodyparts) for r in ROLES}  # type: ignore[misc]
             misses[name] = miss
         detail = "; ".join(f"{n} lacks {m}" for n, m in misses.items())
+        guess = guess_mapping(bodyparts)
+        side = None
+        if facing is not None and "head" in guess and "rump" in guess and not any(
+                _leg(guess[f]) in _ROLE_OF_LEG for f in FEET if f in guess):
+            side = facing(guess["head"], guess["rump"])
+            guess = guess_mapping(bodyparts, side)
         raise KeypointsError(
             f"{source}: no built-in body-part mapping fits this file ({detail}). The file has body "
-            f"parts {bodyparts}; pass mapping={{role: bodypart}} for the roles {list(ROLES)} "
-            f"(FR = front right foot, RL = rear left; left = the animal's left, 'near' for horses). "
-            + mapping_overrides(guess_mapping(bodyparts))
+            f"parts {bodyparts}; pass mapping={{role: bodypart}} for the roles {list(ROLES)}, or for a side "
+            f"view head, rump and one fore and one hind foot (FR = front right foot, RL = rear left; left = the "
+            f"animal's left, 'near' for horses). "
+            + _near_side_note(guess, side) + mapping_overrides(guess)
         )
     if isinstance(mapping, str):
         if mapping not in BUILTIN_MAPPINGS:
@@ -206,7 +216,8 @@ def _tokens(name: str) -> list[str]:
 
 
 def _leg(name: str) -> str | None:
-    """"LF", "RF", "LH" or "RH" for a foot's name, else None."""
+    """"LF", "RF", "LH" or "RH" for a foot's name; "F" or "H" for a fore or hind foot whose name
+    gives no side ("Front paw tao", "hindpaw"); else None."""
     toks = _tokens(name)
     if not any(w in t for t in toks for w in _FOOT_WORDS):
         return None
@@ -218,9 +229,10 @@ def _leg(name: str) -> str | None:
     right = any(t in ("right", "r") or t.startswith("off") for t in toks) or "right" in low
     fore = any(w in low for w in ("front", "fore"))
     hind = any(w in low for w in ("hind", "rear", "back"))
-    if left == right or fore == hind:
+    if fore == hind or (left and right):
         return None
-    return ("L" if left else "R") + ("F" if fore else "H")
+    end = "F" if fore else "H"
+    return end if left == right else ("L" if left else "R") + end
 
 
 def _best(bodyparts: Sequence[str], words: Sequence[str], avoid: Sequence[str] = ()) -> str | None:
@@ -233,12 +245,17 @@ def _best(bodyparts: Sequence[str], words: Sequence[str], avoid: Sequence[str] =
     return None
 
 
-def guess_mapping(bodyparts: Sequence[str]) -> dict[str, str]:
+def guess_mapping(bodyparts: Sequence[str], facing: int | None = None) -> dict[str, str]:
     """A mapping guessed from body-part names, for the user to check: role -> body part.
 
     Feet are names with hoof / paw / foot / toe and a leg: LF RF LH RH (or FL FR HL HR), left /
     right / near (the animal's left) / off, front / fore vs hind / rear / back. Head: nose, snout,
     head or poll; rump: tail base, rump, croup, ischium or tail. Roles with no candidate are left out.
+
+    A file whose feet name no side ("Front paw tao", "Hind paw tao": a side view labels the limbs
+    nearer the camera) gets a near-side mapping: its fore and hind foot as the side the camera sees
+    (`near_side`): the right side (FR, RR) for an animal facing right in the image (``facing`` +1),
+    the left (FL, RL) for one facing left (-1) or when ``facing`` is unknown (None).
     """
     out: dict[str, str] = {}
     head = _best(bodyparts, _HEAD_WORDS)
@@ -255,7 +272,31 @@ def guess_mapping(bodyparts: Sequence[str]) -> dict[str, str]:
     for leg, role in _ROLE_OF_LEG.items():
         if leg in legs:
             out[role] = legs[leg]
+    if not any(r in out for r in FEET) and "F" in legs and "H" in legs:
+        side = near_side(facing)
+        out[f"F{side}"], out[f"R{side}"] = legs["F"], legs["H"]
     return {r: out[r] for r in ROLES if r in out}
+
+
+def near_side(facing: int | None) -> str:
+    """"R" or "L": the side of the animal a side-view camera sees, from the way it faces in the image
+    (+1 right, -1 left, None unknown: "L"). Facing right, its left side is away from the camera."""
+    return "R" if facing is not None and facing > 0 else "L"
+
+
+def _near_side_note(guess: Mapping[str, str], facing: int | None) -> str:
+    """What a near-side guess (head, rump, one fore and one hind foot) assumes, for the error message."""
+    feet = [r for r in FEET if r in guess]
+    if len(feet) != 2 or not {"head", "rump"} <= set(guess):
+        return ""
+    side = {"R": "right", "L": "left"}[near_side(facing)]
+    seen = (f"the animal faces {'right' if facing and facing > 0 else 'left'} in the image (its head "
+            f"{'right' if facing and facing > 0 else 'left'} of its rump), so the camera sees its {side} side"
+            if facing else f"assuming the camera sees its {side} side (if it faces right in the image, "
+            "map them as FR and RR)")
+    return (f"Only one side's feet are in the file ({', '.join(guess[r] for r in feet)}): the near side; {seen}. "
+            f"The far-side feet may be left out of the mapping: they are built from the near ones half a cycle "
+            f"later (a walk, trot or pace). ")
 
 
 def _quote(name: str) -> str:
@@ -263,11 +304,15 @@ def _quote(name: str) -> str:
 
 
 def mapping_overrides(guess: Mapping[str, str]) -> str:
-    """The guess as ready-to-paste arguments of both command lines ('?' for a role not guessed)."""
-    full = {r: guess.get(r, "?") for r in ROLES}
+    """The guess as ready-to-paste arguments of both command lines ('?' for a role not guessed; a
+    near-side guess, head, rump and one fore and one hind foot, leaves the far-side feet out)."""
+    near = {"head", "rump"} <= set(guess) and any(f in guess for f in ("FR", "FL")) and any(
+        f in guess for f in ("RR", "RL"))
+    roles = [r for r in ROLES if r in guess] if near else list(ROLES)
+    full = {r: guess.get(r, "?") for r in roles}
     hydra = " ".join(f"mapping.{r}={_quote(p)}" for r, p in full.items())
     pairs = ",".join(f"{r}={p}" for r, p in full.items())
-    unsure = [r for r in ROLES if r not in guess]
+    unsure = [r for r in roles if r not in guess]
     return (
         f"A guess from the file's names, to check{' (replace each ?)' if unsure else ''}: python -m vian_jax.train: {hydra}; "
         f"python -m vian_jax.reference: --mapping {_quote(pairs) if ' ' in pairs else pairs}"
