@@ -403,3 +403,47 @@ def test_no_mapping_proposes_the_near_side_of_the_mouse_in_both_syntaxes(path, s
     guessed = msg.split("--mapping ")[1].strip("'")
     kp = load_keypoints(path, dict(p.split("=") for p in guessed.split(",")), fps=MOUSE_FPS, period=0.4)
     assert kp.inferred == tuple(f"{e}{'L' if side == 'R' else 'R'}" for e in "FR")
+
+
+#: The mirror of each foot (FR <-> FL, RR <-> RL), as indices of R.FOOT_NAMES.
+_MIRROR = [1, 0, 3, 2]
+
+
+def _assert_mirror_images(left, right) -> None:
+    """Two gait summaries of the same feet mapped as the left and as the right side are mirror
+    images: equal period; each foot's duty factor that of its mirror; touch-down phases (after FR's)
+    those of the mirror feet after FL's; the footfall order with left and right exchanged."""
+    assert right.period == pytest.approx(left.period, rel=1e-9)
+    np.testing.assert_allclose(right.duty, left.duty[_MIRROR], atol=1e-9)
+    assert _circ(right.offsets, left.offsets[_MIRROR] - left.offsets[1]) < 1e-9, (left.offsets, right.offsets)
+    swap = {"FR": "FL", "FL": "FR", "RR": "RL", "RL": "RR"}
+    mirrored = [{swap[f] for f in step.split("+")} for step in left.order]
+    start = next(k for k, step in enumerate(mirrored) if "FR" in step)  # the order starts at FR's step
+    assert [set(s.split("+")) for s in right.order] == mirrored[start:] + mirrored[:start], (left.order, right.order)
+
+
+@needs_mouse
+@pytest.mark.parametrize("path", [MOUSE17], ids=["Mouse17"])
+def test_near_side_mapped_as_left_or_right_gives_mirror_images_mouse(path):
+    """The same paws mapped as FL/RL or as FR/RR (the period measured, not given), built from the
+    keypoints (the reference command) and from their body-frame track (training)."""
+    summaries = {"keypoints": [], "track": []}
+    for side in ("L", "R"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            kp = load_keypoints(path, _mouse_mapping(side), fps=MOUSE_FPS)
+            summaries["keypoints"].append(R.gait_summary(_quiet_reference(kp)))
+            summaries["track"].append(R.gait_summary(_quiet_reference(body_frame(kp))))
+    _assert_mirror_images(*summaries["keypoints"])
+    _assert_mirror_images(*summaries["track"])
+
+
+@needs_mocap
+def test_near_side_mapped_as_left_or_right_gives_mirror_images_dog(tmp_path):
+    """The dog mocap's near side (filmed from the right: FR, RR) mapped as itself and as the left side."""
+    from vian_jax.examples.mocap import load_dog_mocap, side_view_track
+
+    path = side_view_track(load_dog_mocap(MOCAP / "dog_walk00_joint_pos.txt"), frames=(90, 480), seed=1).write(tmp_path / "dog.csv")
+    left = load_keypoints(path, {"head": "head", "rump": "rump", "FL": "front_right_foot", "RL": "rear_right_foot"})
+    right = load_keypoints(path, {"head": "head", "rump": "rump", "FR": "front_right_foot", "RR": "rear_right_foot"})
+    _assert_mirror_images(R.gait_summary(_quiet_reference(left)), R.gait_summary(_quiet_reference(right)))

@@ -94,6 +94,8 @@ class BodyTrack:
     facing: int
     """+1: the animal faced +x in the image; -1: it faced -x and x was mirrored."""
     source: str = ""
+    inferred: tuple[str, ...] = ()
+    """Far-side feet built from their near-side partners (`Keypoints.inferred`), e.g. ("FL", "RL")."""
 
     @property
     def feet_normalized(self) -> np.ndarray:
@@ -130,4 +132,5 @@ def body_frame(kp: Keypoints) -> BodyTrack:
         origin=origin,
         facing=facing,
         source=kp.source,
+        inferred=tuple(kp.inferred),
     )

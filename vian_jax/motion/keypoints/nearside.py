@@ -9,7 +9,8 @@ apart) the far-side foot is its near-side partner shifted by half a gait period:
 
 taken in the animal's body frame (head-rump line, `to_body_frame`) and put back in the image with
 the frame's own body origin and angle, so the built foot moves over the ground as its partner did.
-P is the gait period measured from the near feet (`vian_jax.motion.period.estimate_period`), or
+P is the gait period measured from the near feet (`vian_jax.motion.period.estimate_period`, on
+their level-frame series as the reference measures it: forward from the body origin, image height), or
 the one given.
 
 This is wrong for **asymmetric gaits** (canter, gallop: the legs of a pair land close together,
@@ -78,8 +79,10 @@ def build_far_side(
     near = [ROLES.index(PARTNER[f]) for f in built]
     feet_b = to_body_frame(xy[:, near] * mirror, origin[:, None], beta[:, None])
     if period_s is None:
+        level = xy[:, near] * mirror  # the series the reference measures its period on (level_feet)
+        level[..., 0] -= origin[:, None, 0]
         try:
-            est = period_lib.estimate_period(feet_b, fps, source=source)
+            est = period_lib.estimate_period(level, fps, source=source)
         except period_lib.PeriodError as e:
             raise KeypointsError(f"cannot infer the far-side feet {list(built)}: {e}") from None
         p, given = float(est.frames), False

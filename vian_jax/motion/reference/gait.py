@@ -89,7 +89,11 @@ def build_reference(
     (``gamma``), with one swing per cycle (:func:`single_swing_contact`); body-frame foot velocity by :func:`foot_velocity` (periodic); beta folded likewise,
     minus its mean. ``delta`` [m/s] is the motion reward's speed threshold, recorded in ``meta``.
     Contradictions between duty factors, touch-downs and footfall order (:func:`gait_checks`) are
-    warned about (:class:`GaitWarning`).
+    warned about (:class:`GaitWarning`). A near-side clip's far-side feet (``inferred``: built from
+    their partners, `vian_jax.motion.keypoints.nearside`) hold nothing of their own: the period is
+    measured from the near feet alone, the built feet are rebuilt half of it after their partners,
+    and their stances, duty factors and touch-down phases are their partners' half a cycle later;
+    so the same feet mapped as the left or the right side give mirror images.
 
     Args:
         track_or_keypoints: a :class:`vian_jax.motion.keypoints.Keypoints` or its ``BodyTrack``.
@@ -101,21 +105,28 @@ def build_reference(
         ReferenceBuildError: the clip cannot be used (names the file and the problem).
     """
     track, source, mapping = _as_track(track_or_keypoints)
+    inferred = tuple(track.inferred)
     track, span = _body_span(track, source)
     fps = float(track.fps)
     raw = gait_series(track, frame)
     _check_gait_options(source, grid, ground, contact)
-    est = _gait_period(raw, fps, period, source)
+    near = [i for i, f in enumerate(FOOT_NAMES) if f not in inferred]
+    est = _gait_period(raw[:, near], fps, period, source)  # built feet hold nothing the near ones do not
     p = est.frames
+    if inferred:
+        track = _far_side_at_period(track, inferred, p)
+        raw = gait_series(track, frame)
     raw, ground_on = _ground_heights(raw, p, frame, ground)
     stance = _clip_stance(raw, p, contact, stance_speed)
+    if stance is not None and inferred:
+        stance = _far_side_stance(stance, inferred, p)
     raw, missing = _fill_feet(raw, p, source)
     pattern, decomposition = _motion_pattern(raw, p, use_x11, min_samples, seasonal_ma, trend_ma, sigma_limits)
     scaled = _scale_pattern(pattern, stride_range, lift_range, source)
     fold = _fold_pattern(scaled, p, grid, 0.0, contact, gamma, stance_speed)
     t0 = _phase_zero(fold, p, stance)
     fold = _fold_pattern(scaled, p, grid, t0, contact, gamma, stance_speed)
-    d, stance_meta = (fold.d, {}) if stance is None else _stance_contact(stance, p, fold.d, fold.signal, fold.thr)
+    d, stance_meta = (fold.d, {}) if stance is None else _stance_contact(stance, p, fold.d, fold.signal, fold.thr, inferred)
     beta_f = _fold_beta(track.beta, p, grid, t0)
     period_s = p / fps
     vel = foot_velocity(fold.f, period_s / grid, periodic=True)
@@ -371,11 +382,64 @@ def _gait_details(
     )
 
 
-def _stance_contact(stance: StanceTimes, p: float, d: np.ndarray, signal: np.ndarray, thr: np.ndarray) -> tuple[np.ndarray, dict]:
+def _far_side_at_period(track: Any, inferred: tuple[str, ...], p: float) -> Any:
+    """``track`` with each far-side foot ``inferred`` rebuilt as its near-side partner half of the
+    reference's period ``p`` [frames] later, in the body frame (as the keypoints built it,
+    `vian_jax.motion.keypoints.nearside`, but at the period the reference folds with)."""
+    import dataclasses
+
+    from vian_jax.motion.keypoints.mapping import PARTNER
+    from vian_jax.motion.keypoints.nearside import shift_half_cycle
+
+    feet = np.array(track.feet, dtype=np.float64, copy=True)
+    built = [FOOT_NAMES.index(f) for f in inferred]
+    feet[:, built] = shift_half_cycle(feet[:, [FOOT_NAMES.index(PARTNER[f]) for f in inferred]], p)
+    return dataclasses.replace(track, feet=feet)
+
+
+def _far_side_stance(stance: StanceTimes, inferred: tuple[str, ...], p: float) -> StanceTimes:
+    """``stance`` with each far-side foot's stances those of its partner half a cycle earlier (the
+    built foot at t is its partner at t + p/2), where they fall inside the clip."""
+    from vian_jax.motion.keypoints.mapping import PARTNER
+
+    td, lo = list(stance.touchdown), list(stance.liftoff)
+    for f in inferred:
+        i, j = FOOT_NAMES.index(f), FOOT_NAMES.index(PARTNER[f])
+        keep = np.asarray(stance.touchdown[j]) - 0.5 * p >= 0.0
+        td[i] = np.asarray(stance.touchdown[j])[keep] - 0.5 * p
+        lo[i] = np.asarray(stance.liftoff[j])[keep] - 0.5 * p
+    return StanceTimes(tuple(td), tuple(lo))
+
+
+def _stance_figures(stance: StanceTimes, p: float, inferred: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`stance_figures_frames`; with far-side feet ``inferred``, from the near feet alone: the
+    touch-down phases measured after a near fore foot's, each built foot its partner's duty factor
+    and phase plus half a cycle, then all phases after FR's. So the same feet mapped as the left or
+    the right side give mirror images."""
+    if not inferred:
+        return stance_figures_frames(stance, p)
+    from vian_jax.motion.keypoints.mapping import PARTNER
+
+    a = next(i for i, f in enumerate(FOOT_NAMES[:2]) if f not in inferred)  # a near fore foot
+    order = [a] + [i for i in range(len(FOOT_NAMES)) if i != a]
+    duty_o, phase_o, strides_o = stance_figures_frames(
+        StanceTimes(tuple(stance.touchdown[i] for i in order), tuple(stance.liftoff[i] for i in order)), p)
+    back = np.argsort(order)
+    duty, phase, strides = duty_o[back], phase_o[back], strides_o[back]
+    for f in inferred:
+        i, j = FOOT_NAMES.index(f), FOOT_NAMES.index(PARTNER[f])
+        duty[i], strides[i], phase[i] = duty[j], strides[j], np.mod(phase[j] + 0.5, 1.0)
+    return duty, np.mod(phase - phase[0], 1.0), strides
+
+
+def _stance_contact(
+    stance: StanceTimes, p: float, d: np.ndarray, signal: np.ndarray, thr: np.ndarray, inferred: tuple[str, ...] = ()
+) -> tuple[np.ndarray, dict]:
     """The one-cycle contact (n, F) from the clip's :class:`StanceTimes` (:func:`stance_figures_frames`,
     :func:`contact_from_stance`), and its figures for ``meta``. A foot with no whole stride or no
-    touch-down after one of FR's keeps the fold's contact ``d`` (its signal and threshold for the touch-down)."""
-    duty, phase, strides = stance_figures_frames(stance, p)
+    touch-down after one of FR's keeps the fold's contact ``d`` (its signal and threshold for the touch-down).
+    Far-side feet ``inferred`` take their partner's figures half a cycle later (:func:`_stance_figures`)."""
+    duty, phase, strides = _stance_figures(stance, p, inferred)
     fold_td = stance_onsets(d, signal, thr)
     fold_td = np.mod(fold_td - (fold_td[0] if np.isfinite(fold_td[0]) else 0.0), 1.0)
     from_fold = ~(np.isfinite(duty) & np.isfinite(phase))
