@@ -331,27 +331,24 @@ def _step_period(x: np.ndarray, ok: np.ndarray, frames: slice, still_px: float =
 def test_real_mouse_clip_builds_a_reference_matching_its_step_cycles(path, side, facing):
     """Near side only, in view for a fifth of the video, Mouse17 walking right to left. The period
     matches the paws' own step cycles, read from the raw file; the far-side feet are the near ones
-    half a cycle later. Mouse15's steps are irregular enough that the period estimate is refused
-    at first: the error proposes one, and that one matches the step cycles too."""
+    half a cycle later. Mouse15's steps are irregular (its fold coherence is below 0.3): its period
+    is the paws' median step cycle, measured, not given."""
     from vian_jax.motion.keypoints import read_dlc
 
-    period = None
-    if path == MOUSE15:
-        with pytest.raises(KeypointsError, match=r"cannot infer the far-side feet.*pass period=") as e:
-            load_keypoints(path, _mouse_mapping(side), fps=MOUSE_FPS)
-        period = float(str(e.value).split("pass period=")[1].split()[0])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", KeypointsWarning)
-        kp = load_keypoints(path, _mouse_mapping(side), fps=MOUSE_FPS, period=period)
+        kp = load_keypoints(path, _mouse_mapping(side), fps=MOUSE_FPS)
     assert kp.frames_how == "auto" and 240 <= kp.first_frame <= 260 and 170 <= kp.n_frames <= 200
     assert all("not in view" in r for r in kp.left_out)
     assert body_frame(kp).facing == facing and len(kp.inferred) == 2
     table = read_dlc(path)
     used = slice(kp.first_frame, kp.first_frame + kp.n_frames)
     steps = [_step_period(xy[:, 0], lik >= 0.6, used) for xy, lik in (table.series(None, p) for p in ("Front paw tao", "Hind paw tao"))]
-    ref = _quiet_reference(kp, period=period)
+    ref = _quiet_reference(kp)
     g = R.gait_summary(ref)
     assert g.period * MOUSE_FPS == pytest.approx(np.mean(steps), rel=0.1), (g.period, steps)
+    assert dict(ref.meta)["period_from"] == ("step cycles" if path == MOUSE15 else "fold")
+    assert ("the feet's median step cycle" in R.describe(ref)) == (path == MOUSE15)
     far = {"R": ("FL", "RL"), "L": ("FR", "RR")}[side]
     near = {"R": ("FR", "RR"), "L": ("FL", "RL")}[side]
     off = dict(zip(R.FOOT_NAMES, g.offsets))
@@ -414,8 +411,8 @@ def _assert_mirror_images(left, right) -> None:
     images: equal period; each foot's duty factor that of its mirror; touch-down phases (after FR's)
     those of the mirror feet after FL's; the footfall order with left and right exchanged."""
     assert right.period == pytest.approx(left.period, rel=1e-9)
-    np.testing.assert_allclose(right.duty, left.duty[_MIRROR], atol=1e-9)
-    assert _circ(right.offsets, left.offsets[_MIRROR] - left.offsets[1]) < 1e-9, (left.offsets, right.offsets)
+    np.testing.assert_allclose(right.duty, left.duty[_MIRROR], atol=1e-6)  # meta keeps 6 significant digits
+    assert _circ(right.offsets, left.offsets[_MIRROR] - left.offsets[1]) < 1e-6, (left.offsets, right.offsets)
     swap = {"FR": "FL", "FL": "FR", "RR": "RL", "RL": "RR"}
     mirrored = [{swap[f] for f in step.split("+")} for step in left.order]
     start = next(k for k, step in enumerate(mirrored) if "FR" in step)  # the order starts at FR's step
@@ -423,7 +420,7 @@ def _assert_mirror_images(left, right) -> None:
 
 
 @needs_mouse
-@pytest.mark.parametrize("path", [MOUSE17], ids=["Mouse17"])
+@pytest.mark.parametrize("path", [MOUSE15, MOUSE17], ids=["Mouse15", "Mouse17"])
 def test_near_side_mapped_as_left_or_right_gives_mirror_images_mouse(path):
     """The same paws mapped as FL/RL or as FR/RR (the period measured, not given), built from the
     keypoints (the reference command) and from their body-frame track (training)."""

@@ -220,3 +220,37 @@ def test_decompose_on_frames_separates_trend_and_seasonal():
     np.testing.assert_allclose((dec.trend + dec.seasonal + dec.irregular)[:-1], y[:-1], atol=1e-3)
     np.testing.assert_allclose(dec.trend + dec.seasonal + dec.irregular, y, atol=5e-3)
     np.testing.assert_allclose(dec.adjusted + dec.seasonal, dec.trend + dec.seasonal + dec.irregular, atol=1e-9)
+
+
+def _stepping_feet(durations, duty: float = 0.6, lag: float = 0.5) -> np.ndarray:
+    """(T, 2) forward positions of a fore and a hind foot relative to the body: back slowly in
+    stance (``duty`` of each step), forward fast in swing, steps of ``durations`` frames; the hind
+    foot ``lag`` of the first step later."""
+    edges = np.concatenate([[0.0], np.cumsum(durations)])
+    t = np.arange(int(edges[-1]), dtype=np.float64)
+    cols = []
+    for off in (0.0, lag * durations[0]):
+        k = np.clip(np.searchsorted(edges, t - off, side="right") - 1, 0, len(durations) - 1)
+        ph = np.clip((t - off - edges[k]) / np.asarray(durations)[k], 0.0, 1.0)
+        cols.append(np.where(ph < duty, 1.0 - 2.0 * ph / duty, -1.0 + 2.0 * (ph - duty) / (1.0 - duty)))
+    return np.stack(cols, 1)
+
+
+def test_estimate_period_takes_clear_step_cycles_where_the_fold_is_irregular():
+    # Steps of 28-52 frames (as the mouse on a beam slows and speeds up) and heights that are mostly
+    # noise: the fold is refused (coherence < 0.3), the feet's step cycles are clear (CV < 0.3) and
+    # give the period; pure noise has no clear step cycles: refused, the step cycles named, none proposed.
+    rng = np.random.default_rng(1)
+    durations = rng.uniform(28, 52, 12)
+    x = _stepping_feet(durations)
+    series = np.concatenate([x, np.random.default_rng(1).normal(size=x.shape)], 1)
+    with pytest.raises(P.PeriodError, match=r"beam\.csv: the foot motion barely repeats"):
+        P.estimate_period(series, 100.0, source="beam.csv")
+    est = P.estimate_period(series, 100.0, source="beam.csv", forward=x)
+    assert est.by_steps and est.supported_by[0] == "step_cycles"
+    assert est.frames == est.step_frames == pytest.approx(np.median(durations), rel=0.05)
+    noise = np.random.default_rng(5).normal(size=(400, 2))
+    with pytest.raises(P.PeriodError, match=r"noise\.csv: .*the feet's step cycles: median [\d.]+ frames over \d+ steps .* not clear") as e:
+        P.estimate_period(np.concatenate([noise, noise[::-1]], 1), 100.0, source="noise.csv", forward=noise)
+    fold = float(str(e.value).split("a period of ")[1].split()[0])
+    assert f"pass period={fold / 100:.4g} (seconds)" in str(e.value)

@@ -44,6 +44,10 @@ FOLD_BINS = 16
 FOLD_WINDOW_CYCLES = 8.0
 #: Finite runs shorter than this many frames are left out of the peak search.
 MIN_RUN = 5
+#: Step cycles (:func:`step_cycles`) are clear when their intervals vary by at most this much (CV):
+#: the real mouse on a beam, whose fold coherence is low (Mouse15: 0.24), gives 0.20; the dog mocap's
+#: walking and trotting side views reach a pooled peak-interval CV of 0.30 where the period is clear.
+MAX_STEP_CV = 0.3
 
 
 class PeriodError(ValueError):
@@ -66,6 +70,56 @@ class PeakPeriod:
     """Median of the same intervals [frames]."""
     times: tuple = ()
     """Per series, the peaks refined to sub-frame times by a parabola [frames]."""
+    intervals: tuple = ()
+    """Per series, its peak-to-peak intervals inside finite runs [frames]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StepCycles:
+    """Result of :func:`step_cycles`: the feet's own step cycles."""
+
+    period: float
+    """Median step cycle over all feet [frames]; NaN without one."""
+    cv: float
+    """Coefficient of variation of all step cycles."""
+    n_steps: int
+    """Step cycles pooled."""
+    per_foot: tuple
+    """Per foot, its median step cycle [frames] (NaN: fewer than two)."""
+    clear: bool
+    """Each foot shows at least two step cycles, their CV is at most :data:`MAX_STEP_CV` and each
+    foot's median lies within the agreement of the pooled one."""
+
+    def describe(self) -> str:
+        if not np.isfinite(self.period):
+            return "the feet's step cycles: none found"
+        feet = ", ".join(f"{p:.2f}" for p in self.per_foot)
+        why = "" if self.clear else f", not clear (expected CV <= {MAX_STEP_CV:g} and each foot's median within the agreement)"
+        return (f"the feet's step cycles: median {self.period:.2f} frames over {self.n_steps} steps (per foot {feet}), "
+                f"CV {self.cv:.2f}{why}")
+
+
+def step_cycles(forward: np.ndarray, *, prominence: float = 0.3, smooth: int = 3, agreement: float = DEFAULT_AGREEMENT) -> StepCycles:
+    """Each foot's step cycles from its forward position relative to the body, ``forward`` (T, F)
+    (NaN where unseen): a foot is furthest forward at its touch-down and furthest back at its
+    lift-off, once per step, so the intervals between successive peaks of x (touch-downs) and of -x
+    (lift-offs) (:func:`peak_distance_period`, finite runs of :data:`MIN_RUN` frames) are its step
+    cycles. Unlike the fold (:func:`fold_coherence`) this does not ask each cycle to repeat the
+    mean cycle's shape: an animal that slows and speeds up from step to step still shows them.
+    """
+    x = np.asarray(forward, dtype=np.float64).reshape(np.shape(forward)[0], -1)
+    pk = peak_distance_period(np.concatenate([x, -x], axis=1), prominence=prominence, smooth=smooth)
+    F = x.shape[1]
+    feet = [np.concatenate([pk.intervals[i], pk.intervals[F + i]]) if pk.intervals else np.zeros(0) for i in range(F)]
+    ints = np.concatenate(feet + [np.zeros(0)])
+    per_foot = tuple(float(np.median(f)) if f.size >= 2 else float("nan") for f in feet)
+    if ints.size == 0:
+        return StepCycles(float("nan"), float("nan"), 0, per_foot, False)
+    med = float(np.median(ints))
+    cv = float(ints.std() / ints.mean()) if ints.size > 1 else float("nan")
+    clear = (all(np.isfinite(per_foot)) and cv <= MAX_STEP_CV
+             and all(abs(p - med) <= agreement * med for p in per_foot))
+    return StepCycles(med, cv, int(ints.size), per_foot, bool(clear))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +153,10 @@ class PeriodEstimate:
     """Names of the estimates within the agreement of ``frames``."""
     given: bool = False
     """True when the period was passed by the user, not measured."""
+    step_frames: float = float("nan")
+    """The feet's median step cycle [frames] (:func:`step_cycles`); NaN where not measured."""
+    by_steps: bool = False
+    """True when the fold was not coherent enough and the feet's clear step cycles gave ``frames``."""
 
     def candidates(self) -> dict:
         """Every estimate by name [frames]."""
@@ -107,6 +165,7 @@ class PeriodEstimate:
             "peak_mean": self.peak_frames,
             "peak_median": self.median_frames,
             "autocorrelation": self.acf_frames,
+            **({"step_cycles": self.step_frames} if np.isfinite(self.step_frames) else {}),
         }
 
 
@@ -194,31 +253,34 @@ def peak_distance_period(series: np.ndarray, *, prominence: float = 0.3, smooth:
     NaN.
     """
     cols = _columns(series)
-    peaks, times, intervals = [], [], []
+    peaks, times, intervals, per_series = [], [], [], []
     for j in range(cols.shape[1]):
         y = detrend_runs(cols[:, j], MIN_RUN)
         runs = finite_runs(np.isfinite(y), MIN_RUN)
         if not runs:
             peaks.append(np.zeros((0,), dtype=np.int64))
             times.append(np.zeros((0,)))
+            per_series.append(np.zeros((0,)))
             continue
         sm = {ab: _smooth(y[ab[0] : ab[1]], smooth) for ab in runs}
         lo, hi = np.percentile(np.concatenate(list(sm.values())), [5.0, 95.0])
-        pk, tm = [], []
+        pk, tm, iv = [], [], []
         for (a, b), s in sm.items():
             k = find_cycle_peaks(s, prominence=prominence, smooth=1, scale=hi - lo) if hi > lo else np.zeros(0, np.int64)
             t = _parabola_vertex(s, k) + a
             pk.append(k + a)
             tm.append(t)
-            intervals.append(np.diff(t))
+            iv.append(np.diff(t))
         peaks.append(np.concatenate(pk))
         times.append(np.concatenate(tm))
+        per_series.append(np.concatenate(iv))
+        intervals += iv
     ints = np.concatenate(intervals + [np.zeros((0,))])
     if ints.size == 0:
-        return PeakPeriod(float("nan"), tuple(peaks), float("nan"), 0, float("nan"), tuple(times))
+        return PeakPeriod(float("nan"), tuple(peaks), float("nan"), 0, float("nan"), tuple(times), tuple(per_series))
     mean = float(ints.mean())
     cv = float(ints.std() / mean) if ints.size > 1 else 0.0
-    return PeakPeriod(mean, tuple(peaks), cv, int(ints.size), float(np.median(ints)), tuple(times))
+    return PeakPeriod(mean, tuple(peaks), cv, int(ints.size), float(np.median(ints)), tuple(times), tuple(per_series))
 
 
 def autocorrelation(y: np.ndarray) -> np.ndarray:
@@ -434,6 +496,7 @@ def estimate_period(
     max_interval_cv: float = DEFAULT_MAX_INTERVAL_CV,
     min_cycles: float = MIN_CYCLES,
     min_confidence: float = MIN_CONFIDENCE,
+    forward: np.ndarray | None = None,
 ) -> PeriodEstimate:
     """Gait period of a clip: four estimates reconciled (docs/reference.md, "Period").
 
@@ -446,11 +509,16 @@ def estimate_period(
     it (the mean peak distance only when its interval CV is at most ``max_interval_cv``: real strides
     vary, a larger CV means miscounted peaks); ``confidence`` is the fold coherence there.
 
-    Raises :class:`PeriodError` (naming ``source``, the numbers, every candidate and the
-    ``period=`` to pass) when no estimate can be made, when no other estimate supports the fold's,
-    when alternate cycles differ (:data:`MAX_ALTERNATION`), when the confidence is below
-    ``min_confidence``, or when the clip holds fewer than
-    ``min_cycles`` cycles.
+    ``forward`` (T, F), the feet's forward positions relative to the body, adds the feet's step
+    cycles (:func:`step_cycles`): where the fold's coherence is below ``min_confidence`` (an animal
+    whose steps vary in length and speed) but the step cycles are clear and agree with the fold,
+    the period is their median (``by_steps``).
+
+    Raises :class:`PeriodError` (naming ``source``, the numbers, every candidate, the step cycles
+    and the ``period=`` to pass: the step cycles' where they are clear) when no estimate can be made,
+    when no other estimate supports the fold's, when alternate cycles differ
+    (:data:`MAX_ALTERNATION`), when the confidence is below ``min_confidence`` and no clear step
+    cycles agree, or when the clip holds fewer than ``min_cycles`` cycles.
     """
     cols = _columns(series)
     n = cols.shape[0]
@@ -461,8 +529,20 @@ def estimate_period(
     finite = _finite_estimates(others, pk, n, source)
     trusted = {k: v for k, v in others.items() if np.isfinite(v) and (k != "peak_mean" or pk.interval_cv <= max_interval_cv)}
     fold, conf, alternation = _reconcile(cols, list(trusted.values()) or finite, agreement)
-    hint = f"candidates [frames]: {_fmt_candidates({'fold': fold, **others})}"
-    support = _check_fold(fold, conf, alternation, trusted, finite, pk, fps, source, hint, agreement, min_confidence)
+    steps = None if forward is None else step_cycles(forward, prominence=prominence, smooth=smooth, agreement=agreement)
+    step_frames = float("nan") if steps is None else steps.period
+    hint = f"candidates [frames]: {_fmt_candidates({'fold': fold, **others, 'step_cycles': step_frames})}"
+    if steps is not None:
+        hint += f"; {steps.describe()}"
+    by_steps = bool(steps is not None and steps.clear and np.isfinite(fold) and abs(steps.period - fold) <= agreement * fold
+                    and not conf >= min_confidence)
+    support = _check_fold(fold, conf, alternation, trusted, finite, pk, fps, source, hint, agreement,
+                          -np.inf if by_steps else min_confidence,
+                          suggest=step_frames if steps is not None and steps.clear else float("nan"))
+    if by_steps:
+        fold = steps.period
+        conf = fold_coherence(cols, fold)
+        support = ("step_cycles",) + tuple(k for k, v in trusted.items() if abs(v - fold) <= agreement * fold)
     n_cycles = (n - 1) / fold
     if n_cycles < min_cycles:
         raise PeriodError(
@@ -482,6 +562,8 @@ def estimate_period(
         fold_frames=fold,
         confidence=conf,
         supported_by=support,
+        step_frames=step_frames,
+        by_steps=by_steps,
     )
 
 
@@ -515,11 +597,12 @@ def _pass_hint(p: float, fps: float) -> str:
 
 def _check_fold(
     fold: float, conf: float, alternation: float, trusted: dict, finite: list, pk: PeakPeriod, fps: float,
-    source: str, hint: str, agreement: float, min_confidence: float,
+    source: str, hint: str, agreement: float, min_confidence: float, suggest: float = float("nan"),
 ) -> tuple:
     """The trusted estimates (names) within ``agreement`` of the fold period; PeriodError when there is
     no fold period, none supports it, alternate cycles differ (:data:`MAX_ALTERNATION`) or its
-    coherence ``conf`` is below ``min_confidence``."""
+    coherence ``conf`` is below ``min_confidence`` (the ``period=`` proposed then: ``suggest``, the
+    feet's clear step cycles, where finite)."""
     if not np.isfinite(fold):
         best = float(np.median(finite))
         raise PeriodError(f"{source}: no period repeats the foot motion ({hint}); {_pass_hint(best, fps)}")
@@ -536,9 +619,10 @@ def _check_fold(
             f"{_pass_hint(fold, fps)}, or period={2 * fold / fps:.4g} if two of these make one cycle"
         )
     if not conf >= min_confidence:
+        best = suggest if np.isfinite(suggest) else fold
         raise PeriodError(
             f"{source}: the foot motion barely repeats with a period of {fold:.2f} frames (fold coherence "
-            f"{conf:.2f} < {min_confidence:g}; {hint}); expected a steady periodic gait; {_pass_hint(fold, fps)}"
+            f"{conf:.2f} < {min_confidence:g}; {hint}); expected a steady periodic gait; {_pass_hint(best, fps)}"
         )
     return support
 

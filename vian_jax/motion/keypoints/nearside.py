@@ -49,10 +49,13 @@ class FarSide:
     period_given: bool
     half_cycle_ratio: float
     """The symmetry measure (`check_symmetric`); NaN where the body barely moves with the stride."""
+    by_steps: bool = False
+    """The period is the near feet's median step cycle (`vian_jax.motion.period.step_cycles`)."""
 
     def describe(self) -> str:
         pairs = ", ".join(f"{r} = {PARTNER[r]} half a cycle later" for r in self.built)
-        how = "given" if self.period_given else "measured from the near feet"
+        how = "given" if self.period_given else ("measured from the near feet's step cycles" if self.by_steps
+                                                 else "measured from the near feet")
         sym = (
             f"half-cycle ratio {self.half_cycle_ratio:.2f}: symmetric"
             if np.isfinite(self.half_cycle_ratio)
@@ -82,18 +85,18 @@ def build_far_side(
         level = xy[:, near] * mirror  # the series the reference measures its period on (level_feet)
         level[..., 0] -= origin[:, None, 0]
         try:
-            est = period_lib.estimate_period(level, fps, source=source)
+            est = period_lib.estimate_period(level, fps, source=source, forward=level[..., 0])
         except period_lib.PeriodError as e:
             raise KeypointsError(f"cannot infer the far-side feet {list(built)}: {e}") from None
-        p, given = float(est.frames), False
+        p, given, by_steps = float(est.frames), False, est.by_steps
     else:
-        p, given = float(period_s) * fps, True
+        p, given, by_steps = float(period_s) * fps, True, False
     ratio = check_symmetric(beta, origin, p, source, built)
     shifted = shift_half_cycle(feet_b, p)
     out = np.array(xy, dtype=np.float64, copy=True)
     for k, f in enumerate(built):
         out[:, ROLES.index(f)] = from_body_frame(shifted[:, k], origin, beta) * mirror
-    return out, FarSide(tuple(built), p / fps, given, ratio)
+    return out, FarSide(tuple(built), p / fps, given, ratio, by_steps)
 
 
 def shift_half_cycle(y: np.ndarray, period_frames: float) -> np.ndarray:

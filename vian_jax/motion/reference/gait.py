@@ -159,7 +159,7 @@ def _gait_period(raw: np.ndarray, fps: float, period: float | None, source: str)
 
     T = raw.shape[0]
     if period is None:
-        return period_lib.estimate_period(raw.reshape(T, -1), fps, source=source)
+        return period_lib.estimate_period(raw.reshape(T, -1), fps, source=source, forward=raw[..., 0])
     frames = float(period) * fps
     if not frames > 0 or (T - 1) / frames < period_lib.MIN_CYCLES:
         raise period_lib.PeriodError(
@@ -313,6 +313,8 @@ def _gait_meta(
         "period_peak_frames": f"{est.peak_frames:.6g}",
         "period_median_frames": f"{est.median_frames:.6g}",
         "period_confidence": f"{est.confidence:.3g}",
+        "period_step_frames": f"{est.step_frames:.6g}",
+        "period_from": "given" if period_given else ("step cycles" if est.by_steps else "fold"),
         "period_given": str(period_given),
         "ground": ground_on,
         "filled_fraction": f"{missing.any(axis=2).mean():.4g}",

@@ -128,6 +128,10 @@ def describe(ref: Reference) -> str:
                 if key in meta
             )
             how = f"fold coherence {meta.get('period_confidence', '?')}; {est}"
+            if meta.get("period_from") == "step cycles":
+                how = f"the feet's median step cycle, their fold being irregular: {how}"
+            elif meta.get("period_step_frames", "nan") != "nan":
+                how += f", step cycles {meta['period_step_frames']}"
         contact = meta.get("contact", "height")
         rule = f"gamma {meta.get('gamma', '?')}" if contact == "height" else f"below {meta.get('stance_speed', '?')} of the body speed"
         if meta.get("stance") == "frames":
