@@ -444,3 +444,52 @@ def test_near_side_mapped_as_left_or_right_gives_mirror_images_dog(tmp_path):
     left = load_keypoints(path, {"head": "head", "rump": "rump", "FL": "front_right_foot", "RL": "rear_right_foot"})
     right = load_keypoints(path, {"head": "head", "rump": "rump", "FR": "front_right_foot", "RR": "rear_right_foot"})
     _assert_mirror_images(R.gait_summary(_quiet_reference(left)), R.gait_summary(_quiet_reference(right)))
+
+
+@needs_mouse
+def test_reference_command_messages_name_its_own_options(capsys):
+    """The reference command says --fps and --period where the library (and training) say fps= and
+    period=: the file without --fps, and a period refusal put in its syntax."""
+    from vian_jax.motion import period as P
+    from vian_jax.motion.reference_cli import in_this_syntax
+
+    assert reference_main([str(MOUSE17), "--mapping", "head=Nose,rump=Tail base,FL=Front paw tao,RL=Hind paw tao"]) == 2
+    err = capsys.readouterr().err
+    assert "frame rate unknown" in err and "pass --fps ..." in err and "fps=" not in err, err
+    with pytest.raises(KeypointsError, match=r"pass fps=\.\.\."):  # the library (and train) keep their keyword
+        load_keypoints(MOUSE17, _mouse_mapping("L"))
+    noise = np.random.default_rng(5).normal(size=(400, 2))
+    with pytest.raises(P.PeriodError) as e:
+        P.estimate_period(noise, MOUSE_FPS, source=str(MOUSE17), forward=noise)
+    text = in_this_syntax(str(e.value))
+    assert "pass --period 0." in text and "period=" not in text, text
+    assert in_this_syntax("exchange mapping.FR and mapping.FL, or pick the frames with frames=START:STOP") == (
+        "exchange FR and FL in --mapping, or pick the frames with --frames START:STOP")
+    assert in_this_syntax("swap them: mapping.head=a mapping.rump=b") == "swap them: --mapping head=a,rump=b"
+    assert in_this_syntax("pass skip_bad_rows=true to leave them out") == "pass --skip-bad-rows to leave them out"
+
+
+@needs_mouse
+def test_reference_command_without_out_summarizes_and_warns_in_one_line_each():
+    """Mouse15 (a gap and a filled foot: two warnings) and Mouse17 mapped as FR/RR (a gait warning the
+    summary shows): no --out needed, nothing written; each warning one `[vian_jax] warning:` line,
+    once, none repeating a summary line, none after the last line."""
+    import subprocess
+    import sys
+
+    for path, side, said in ((MOUSE15, "R", 2), (MOUSE17, "R", 0)):
+        m = ",".join(f"{r}={p}" for r, p in _mouse_mapping(side).items())
+        proc = subprocess.run([sys.executable, "-m", "vian_jax.reference", str(path), "--fps", "100", "--mapping", m],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=300,
+                              cwd=Path(__file__).resolve().parents[1],
+                              env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+        out = proc.stdout.splitlines()
+        assert proc.returncode == 0, proc.stdout[-3000:]
+        warned = [k for k, line in enumerate(out) if line.startswith("[vian_jax] warning: ")]
+        assert len(warned) == said and len({out[k] for k in warned}) == said, proc.stdout
+        assert "Warning:" not in proc.stdout and "warnings.warn" not in proc.stdout  # no Python warning lines
+        summary = next(k for k, line in enumerate(out) if "gait reference" in line)
+        assert all(k < summary for k in warned)  # before the reference's summary, never after the last line
+        if path == MOUSE17:  # the gait warning: in the summary, once
+            assert sum("ends its forward swing" in line for line in out) == 1
+        assert out[-1] == "  no --out given: the reference is not written (add --out ref.npz to write it)"

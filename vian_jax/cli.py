@@ -5,7 +5,8 @@ nothing about it (PyOpenGL's missing accelerator, MJX's optional Warp backend, M
 choice, JAX's TPU probe); warnings and errors of every library, and
 all of our own lines, still show. :func:`train_help` is `python -m vian_jax.train --help`: every configuration field with its
 composed value and the docstring that the dataclass carries under it, the env's fields included.
-:func:`cli_errors` turns a command's expected errors into one line and an exit code.
+:func:`cli_errors` turns a command's expected errors into one line and an exit code, and
+:func:`one_line_warnings` its warnings into one line each.
 """
 
 from __future__ import annotations
@@ -234,6 +235,40 @@ def smoke_note(cfg: Any) -> str:
     )
     note += tasks.get(cfg.task).smoke_note(cfg)  # the task's reason its short trials cannot succeed
     return note + ". Without the preset a run trains tens of millions of steps (a GPU job) and evaluates 20 randomized trials."
+
+
+@contextlib.contextmanager
+def one_line_warnings(translate=None, skip=None):
+    """Within it, each of vian_jax's warnings (raised in its modules, or of its own categories: other
+    libraries' stay as they are) is one ``[vian_jax] warning: <message>`` line on stderr, printed when
+    raised (flushed, so it stands where it happened among the command's lines) and once: the same
+    text again is dropped. ``translate(text)`` puts it in the command's own syntax; where
+    ``skip(text)`` is true it is not printed (a line the command's summary shows anyway). It yields
+    that printer, ``say(message)``, for warnings a command held back (`warnings.catch_warnings`)."""
+    import warnings
+
+    seen: set[str] = set()
+
+    def say(message) -> None:
+        text = str(message) if translate is None else translate(str(message))
+        if text in seen or (skip is not None and skip(text)):
+            return
+        seen.add(text)
+        print(f"[vian_jax] warning: {text}", file=sys.stderr, flush=True)
+
+    package = os.path.dirname(os.path.abspath(__file__))
+    others = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        ours = os.path.abspath(str(filename)).startswith(package + os.sep) or category.__module__.startswith("vian_jax")
+        if ours:
+            say(message)
+        else:  # another library's warning stays as that library wrote it
+            others(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():  # restores showwarning and the filters on the way out
+        warnings.showwarning = show
+        yield say
 
 
 @contextlib.contextmanager
