@@ -349,13 +349,21 @@ def _real_dlc() -> Path:
 @pytest.mark.skipif(not _real_dlc().is_dir(), reason="real mouse DLC files (shared/data/real_dlc) not found; set VIAN_SHARED")
 def test_a_real_near_side_clip_trains_end_to_end(tmp_path):
     """The real mouse on a beam (DeepLabCut, near-side paws only, in view for part of the video, walking
-    right to left): frames chosen automatically, far-side feet inferred, a smoke training and evaluation."""
+    right to left): frames chosen automatically, far-side feet inferred, a smoke training and evaluation.
+    The reference's summary (period, duty factors, footfall order) comes before the training; its gait
+    warning is in that summary, not repeated as a Python warning on stderr."""
     clip = next(_real_dlc().glob("*Mouse17*.csv"))
     run_dir = tmp_path / "mouse"
-    out = _cli("vian_jax.train", f"clip={clip}", "fps=100", "mapping.head=Nose", "mapping.rump='Tail base'",
-               "mapping.FL='Front paw tao'", "mapping.RL='Hind paw tao'", "preset=smoke", "video=false",
-               f"run_dir={run_dir}").stdout
+    proc = _cli("vian_jax.train", f"clip={clip}", "fps=100", "mapping.head=Nose", "mapping.rump='Tail base'",
+                "mapping.FL='Front paw tao'", "mapping.RL='Hind paw tao'", "preset=smoke", "video=false",
+                f"run_dir={run_dir}")
+    out = proc.stdout
     assert "frames used: 248..443" in out and "inferred" in out, out[-3000:]
+    start = out.index("compiled the training epoch")
+    assert "gait reference" in out[:start] and "period 0.397 s" in out[:start], out[:start]
+    assert "duty factor" in out[:start] and "footfall order FR -> RL -> FL -> RR" in out[:start]
+    assert "  warning: FL touches down" in out[:start]
+    assert "Warning:" not in proc.stderr and "touches down" not in proc.stderr, proc.stderr[-3000:]
     results = json.loads((run_dir / "eval.json").read_text())
     assert results["num_trials"] == 4 and np.isfinite(results["mean_speed"])
     cfg = config_lib.from_yaml(run_dir / "config.yaml")

@@ -58,17 +58,29 @@ def load_reference(run_dir: str | Path):
 def build_reference(cfg: TrainConfig, figures_dir: Path | None = None, draw=None):
     """The run's reference from its clip, as its task builds it (`vian_jax.tasks`: a gait's cycle by
     X-11 or raw, played by phase or in time; a backflip's key frames), with the figures of the
-    reference in `figures_dir` when given (the folded cycle and the clip's series, for gaits).
+    reference in `figures_dir` when given (the folded cycle and the clip's series, for gaits). Prints
+    the clip's report and the reference's summary (`describe`: a gait's period, duty factors and
+    footfall order, with its warnings; a warning that summary shows is not raised again).
 
     `draw(ref, details, figures_dir)` draws them (default `vian_jax.motion.plots.reference_figures`,
     at once); training passes one that draws them later (`vian_jax.learn.train.LaterFigures`)."""
     from vian_jax import tasks
     from vian_jax.motion.keypoints import body_frame
 
+    import warnings
+
+    from vian_jax.motion.reference import describe
+
     task = tasks.get(cfg.task)
     kp = load_clip(cfg)
     print(f"[vian_jax] {kp.summary()}", flush=True)
-    ref, details = task.build_reference(cfg, body_frame(kp), kp)
+    with warnings.catch_warnings(record=True) as caught:  # said below, unless the summary shows them
+        ref, details = task.build_reference(cfg, body_frame(kp), kp)
+    summary = describe(ref)
+    for w in caught:
+        if str(w.message).partition(": ")[2] not in summary:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    print(f"[vian_jax] {summary}", flush=True)  # period, duty factors, footfall order (gaits)
     if figures_dir is not None:
         if draw is None:
             from vian_jax.motion import plots

@@ -654,7 +654,7 @@ def main(argv: list[str] | None = None) -> None:
             if made:
                 rundir.remove_if_empty(out_dir)
 
-    with cli.cli_errors():
+    with cli.cli_errors(), cli.one_line_warnings():
         _main()
 
 
