@@ -181,3 +181,11 @@ def test_the_scene_is_a_config_choice():
     assert scene("scene=flat", "env.scene=steps") == "steps"  # the field given on the command line wins
     with pytest.raises(ValueError, match=r"scene=hill: no such scene; expected one of flat, steps"):
         config_lib.compose(["scene=hill"])
+
+
+def test_train_help_names_every_clip_format():
+    from vian_jax import cli
+
+    page = " ".join(cli.train_help().split())
+    clip = page[page.index("clip=") : page.index("mapping=")]
+    assert all(word in clip for word in ("DeepLabCut CSV/H5", "flat CSV", "SLEAP", "LightningPose", "source_software")), clip

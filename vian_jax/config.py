@@ -209,7 +209,9 @@ class TrainConfig:
     task: str = "gait"
     """Task, a name of vian_jax.tasks.REGISTRY: gait (periodic clip) or backflip (aperiodic clip with key frames)."""
     clip: str = "horse_walk"
-    """Built-in clip name (horse_walk, dog_trot, backflip) or path to a DeepLabCut CSV/H5."""
+    """Built-in clip name (horse_walk, dog_trot, backflip) or path to a keypoint file: DeepLabCut CSV/H5
+    (video analysis or labelled data), a flat CSV table (nose_x, nose_y, ... or SLEAP's CSV export), or
+    SLEAP, LightningPose, Anipose, NWB files with source_software (docs/keypoints.md)."""
     mapping: Any = None
     """Body-part mapping of a user's clip: a built-in name, a dict role -> body part
     (`mapping.head=nose mapping.FR=RF_hoof_tip ...`) or a YAML/JSON file of them (read into the
