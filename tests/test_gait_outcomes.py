@@ -52,10 +52,22 @@ def test_the_failures_line_counts_each_cause_with_where_it_ended():
 def test_an_evaluation_writes_its_trials_figure_beside_it(tmp_path):
     trials = trial_metrics(_traj(), 0.1, 1.0, 0.5)
     results = {"task": "gait", "clip": "horse_walk", "variant": "vian",
-               "protocol": {"distance_m": 1.0, "corridor_m": 0.5, "time_limit_s": 1.0}, **summarize(trials), "trials": trials}
+               "protocol": {"distance_m": 1.0, "corridor_m": 0.5, "time_limit_s": 1.0, "steps_x_m": [0.2, 0.6]},
+               **summarize(trials), "trials": trials}
     out = write_results(results, tmp_path / "eval.json")
     assert json.loads(out.read_text())["failures"] == {"fell": 1, "left_corridor": 1, "out_of_time": 1}
     png = tmp_path / "eval_trials.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     table = format_table(results)
     assert table.splitlines()[-1] == "failures: fell 1 (at 0.3 m), left the corridor 1 (at 0.3 m), out of time 1 (at 0.5 m)"
+
+
+def test_the_step_field_of_the_protocol_spans_the_widest_steps():
+    import dataclasses
+
+    from vian_jax.tasks.gait.env import GaitConfig
+    from vian_jax.tasks.gait.record import steps_span
+
+    # 10 steps of at most 0.23 m (Table I), each followed by as long a gap, from x = 0.5 m: 0.5 + 19 * 0.23
+    assert steps_span(GaitConfig()) == [0.5, 4.87]
+    assert steps_span(dataclasses.replace(GaitConfig(), scene="flat")) is None

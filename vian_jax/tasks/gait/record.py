@@ -175,10 +175,24 @@ def evaluate_gait(env, policy, ev, num_trials: int | None = None, randomization_
     trials = trial_metrics(traj, float(env.dt), ev.distance, ev.corridor)
     return {
         "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
-                     "randomize": ev.randomize, "deterministic": ev.deterministic, "seed": ev.seed},
+                     "randomize": ev.randomize, "deterministic": ev.deterministic, "seed": ev.seed,
+                     "scene": env.config.scene, "steps_x_m": steps_span(env.config)},
         **summarize(trials),
         "trials": trials,
     }
+
+
+def steps_span(env_cfg: GaitConfig) -> list[float] | None:
+    """Where the scene's box steps lie along x from the start [m]: from the first step's near edge to
+    the far edge of the last at the widest steps the randomization draws; None on a scene without."""
+    from vian_jax.sim.robot import constants as c
+    from vian_jax.sim.robot.scenes import SCENES
+
+    if not SCENES[env_cfg.scene].terrain_steps:
+        return None
+    rnd = env_cfg.randomization.for_scene(SCENES[env_cfg.scene])
+    widest = max(rnd.step_width_range) if rnd.on("terrain_steps") else c.STEP_DEFAULT_WIDTH
+    return [c.STEP_DEFAULT_START_X, round(c.STEP_DEFAULT_START_X + (2 * c.NUM_STEPS - 1) * widest, 3)]
 
 
 def format_table(results: dict) -> str:
@@ -218,6 +232,9 @@ def trials_figure(results: dict, out_png: str | Path) -> Path | None:
     for y in (-corridor, corridor):
         ax.axhline(y, color="0.5", lw=0.8, ls="--")
     ax.axvline(distance, color="0.3", lw=0.8)
+    if proto.get("steps_x_m"):  # the trunk starts at the origin: the steps' x is their distance from it
+        lo, hi = proto["steps_x_m"]
+        ax.axvspan(lo, hi, color="tab:brown", alpha=0.12, zorder=0, label="box steps (Table I)")
     seen = set()
     for t in trials:
         cause = outcome_of(t)
@@ -330,7 +347,8 @@ def c_engine_results(traj: dict, env, cfg, protocol: dict) -> dict:
     ev = cfg.eval
     trials = trial_metrics(traj, float(env.dt), ev.distance, ev.corridor)
     return {
-        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor, **protocol},
+        "protocol": {"distance_m": ev.distance, "time_limit_s": ev.time_limit, "corridor_m": ev.corridor,
+                     "scene": env.config.scene, "steps_x_m": steps_span(env.config), **protocol},
         **summarize(trials),
         "trials": trials,
     }
