@@ -113,6 +113,26 @@ def test_a_run_whose_export_failed_is_a_row_with_its_mjx_result_and_no_c_engine(
     assert sweep.export_failure(run) is None
 
 
+def test_seeds_whose_export_failed_alike_share_one_note(tmp_path):
+    """Five seeds refused by the parity check, each with its own difference (as on a GPU whose JAX policy
+    ran in TF32): one note naming the five seeds, not five copies of the message."""
+    for seed, diff in enumerate((0.00655, 0.00315, 0.00555, 0.00606, 0.00473)):
+        run = _run_folder(tmp_path, f"a{seed}", seed=seed, mjx=1.0, engine=None, seconds=120, epoch=62)
+        timings = json.loads((run / "timings.json").read_text())
+        cause = f"ExportError: the ONNX graph differs from the JAX policy by {diff} on 512 observations; expected at most 1e-05"
+        (run / "timings.json").write_text(json.dumps({**timings, "failed_steps": {"export": cause}}))
+    other = _run_folder(tmp_path, "a5", seed=5, mjx=1.0, engine=None, seconds=120, epoch=62)
+    timings = json.loads((other / "timings.json").read_text())
+    (other / "timings.json").write_text(json.dumps({**timings, "failed_steps": {"export": "OSError: [Errno 28] No space left on device"}}))
+    row = next(line for line in sweep.format_table(sweep.summarize(sweep.find_runs([tmp_path]))).splitlines()
+               if line.startswith("| gait horse_walk vian |"))
+    notes = row.rstrip(" |").rsplit("|", 1)[-1].strip()
+    assert notes == ("seed 0, seed 1, seed 2, seed 3, seed 4: export failed (ExportError: the ONNX graph differs from the"
+                     " JAX policy by 0.00655 on 512 observations; expected at most 1e-05) (shown for seed 0; the others"
+                     " alike); no C-engine evaluation; seed 5: export failed (OSError: [Errno 28] No space left on device);"
+                     " no C-engine evaluation"), notes
+
+
 def test_the_table_shows_each_seed_and_the_versions_that_differ_between_rows(tmp_path):
     for name, seed, lr, jax_version in (("a0", 0, 1e-3, "0.10.2"), ("a1", 1, 1e-3, "0.10.2"), ("b0", 0, 3e-4, "0.11.2")):
         run = _run_folder(tmp_path, name, seed=seed, lr=lr, mjx=0.9 + 0.05 * seed, engine=1.0, seconds=100, epoch=62)

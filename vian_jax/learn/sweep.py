@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -203,15 +204,21 @@ def summarize(run_dirs: Sequence[Path]) -> dict:
 
 def _notes(records: list[dict]) -> list[str]:
     """What a row's reader must know of its runs: an export that failed (the MJX result stands, the C
-    engine could not evaluate it), another step after the evaluation that failed."""
-    notes = []
+    engine could not evaluate it), another step after the evaluation that failed. Seeds that failed
+    alike (the same message but for its numbers) share one note, the first seed's message in it."""
+    found: dict[tuple[str, str], list[tuple[str, str]]] = {}
     for r in records:
         who = f"seed {r['seed']}" if r["seed"] is not None else r["run_dir"]
-        if r["export_failed"]:
-            notes.append(f"{who}: export failed ({r['export_failed']}); no C-engine evaluation")
-        for step, cause in r["failed_steps"].items():
-            if step != "export":
-                notes.append(f"{who}: {step} failed ({cause})")
+        causes = [("export", r["export_failed"])] if r["export_failed"] else []
+        causes += [(step, cause) for step, cause in r["failed_steps"].items() if step != "export"]
+        for step, cause in causes:
+            found.setdefault((step, re.sub(r"\d+(\.\d+)?(e-?\d+)?", "#", cause)), []).append((who, cause))
+    notes = []
+    for (step, _), items in found.items():
+        whos = ", ".join(w for w, _ in items)
+        tail = "; no C-engine evaluation" if step == "export" else ""
+        alike = f" (shown for {items[0][0]}; the others alike)" if len(items) > 1 else ""
+        notes.append(f"{whos}: {step} failed ({items[0][1]}){alike}{tail}")
     return notes
 
 
