@@ -234,6 +234,7 @@ def _one_error_line(code: int, text: str, *expected: str) -> str:
     ("eval.seed=abc", ["eval.seed='abc':", "could not be converted to Integer"]),
     ("eval.num_trials=0", ["eval.num_trials=0: expected a number > 0"]),
     ("eval.distance=-1", ["eval.distance=-1.0: expected a length > 0 [m]"]),
+    ("eval.target=1.5", ["eval.target=1.5: expected a success rate in (0, 1]"]),
     ("task=backflip eval.distance=3", ["eval.distance: no such field of task=backflip's evaluation (EvalConfig)",
                                        "expected one of num_trials, randomize, deterministic, seed, time_limit"]),
     ("clip=NOWHERE/walk.csv", ["walk.csv': no such file, and not a built-in clip"]),

@@ -71,3 +71,25 @@ def test_the_step_field_of_the_protocol_spans_the_widest_steps():
     # 10 steps of at most 0.23 m (Table I), each followed by as long a gap, from x = 0.5 m: 0.5 + 19 * 0.23
     assert steps_span(GaitConfig()) == [0.5, 4.87]
     assert steps_span(dataclasses.replace(GaitConfig(), scene="flat")) is None
+
+
+def test_the_last_line_never_claims_success_below_the_target():
+    from vian_jax.learn.train import verdict
+
+    failures = {"fell": 3, "left_corridor": 0, "out_of_time": 0}
+    assert verdict({"success_rate": 0.85, "failures": failures}, 0.95) == "success 0.85 in MJX (fell 3): BELOW its target 0.95"
+    assert verdict({"success_rate": 0.95, "failures": {"fell": 1}}, 0.95) == "success 0.95 in MJX, at its target 0.95 or better"
+    assert verdict({"success_rate": 0.8}, 0.9) == "success 0.80 in MJX: BELOW its target 0.9"  # a task without causes
+
+
+def test_an_evaluation_target_outside_zero_to_one_is_refused():
+    import pytest
+
+    from vian_jax import config as config_lib
+
+    from vian_jax.learn import runs
+
+    with pytest.raises(ValueError, match=r"eval.target=1.5: expected a success rate in \(0, 1\]"):
+        runs.resolved_eval(config_lib.compose(["eval.target=1.5"]))
+    assert runs.resolved_eval(config_lib.compose([])).target == 0.95
+    assert runs.resolved_eval(config_lib.compose(["task=backflip"])).target == 0.9

@@ -101,6 +101,9 @@ class EvalConfig:
     """Seed of the evaluation trials (separate from training)."""
     time_limit: Optional[float] = None
     """A trial's length [s]; None: the task's own (the backflip's: its plan, the hold time and 1 s)."""
+    target: float = 0.95
+    """The success rate the run's policy should reach; the training's last line says whether it did
+    (and, below it, the failures by cause), never claiming success below it."""
     precompile: Optional[bool] = None
     """Compile the evaluation's rollout in a thread while the training epochs run, so the evaluation
     after training starts at once (vian_jax.learn.train.LaterEvaluation); false: compiled when it
@@ -112,6 +115,8 @@ class EvalConfig:
         task's protocol adds its own fields' checks."""
         if not self.num_trials > 0:
             raise ValueError(f"{where}.num_trials={self.num_trials}: expected a number > 0")
+        if not 0 < self.target <= 1:
+            raise ValueError(f"{where}.target={self.target}: expected a success rate in (0, 1]")
         if self.time_limit is not None and not self.time_limit > 0:
             raise ValueError(f"{where}.time_limit={self.time_limit}: expected a time > 0 [s] (or null: the task's own)")
 

@@ -371,7 +371,7 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
     if not distributed.is_main_process():
         return run_dir
     figures.start()  # variant x11 trains nothing: drawn during its evaluation
-    evaluated = _evaluate_in_folder(cfg, run_dir, times, env, reference, selection, later_eval, t0)
+    evaluated, results = _evaluate_in_folder(cfg, run_dir, times, env, reference, selection, later_eval, t0)
     # After the evaluated policy nothing turns the trained run into a failed one: a step that fails says
     # so in one line (its traceback in RUN_DIR/failed_<step>.txt), is recorded in timings.json, and the
     # run ends done.
@@ -390,7 +390,8 @@ def _run_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes) -> Path:
         figures.wait()  # (a failure there is already one line: LaterFigures)
     _after_evaluation("timings", run_dir, failed, lambda: _write_timings(run_dir, times, evaluated, failed))
     without = f" (without {', '.join(failed)}: see the lines above)" if failed else ""
-    print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}{without}", flush=True)
+    print(f"[vian_jax] done in {_fmt_time(time.perf_counter() - t0)}: {run_dir}; {verdict(results, cfg.eval.target)}{without}",
+          flush=True)
     return run_dir
 
 
@@ -543,9 +544,9 @@ def _train_policy(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, refer
 
 
 def _evaluate_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, reference, selection,
-                        later_eval: LaterEvaluation, t0: float) -> float:
+                        later_eval: LaterEvaluation, t0: float) -> tuple[float, dict]:
     """Evaluates the run's policy (eval.json; in the selection's env or the precompiled one where there
-    is one) and prints its table; returns the run's time so far to the evaluated policy [s]."""
+    is one) and prints its table; returns the run's time so far to the evaluated policy [s] and the results."""
     from vian_jax.learn import evaluate as eval_lib
 
     with times.phase("evaluation"):  # (waits for what the epochs did not hide of its compilation)
@@ -554,7 +555,17 @@ def _evaluate_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env,
                                     eval_env=selected_env or later_eval.wait())
     print(eval_lib.format_table(results), flush=True)
     print(f"[vian_jax] evaluated policy after {_fmt_time(time.perf_counter() - t0)} (eval.json)", flush=True)
-    return times.total()
+    return times.total(), results
+
+
+def verdict(results: dict, target: float) -> str:
+    """What the run's last line says of its evaluation: the success and whether it reached `target`,
+    below it with the failed trials by cause (eval.json's "failures", where the task counts them)."""
+    success = float(results.get("success_rate", 0.0))
+    if success >= target:
+        return f"success {success:.2f} in MJX, at its target {target:g} or better"
+    causes = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in (results.get("failures") or {}).items() if v)
+    return f"success {success:.2f} in MJX{f' ({causes})' if causes else ''}: BELOW its target {target:g}"
 
 
 def _export_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, result) -> None:

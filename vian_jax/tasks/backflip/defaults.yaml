@@ -27,5 +27,8 @@ ppo:
   policy_distribution: normal
   init_noise_std: 0.3
   num_epochs: 10
+# the flip's target (the gaits': 0.95, EvalConfig.target)
+eval:
+  target: 0.9
 # BackflipConfig overrides (vian_jax/tasks/backflip/env.py); the defaults are the tuned plan.
 env: {}
