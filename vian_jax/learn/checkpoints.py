@@ -22,7 +22,7 @@ import json
 import os
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import jax
@@ -54,42 +54,80 @@ def _step_files(step_dir: Path) -> list[Path]:
     return sorted(p for p in step_dir.rglob("*") if p.is_file() and p.name != MANIFEST_FILE)
 
 
-def write_manifest(step_dir: Path) -> Path:
-    """Writes `step_dir/MANIFEST_FILE`: {relative path: {size, sha256}} of every other file, atomically."""
-    files = {str(p.relative_to(step_dir)): {"size": p.stat().st_size, "sha256": file_digest(p)} for p in _step_files(step_dir)}
+def file_entry(path: Path) -> dict:
+    """{size, sha256} of a file, as a manifest records it."""
+    return {"size": path.stat().st_size, "sha256": file_digest(path)}
+
+
+def write_manifest(step_dir: Path, names: Iterable[str] | None = None, sources: dict[str, dict] | None = None) -> Path:
+    """Writes `step_dir/MANIFEST_FILE`: {relative path: {size, sha256}} of every other file, atomically.
+
+    With `names` (paths relative to `step_dir`) only those files are recorded, beside the entries the
+    manifest already holds: a run folder's manifest lists the files that must not change
+    (`vian_jax.learn.runs.record_files`), not the ones its commands add. `sources` records files
+    outside the folder that it was made from ({role: {path, size, sha256}}, e.g. a run's clip), kept
+    across later updates."""
+    record = {"files": {}, "sources": {}}
+    if names is not None and (step_dir / MANIFEST_FILE).is_file():
+        record = read_manifest(step_dir, CheckpointDamaged)
+    if names is None:
+        files = {str(p.relative_to(step_dir)): file_entry(p) for p in _step_files(step_dir)}
+    else:
+        files = {**record["files"], **{name: file_entry(step_dir / name) for name in names}}
+    out = {"version": MANIFEST_VERSION, "algorithm": "sha256", "scope": "folder" if names is None else "listed",
+           "files": files}
+    if record.get("sources") or sources:
+        out["sources"] = {**record.get("sources", {}), **(sources or {})}
     path = step_dir / MANIFEST_FILE
     tmp = step_dir / f".{MANIFEST_FILE}.tmp"
     with open(tmp, "w") as f:
-        json.dump({"version": MANIFEST_VERSION, "algorithm": "sha256", "files": files}, f, indent=1)
+        json.dump(out, f, indent=1)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
     return path
 
 
-def verify_manifest(step_dir: Path) -> None:
-    """CheckpointDamaged naming the first file that differs from `step_dir`'s manifest (or the
-    manifest itself: missing, not valid JSON); returns None when every file matches."""
+def read_manifest(step_dir: Path, error: type[ValueError]) -> dict:
+    """`step_dir`'s manifest: {"files": {relative path: {size, sha256}}, "scope": "folder" (it lists
+    every file) or "listed", "sources": {...}}; `error` naming it when it is missing or unreadable."""
     path = step_dir / MANIFEST_FILE
     if not path.is_file():
-        raise CheckpointDamaged(f"{path}: missing (the checkpoint's checksums are written last: the save did not finish)")
+        raise error(f"{path}: missing (the checkpoint's checksums are written last: the save did not finish)")
     try:
-        files = json.loads(path.read_text())["files"]
-        items = [(name, int(entry["size"]), str(entry["sha256"])) for name, entry in files.items()]
+        record = json.loads(path.read_text())
+        files = {str(name): {"size": int(entry["size"]), "sha256": str(entry["sha256"])}
+                 for name, entry in record["files"].items()}
+        sources = dict(record.get("sources", {}))
     except (ValueError, KeyError, TypeError, AttributeError) as err:
-        raise CheckpointDamaged(f"{path}: not a readable manifest ({type(err).__name__}: {err})") from None
-    for name, size, sha in items:
+        raise error(f"{path}: not a readable manifest ({type(err).__name__}: {err})") from None
+    return {"files": files, "scope": record.get("scope", "folder"), "sources": sources}
+
+
+def verify_manifest(step_dir: Path, names: Iterable[str] | None = None, error: type[ValueError] | None = None) -> None:
+    """`error` (default CheckpointDamaged) naming the first file that differs from `step_dir`'s
+    manifest (or the manifest itself: missing, not valid JSON); returns None when every file matches.
+
+    With `names`, only those files are checked (each must be listed); without, every listed file,
+    and a manifest of the whole folder also refuses a file it does not list."""
+    error = error or CheckpointDamaged
+    record = read_manifest(step_dir, error)
+    files, whole_folder = record["files"], record["scope"] == "folder"
+    for name in (files if names is None else names):
         p = step_dir / name
+        if name not in files:
+            raise error(f"{p}: not in {step_dir / MANIFEST_FILE} (added or replaced after it was written)")
         if not p.is_file():
-            raise CheckpointDamaged(f"{p}: missing (listed in {MANIFEST_FILE})")
+            raise error(f"{p}: missing (listed in {MANIFEST_FILE})")
+        size = files[name]["size"]
         if p.stat().st_size != size:
-            raise CheckpointDamaged(f"{p}: {p.stat().st_size} bytes, {size} when saved (cut short or changed)")
-        if file_digest(p) != sha:
-            raise CheckpointDamaged(f"{p}: its SHA-256 differs from the one saved in {MANIFEST_FILE} (the file changed on disk)")
-    listed = {name for name, _, _ in items}
-    extra = [p for p in _step_files(step_dir) if str(p.relative_to(step_dir)) not in listed and not p.name.startswith(".")]
-    if extra:
-        raise CheckpointDamaged(f"{extra[0]}: not in {MANIFEST_FILE} (added after the save)")
+            raise error(f"{p}: {p.stat().st_size} bytes, {size} when saved (cut short or changed)")
+        if file_digest(p) != files[name]["sha256"]:
+            raise error(f"{p}: its SHA-256 differs from the one saved in {MANIFEST_FILE} (the file changed on disk)")
+    if names is None and whole_folder:
+        extra = [p for p in _step_files(step_dir) if str(p.relative_to(step_dir)) not in files and not p.name.startswith(".")]
+        if extra:
+            raise error(f"{extra[0]}: not in {MANIFEST_FILE} (added after the save)")
 
 
 def non_finite_leaf(payload) -> str | None:

@@ -156,15 +156,24 @@ def read_metrics(path: str | Path) -> list[dict]:
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Writes `path` through a temporary file and a rename, so it is never seen half written."""
+    """Writes `path` through a temporary file and a rename, so it is never seen half written: a failed
+    or interrupted write (a full disk, Ctrl-C) leaves the old file, and no temporary one."""
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def override_key(override: str) -> str:
     """The dotted key of a `key=value` command-line override (Hydra's +, ++ and ~ prefixes removed)."""
     return override.split("=", 1)[0].lstrip("+~")
+
+
+def key_matches(key: str, patterns: Sequence[str]) -> bool:
+    """Whether the dotted `key` is one of `patterns` (a pattern `group.*` matching every key of that group)."""
+    return any(key == p or (p.endswith(".*") and key.startswith(p[:-1])) for p in patterns)
 
 
 def split_resume_overrides(overrides: Sequence[str]) -> tuple[list[str], list[str]]:
@@ -174,8 +183,7 @@ def split_resume_overrides(overrides: Sequence[str]) -> tuple[list[str], list[st
         key = override_key(o)
         if key in ("resume", "run_dir"):
             continue
-        ok = any(key == s or (s.endswith(".*") and key.startswith(s[:-1])) for s in SAFE_RESUME_KEYS)
-        (safe if ok else refused).append(o)
+        (safe if key_matches(key, SAFE_RESUME_KEYS) else refused).append(o)
     return safe, refused
 
 
