@@ -108,13 +108,11 @@ def test_resume_continues_from_checkpoint(smoke_run, tmp_path):
     run_dir, _ = smoke_run
     copy = tmp_path / "resumed"
     shutil.copytree(run_dir, copy)
-    cfg_path = copy / "config.yaml"
-    cfg = config_lib.from_yaml(cfg_path)
-    longer = config_lib.replace(cfg, run_dir=str(copy), ppo=config_lib.replace(cfg.ppo, num_epochs=cfg.ppo.num_epochs + 1,
-                                num_timesteps=cfg.ppo.num_timesteps * (cfg.ppo.num_epochs + 1) // cfg.ppo.num_epochs))
-    cfg_path.write_text(config_lib.to_yaml(longer))
+    cfg = config_lib.from_yaml(copy / "config.yaml")
+    longer = cfg.ppo.num_timesteps * (cfg.ppo.num_epochs + 1) // cfg.ppo.num_epochs  # one epoch more
     before = sorted(int(p.name) for p in (copy / "checkpoints").iterdir() if p.name.isdigit())
-    out = _cli("vian_jax.train", f"resume={copy}", "video=false").stdout  # (a safe resume key: the video is tested above)
+    # (safe resume keys; the video is tested above; config.yaml itself is vouched for by the run's manifest)
+    out = _cli("vian_jax.train", f"resume={copy}", f"ppo.num_timesteps={longer}", "video=false").stdout
     after = sorted(int(p.name) for p in (copy / "checkpoints").iterdir() if p.name.isdigit())
     assert f"epoch {cfg.ppo.num_epochs + 1:>3}" in out and "epoch   1" not in out, out
     assert after[-1] > before[-1]

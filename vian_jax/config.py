@@ -633,9 +633,21 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
     The file must record every field that a run folder records since the environment's full
     configuration is written there (`reference`, and `env` with its physics step and scene); a file
     from an older version of vian_jax is refused (ValueError naming the file and the missing field):
-    train the run again with this version.
+    train the run again with this version. A file that is not YAML (cut short, edited badly) is a
+    ValueError naming it and the line where reading stopped.
     """
-    stored = OmegaConf.load(path)
+    import yaml
+
+    try:
+        stored = OmegaConf.load(path)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ValueError(f"{path}: not a readable configuration{where} ({getattr(err, 'problem', None) or err};"
+                         " the file is cut short or was edited); expected the YAML the run wrote") from None
+    if not isinstance(stored, DictConfig):
+        raise ValueError(f"{path}: not a configuration (a YAML {type(stored).__name__}); expected the mapping of fields"
+                         " the run wrote")
     env = stored.get("env")
     missing = [name for name, present in (("reference", "reference" in stored),
                                           ("env.sim_dt", isinstance(env, DictConfig) and "sim_dt" in env),
@@ -643,7 +655,15 @@ def from_yaml(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> 
     if missing:
         raise ValueError(f"{path}: no field {missing[0]!r}: a run folder written by an older version of vian_jax"
                          " (it does not record the environment's full configuration); train it again with this version")
-    node = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored, OmegaConf.from_dotlist(list(overrides)))
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        stored_node = OmegaConf.merge(OmegaConf.structured(TrainConfig), stored)
+    except OmegaConfBaseException as err:  # a value of the wrong type, e.g. a field cut to nothing
+        key = getattr(err, "full_key", None)
+        raise ValueError(f"{path}: {key or 'a field'}: {str(err).splitlines()[0]}; expected the values the run wrote"
+                         " (the file is cut short or was edited)") from None
+    node = OmegaConf.merge(stored_node, OmegaConf.from_dotlist(list(overrides)))
     return to_object(node)
 
 

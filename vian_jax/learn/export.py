@@ -20,7 +20,7 @@ import numpy as np
 
 from vian_jax.config import TrainConfig
 from vian_jax.sim.deploy import DEPLOY_FILE, DEPLOY_VERSION, file_sha256
-from vian_jax.learn.policy import load_params, make_jax_policy, obs_size_of
+from vian_jax.learn.policy import check_finite, make_jax_policy, obs_size_of
 
 EXPORT_VERSION = 1
 
@@ -261,13 +261,8 @@ def exact_policy_actions(params: tuple, env, cfg: TrainConfig, obs: np.ndarray) 
 
 
 def check_finite_policy(params: tuple, where: str | Path) -> None:
-    """ExportError naming `where` when any normalizer or policy parameter is not finite."""
-    for name, tree in (("observation normalizer", params[0]), ("policy network", params[1])):
-        leaves = [np.asarray(x) for x in jax.tree.leaves(jax.device_get(tree))]
-        bad = sum(int(np.size(x) - np.isfinite(x).sum()) for x in leaves if np.issubdtype(x.dtype, np.floating))
-        if bad:
-            raise ExportError(f"{where}: {bad} non-finite values in the {name}'s parameters; expected finite weights"
-                              " (a diverged or damaged policy is not exported)")
+    """ExportError naming `where` when any normalizer or policy parameter is not finite (`vian_jax.learn.policy.check_finite`)."""
+    check_finite(params, where, ExportError)
 
 
 def export_onnx_policy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig,
@@ -350,9 +345,10 @@ def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig,
     """Writes RUN_DIR/policy.onnx (checked against the JAX policy, :func:`export_onnx_policy`) and, for a
     task with a deployed controller (`Task.deploy_spec`), RUN_DIR/policy_deploy.json (the controller's
     file set, with policy.onnx's SHA-256 as ``onnx.sha256``); returns the paths written. Each file is
-    written whole under a temporary name, then renamed."""
+    written whole under a temporary name, then renamed, and recorded in the run's manifest
+    (`vian_jax.learn.runs.record_files`)."""
     from vian_jax import tasks
-    from vian_jax.learn import rundir
+    from vian_jax.learn import rundir, runs
 
     run_dir = Path(run_dir)
     paths = [export_onnx_policy(run_dir, params, env, cfg, observations=observations, where=where)]
@@ -361,18 +357,40 @@ def export_deploy(run_dir: str | Path, params: tuple, env, cfg: TrainConfig,
         spec["onnx"]["sha256"] = file_sha256(paths[0])  # the controller refuses a policy.onnx of other bytes
         paths.append(run_dir / DEPLOY_FILE)
         rundir.write_text_atomic(paths[-1], json.dumps(spec, indent=1))
+    runs.record_files(run_dir, *(str(p.relative_to(run_dir)) for p in paths))
     return paths
 
 
+#: The deployed controller's file set, as the run's manifest records it.
+DEPLOY_FILES = (ONNX_FILE, DEPLOY_FILE)
+
+
+def ensure_deploy_files(run_dir: str | Path) -> None:
+    """Makes sure the run's controller file set is there and sound before the C engine or the player
+    loads it: written from the checked policy (:func:`export_run`) where a file is missing, else
+    checked against the run's manifest (`vian_jax.learn.runs.verify_files`; RunFileDamaged naming the
+    file that differs; a folder that predates the manifest is used as it is)."""
+    from vian_jax.learn import runs
+
+    run_dir = Path(run_dir)
+    if not all((run_dir / name).exists() for name in DEPLOY_FILES):
+        print(f"[vian_jax] {run_dir}: writing the controller's file set ({', '.join(DEPLOY_FILES)})", flush=True)
+        export_run(run_dir)
+        return
+    runs.verify_files(run_dir, *DEPLOY_FILES)
+
+
 def export_run(run_dir: str | Path) -> list[Path]:
-    """The deploy file set of a finished run folder, from its policy/ parameters."""
+    """The deploy file set of a finished run folder, from its policy/ parameters; the run's files are
+    checked first (`vian_jax.learn.runs`: its manifest, the policy's values and shapes), and nothing is
+    written when one fails."""
     from vian_jax.learn import runs
 
     run_dir = Path(run_dir)
     cfg = runs.load_config(run_dir)
     env = runs.make_env(cfg, runs.load_reference(run_dir))
     where = run_dir / "policy" / "params.msgpack"
-    return export_deploy(run_dir, load_params(run_dir / "policy", env, cfg), env, cfg, where=where)
+    return export_deploy(run_dir, runs.load_params(run_dir, env, cfg), env, cfg, where=where)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -78,9 +78,7 @@ def player(run_dir: str | Path, seconds: float | None = None):
 
     run_dir = Path(run_dir)
     cfg, task = player_task(run_dir)
-    if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():
-        print(f"[vian_jax] {run_dir}: writing the controller's file set (policy.onnx, {export.DEPLOY_FILE})", flush=True)
-        export.export_run(run_dir)
+    export.ensure_deploy_files(run_dir)  # checked against the run's manifest, or written from the checked policy
     env_cfg = sim2sim.env_config(cfg)
     setup = sim2sim.TrialSetup(fields={}, latency_substeps=0, force=np.zeros(3))
     walk = sim2sim.Walk(run_dir, env_cfg.scene, setup)
@@ -175,7 +173,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(err.args[0]))
     from vian_jax import cli
 
-    with cli.cli_errors(NoOpenGLError, ImportError, OSError):
+    with cli.cli_errors(NoOpenGLError, ImportError, OSError, ValueError):  # a damaged run file: one line
         if cli.has_display() and not args.video:
             play_viewer(run_dir, args.seconds)
         else:

@@ -9,8 +9,13 @@ What a run is made of, from its configuration (`TrainConfig`, RUN_DIR/config.yam
   env built from that object (`make_env`, `make_randomization_fn`; the evaluation's env, as its task
   sets it: `eval_env`); its evaluation protocol likewise (`eval` into the task's `eval_class`:
   `resolved_eval`);
-* its trained policy, RUN_DIR/policy/ (`load_policy`; the zero policy for variant x11);
-* where an evaluation's results go (`results_path`);
+* its trained policy, RUN_DIR/policy/ (`load_params`, `load_policy`; the zero policy for variant x11);
+* where an evaluation's results go (`results_path`, `unused_path`: a new name beside a file that is
+  there), and what an evaluation may change (`check_eval_overrides`);
+* the manifest that vouches for its files (`record_files`, `verify_files`, `file_hashes`):
+  RUN_DIR/vian_manifest.json, the size and SHA-256 of config.yaml, reference.npz, the policy and the
+  robot's file set, written by the command that writes them (as each checkpoint's, by the same code:
+  vian_jax.learn.checkpoints) and checked by every loader here before it uses a file;
 * the compiled programs its commands reuse: JAX's persistent compilation cache in the run's
   `compilation_cache` folder (`use_compilation_cache`).
 
@@ -30,16 +35,105 @@ from vian_jax import config as config_lib
 from vian_jax.config import TrainConfig
 from vian_jax.examples import clip_path
 
-__all__ = ["build_reference", "clip_path", "eval_env", "load_clip", "load_config", "load_policy", "load_reference",
-           "make_env", "make_randomization_fn", "prepare", "resolved_env", "resolved_eval", "results_path", "use_compilation_cache",
-           "zero_policy"]
+__all__ = ["RUN_FILES", "RunFileDamaged", "build_reference", "check_clip", "check_eval_overrides", "clip_path", "eval_env", "file_hashes",
+           "load_clip", "load_config", "load_params", "load_policy", "load_reference", "make_env", "make_randomization_fn", "prepare",
+           "record_files", "recorded_clip", "resolved_env", "resolved_eval", "results_path", "unused_path", "use_compilation_cache",
+           "verify_files", "zero_policy"]
+
+#: The files of a run folder that its manifest vouches for, as written by training (and export): what
+#: evaluate, video, export, play and the C engine read.
+POLICY_FILES = ("policy/params.msgpack", "policy/network.json")
+RUN_FILES = ("config.yaml", "reference.npz", *POLICY_FILES)
+
+#: What an evaluation may change of the run's configuration: how it is evaluated, not what its policy
+#: was trained on (clip, reading, reference, variant, seed, network and PPO settings).
+EVAL_OVERRIDE_KEYS = ("eval.*", "env.*", "randomize", "compilation_cache")
+
+
+class RunFileDamaged(ValueError):
+    """A run folder's file differs from its manifest, or its policy does not fit its configuration (the message names it)."""
+
+
+def record_files(run_dir: str | Path, *names: str, clip: TrainConfig | None = None, create: bool = False) -> Path | None:
+    """Records the size and SHA-256 of `names` (paths in the run folder) in RUN_DIR/vian_manifest.json,
+    beside the entries already there (written through a temporary file and a rename), and with
+    `clip` (the run's configuration) those of the run's clip file (`recorded_clip`); returns its
+    path. A folder without one gets none unless `create` (a new run's first file): a folder that
+    predates the manifest stays unverified as a whole rather than vouching for a part (None)."""
+    from vian_jax.learn import checkpoints
+
+    run_dir = Path(run_dir)
+    if not create and not (run_dir / checkpoints.MANIFEST_FILE).is_file():
+        return None
+    sources = None
+    if clip is not None:
+        path = Path(clip_path(clip.clip)).resolve()
+        sources = {"clip": {"path": str(path), **checkpoints.file_entry(path)}}
+    return checkpoints.write_manifest(run_dir, names, sources=sources)
+
+
+def recorded_clip(run_dir: str | Path) -> dict | None:
+    """The run's clip file as its manifest records it ({path, size, sha256}), or None (a folder that
+    predates the manifest, or a run that read no clip)."""
+    from vian_jax.learn import checkpoints
+
+    run_dir = Path(run_dir)
+    if not (run_dir / checkpoints.MANIFEST_FILE).is_file():
+        return None
+    return checkpoints.read_manifest(run_dir, RunFileDamaged)["sources"].get("clip")
+
+
+def check_clip(run_dir: str | Path, cfg: TrainConfig) -> Path:
+    """The run's clip file (config.yaml's clip=), checked against the run's manifest; FileNotFoundError
+    when it is gone, RunFileDamaged when it changed since the run was trained (what is drawn from it,
+    the video's animal, would not be the run's). A folder that predates the manifest: only its presence."""
+    from vian_jax.learn import checkpoints
+
+    recorded = recorded_clip(run_dir)
+    try:
+        path = Path(clip_path(cfg.clip))
+    except FileNotFoundError:
+        where = recorded["path"] if recorded else cfg.clip
+        raise FileNotFoundError(f"{where}: the run's clip (config.yaml's clip={cfg.clip}) is gone; restore the file the run"
+                                " was trained on") from None
+    if recorded is not None and checkpoints.file_entry(path) != {k: recorded.get(k) for k in ("size", "sha256")}:
+        raise RunFileDamaged(f"{path}: the run's clip (config.yaml's clip={cfg.clip}) changed since the run was trained (its"
+                             f" size or SHA-256 differs from the one in {Path(run_dir) / checkpoints.MANIFEST_FILE});"
+                             " restore the file the run was trained on")
+    return path
+
+
+def verify_files(run_dir: str | Path, *names: str, note: bool = False) -> bool:
+    """Checks each of `names` against RUN_DIR/vian_manifest.json; a RunFileDamaged naming the first
+    that is missing, cut, changed or unlisted. A folder without a manifest (written before it
+    existed) cannot be checked: False, and with `note` one line says so. True when all match."""
+    from vian_jax.learn import checkpoints
+
+    run_dir = Path(run_dir)
+    if not (run_dir / checkpoints.MANIFEST_FILE).is_file():
+        if note:
+            print(f"[vian_jax] {run_dir} predates the run folder's manifest ({checkpoints.MANIFEST_FILE}): its config.yaml, reference.npz"
+                  " and policy cannot be verified; used as they are", flush=True)
+        return False
+    checkpoints.verify_manifest(run_dir, names, error=RunFileDamaged)
+    return True
+
+
+def file_hashes(run_dir: str | Path, names: tuple[str, ...] = RUN_FILES) -> dict[str, str]:
+    """{name: SHA-256} of those of `names` that exist in the run folder (what an evaluation used)."""
+    from vian_jax.learn import checkpoints
+
+    run_dir = Path(run_dir)
+    return {name: checkpoints.file_digest(run_dir / name) for name in names if (run_dir / name).is_file()}
 
 
 def load_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
-    """RUN_DIR/config.yaml as a checked `TrainConfig`, with `key=value` `overrides` applied and its
-    `env` and `eval` resolved (:func:`prepare`); a field its task has not (an override's, or one that
-    an older version recorded) is a ValueError naming the file and the field."""
+    """RUN_DIR/config.yaml, checked against the run's manifest (:func:`verify_files`; a folder that
+    predates it is named in one line), as a checked `TrainConfig`, with `key=value` `overrides`
+    applied and its `env` and `eval` resolved (:func:`prepare`); a field its task has not (an
+    override's, or one that an older version recorded) is a ValueError naming the file and the field."""
     path = Path(run_dir) / "config.yaml"
+    verify_files(run_dir, "config.yaml", note=True)
     cfg = config_lib.from_yaml(path, list(overrides))
     try:
         return prepare(cfg)
@@ -49,9 +143,10 @@ def load_config(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()
 
 
 def load_reference(run_dir: str | Path):
-    """The run's reference, RUN_DIR/reference.npz."""
+    """The run's reference, RUN_DIR/reference.npz, checked against the run's manifest (:func:`verify_files`)."""
     from vian_jax.motion.reference import load_reference as load
 
+    verify_files(run_dir, "reference.npz")
     return load(Path(run_dir) / "reference.npz")
 
 
@@ -211,13 +306,24 @@ def zero_policy(action_size: int):
 def load_policy(run_dir: str | Path, env, cfg: TrainConfig):
     """The trained policy of `run_dir` (deterministic per cfg.eval), or the zero policy for variant x11.
 
+    Its files are checked against the run's manifest first (:func:`verify_files`), its parameters
+    after (`vian_jax.learn.policy.load_params`: finite, of the network `cfg` and `env` imply).
     FileNotFoundError or ValueError naming RUN_DIR/policy/params.msgpack when it is missing or unreadable."""
     if cfg.variant == "x11":
         return zero_policy(env.action_size)
     from vian_jax.learn import policy
 
-    params = policy.load_params(Path(run_dir) / "policy", env, cfg)
-    return policy.make_jax_policy(params, env, cfg, deterministic=resolved_eval(cfg).deterministic)
+    return policy.make_jax_policy(load_params(run_dir, env, cfg), env, cfg, deterministic=resolved_eval(cfg).deterministic)
+
+
+def load_params(run_dir: str | Path, env, cfg: TrainConfig) -> tuple:
+    """The trained policy's parameters, RUN_DIR/policy/: its files checked against the run's manifest
+    (:func:`verify_files`), then its values and shapes (`vian_jax.learn.policy.load_params`)."""
+    from vian_jax.learn import policy
+
+    if (Path(run_dir) / POLICY_FILES[0]).is_file():  # (a missing one: load_params says so)
+        verify_files(run_dir, *POLICY_FILES)
+    return policy.load_params(Path(run_dir) / "policy", env, cfg)
 
 
 def results_path(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Path:
@@ -226,6 +332,33 @@ def results_path(run_dir: str | Path, overrides: list[str] | tuple[str, ...] = (
         return Path(run_dir) / "eval.json"
     slug = "_".join(re.sub(r"[^A-Za-z0-9.=-]+", "-", o).replace("=", "-") for o in overrides)
     return Path(run_dir) / f"eval_{slug}.json"
+
+
+def unused_path(path: str | Path, overwrite: bool = False) -> Path:
+    """`path` itself when it is free or `overwrite`; else the first free name beside it with a number
+    before the suffix (eval.json -> eval.2.json, rollout.mp4 -> rollout.2.mp4): a command never
+    replaces a result it was not asked to replace."""
+    path = Path(path)
+    if overwrite or not path.exists():
+        return path
+    n = 2
+    while (candidate := path.with_name(f"{path.stem}.{n}{path.suffix}")).exists():
+        n += 1
+    return candidate
+
+
+def check_eval_overrides(run_dir: str | Path, overrides: list[str] | tuple[str, ...]) -> None:
+    """ValueError naming each override of `overrides` that would change what the run's policy was
+    trained on (anything but :data:`EVAL_OVERRIDE_KEYS`): its results would carry the run's label
+    (clip, variant, seed) while measuring something else."""
+    from vian_jax.learn import rundir
+
+    refused = [rundir.override_key(o) for o in overrides if not rundir.key_matches(rundir.override_key(o), EVAL_OVERRIDE_KEYS)]
+    if refused:
+        raise ValueError(f"{', '.join(refused)}: cannot change for an evaluation: the policy in {Path(run_dir) / 'policy'} was"
+                         f" trained with the values in {Path(run_dir) / 'config.yaml'}, and its results would carry that"
+                         f" run's label; an evaluation may change {', '.join(EVAL_OVERRIDE_KEYS)}; train a new run to change"
+                         " the others")
 
 
 def use_compilation_cache(directory: str | None) -> Path | None:

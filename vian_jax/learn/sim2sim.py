@@ -324,18 +324,15 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
     `CEngine`: the gait's 10 m walk, the backflip's flip); writes and returns the results.
 
     ``duration`` [s] replaces the protocol's trial length (default: the MJX evaluation's)."""
-    from vian_jax.learn import export, runs
-    from vian_jax.motion.reference import load_reference
+    from vian_jax.learn import export, rundir, runs
 
     cfg = runs.prepare(cfg)  # a config.yaml read as it is stored, too
     task, protocol = c_engine_protocol(cfg, run_dir)
     run_dir = Path(run_dir)
-    if not (run_dir / export.DEPLOY_FILE).exists() or not (run_dir / export.ONNX_FILE).exists():
-        print(f"[vian_jax] {run_dir}: writing the controller's file set (policy.onnx, {export.DEPLOY_FILE})", flush=True)
-        export.export_run(run_dir)
+    export.ensure_deploy_files(run_dir)  # checked against the run's manifest, or written from the checked policy
     ev = cfg.eval
     n = num_trials or ev.num_trials
-    env = runs.eval_env(cfg, load_reference(run_dir / "reference.npz"), randomize=False)
+    env = runs.eval_env(cfg, runs.load_reference(run_dir), randomize=False)
     dt = float(env.dt)
     steps = protocol.num_steps(env, cfg) if duration is None else int(math.ceil(duration / dt))
     traj = rollouts(run_dir, cfg, n, steps, physics_dt, pert, workers)
@@ -351,6 +348,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
     }
     if overrides:
         results["overrides"] = list(overrides)
+    results["files"] = runs.file_hashes(run_dir, (*runs.RUN_FILES, *export.DEPLOY_FILES))
     runs.write_results(results, out or runs.results_path(run_dir, [ENGINE_SUFFIX]))
     return results
 

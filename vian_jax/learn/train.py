@@ -26,7 +26,7 @@ import jax
 import numpy as np
 
 from vian_jax import config as config_lib
-from vian_jax.learn import rundir, timing
+from vian_jax.learn import rundir, runs, timing
 from vian_jax.learn.runs import build_reference, make_env, make_randomization_fn, prepare, use_compilation_cache
 from vian_jax._compat import ensure_brax_compat
 from vian_jax.config import TrainConfig
@@ -175,10 +175,12 @@ def _prepare_run_dir(cfg: TrainConfig, overrides: Sequence[str] = ()) -> tuple[T
             f" checkpoints were trained with the values in {stored_path}); resume may change"
             f" {', '.join(rundir.SAFE_RESUME_KEYS)}; start a new run to change the others"
         )
+    runs.verify_files(run_dir, "config.yaml", note=True)  # (its errors name the file)
     try:
         stored = config_lib.from_yaml(stored_path)
     except ValueError as err:
-        raise ValueError(f"{stored_path}: {err}") from None
+        text = str(err)
+        raise ValueError(text if text.startswith(str(stored_path)) else f"{stored_path}: {text}") from None
     given, node = OmegaConf.structured(cfg), OmegaConf.structured(stored)
     keys = [rundir.override_key(o) for o in safe]
     for key in keys:
@@ -225,6 +227,7 @@ def run(cfg: TrainConfig, overrides: Sequence[str] = (), times: PhaseTimes | Non
     with rundir.RunFolder(run_dir, new=not cfg.resume, writer=main_process):
         if main_process and (changes or not cfg.resume):
             rundir.write_text_atomic(run_dir / "config.yaml", config_lib.to_yaml(cfg))
+            runs.record_files(run_dir, "config.yaml", create=not cfg.resume)  # the run's manifest starts here
         if changes:
             print(f"[vian_jax] resume with {'; '.join(changes)} ({run_dir / 'config.yaml'} updated)", flush=True)
         return _run_in_folder(cfg, run_dir, times)
@@ -430,15 +433,16 @@ def _after_evaluation(step: str, run_dir: Path, failed: dict[str, str], job) -> 
 def _folder_reference(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, figures: LaterFigures):
     """The run's reference: RUN_DIR/reference.npz when there (a resumed run), else built from the clip
     (its figures handed to `figures`) and written whole before it is used."""
-    from vian_jax.motion.reference import load_reference, save_reference
+    from vian_jax.motion.reference import save_reference
 
     ref_path = run_dir / "reference.npz"
     with times.phase("reference"):
         if ref_path.exists():
-            return load_reference(ref_path)
+            return runs.load_reference(run_dir)  # checked against the run's manifest
         reference = build_reference(cfg, figures_dir=run_dir / "figures", draw=figures.add)
         partial = save_reference(reference, run_dir / ".reference.tmp.npz")
         partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
+        runs.record_files(run_dir, "reference.npz", clip=cfg)  # and the clip it was built from
     return reference
 
 
@@ -456,6 +460,7 @@ def _train_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, re
     result, selection = _train_policy(cfg, run_dir, times, env, reference, figures, later_eval)
     with times.phase("save"):
         policy_lib.save_params(run_dir / "policy", result.params, env)
+        runs.record_files(run_dir, *runs.POLICY_FILES)
         if selection is not None:
             policy_lib.save_params(run_dir / "policy_last", result.last_params, env)
             selection.record(run_dir, result.best, result.history[-1].epoch if result.history else result.best["epoch"])
