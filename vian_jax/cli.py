@@ -62,6 +62,19 @@ def default_gl() -> None:
         os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+def positive_int(text: str) -> int:
+    """argparse's `type` for a count: a positive integer (argparse prints the ArgumentTypeError as its one-line usage error)."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text}: expected a positive integer (1 or more)")
+    return value
+
+
 def quiet_third_party() -> None:
     """Silences the third-party start-up lines named above; idempotent, call it first in an entry point.
 

@@ -392,9 +392,10 @@ def write_results(results: dict, out: str | Path) -> Path:
     task draws one (`Task.trials_figure`), the figure of its trials beside it (``<out stem>_trials.png``);
     a figure that fails is one line, the results stay. Returns `out`."""
     from vian_jax import tasks
+    from vian_jax.learn import rundir
 
     out = Path(out)
-    out.write_text(json.dumps(results, indent=2, default=_json_default))
+    rundir.write_text_atomic(out, json.dumps(results, indent=2, default=_json_default))  # never a cut results file
     draw = tasks.get(results.get("task", "gait")).trials_figure
     if draw is not None:
         png = out.with_name(f"{out.stem}_trials.png")
