@@ -71,7 +71,13 @@ _NO_GL_HERE = False
 
 
 def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_name: str = "rollout.mp4") -> Path | None:
-    """Renders the run's policy for cfg.video_seconds beside the animal clip; returns the mp4 path."""
+    """Renders the run's policy for cfg.video_seconds beside the animal clip; returns the mp4 path.
+
+    The rollout is one unrandomized trial: where `env` randomizes (the training env: each episode's
+    latency and constant push), an unrandomized env of the same configuration is built for it, so
+    that the training's video and a re-render (`python -m vian_jax.video`) show the same frames. The
+    clip must be the one the run was trained on (`vian_jax.learn.runs.check_clip`). The video is written under a
+    temporary name and renamed when complete (an interrupted render leaves the old file)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
@@ -79,6 +85,9 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
 
     global _NO_GL_HERE
     run_dir = Path(run_dir)
+    rows = getattr(getattr(env, "config", None), "randomization", None)
+    if rows is not None and rows.enabled:
+        env = runs.make_env(cfg, reference, randomize=False)
     model = _mj_model(env)
     try:
         if _NO_GL_HERE:  # a second GL attempt after a failed one can abort the process (GLFW)
@@ -92,6 +101,7 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
         return None
     policy = runs.load_policy(run_dir, env, cfg)
     qpos = record_qpos(env, policy, cfg.video_seconds)
+    runs.check_clip(run_dir, cfg)  # the animal drawn is the run's
     kp = runs.load_clip(cfg)
     data = mujoco.MjData(model)
     cam = mujoco.MjvCamera()
@@ -100,21 +110,29 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
     cam.distance, cam.elevation, cam.azimuth = 1.6, -15.0, 90.0
     fps = 1.0 / float(env.dt)
     path = run_dir / out_name
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (int(PANEL * 4 / 3) + PANEL, PANEL))
+    partial = path.with_name(f".{path.stem}.tmp{path.suffix}")  # (the suffix picks the container)
+    writer = cv2.VideoWriter(str(partial), cv2.VideoWriter_fourcc(*"mp4v"), fps, (int(PANEL * 4 / 3) + PANEL, PANEL))
     n_clip = kp.xy.shape[0]
-    for i, q in enumerate(qpos):
-        data.qpos[:] = q
-        mujoco.mj_forward(model, data)
-        renderer.update_scene(data, camera=cam)
-        robot = cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR)
-        t = i * float(env.dt)
-        frame = int(t * kp.fps)
-        frame = frame % n_clip if reference.periodic else min(frame, n_clip - 1)
-        cv2.putText(robot, f"A1  t={t:5.2f}s", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
-        animal = animal_panel(kp.xy[frame], PANEL, PANEL, f"{Path(kp.source).stem} frame {frame}")
-        writer.write(np.concatenate([robot, animal], axis=1))
-    writer.release()
-    renderer.close()
+    try:
+        for i, q in enumerate(qpos):
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=cam)
+            robot = cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR)
+            t = i * float(env.dt)
+            frame = int(t * kp.fps)
+            frame = frame % n_clip if reference.periodic else min(frame, n_clip - 1)
+            cv2.putText(robot, f"A1  t={t:5.2f}s", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
+            animal = animal_panel(kp.xy[frame], PANEL, PANEL, f"{Path(kp.source).stem} frame {frame}")
+            writer.write(np.concatenate([robot, animal], axis=1))
+        writer.release()
+        if not partial.is_file() or partial.stat().st_size == 0:
+            raise OSError(f"{path}: OpenCV wrote no video (no mp4v encoder?); the old file, if any, is kept")
+        partial.replace(path)
+    finally:
+        writer.release()
+        renderer.close()
+        partial.unlink(missing_ok=True)
     print(f"[vian_jax] video: {path} ({len(qpos)} frames)")
     return path
 
@@ -140,7 +158,7 @@ def _render_in_subprocess(run_dir: Path, out_name: str) -> Path | None:
     # The parent may hold most of the GPU's memory: the child allocates as it goes.
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "VIAN_VIDEO_CHILD": "1",
            "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
-    proc = subprocess.run([sys.executable, "-m", "vian_jax.video", str(run_dir), "--out", out_name], env=env,
+    proc = subprocess.run([sys.executable, "-m", "vian_jax.video", str(run_dir), "--out", out_name, "--overwrite"], env=env,
                           capture_output=True, text=True)
     print(proc.stdout.strip())
     if proc.returncode != 0:
@@ -151,7 +169,7 @@ def _render_in_subprocess(run_dir: Path, out_name: str) -> Path | None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """`python -m vian_jax.video RUN_DIR`: (re-)renders a run's rollout video."""
+    """`python -m vian_jax.video RUN_DIR`: renders a run's rollout video again, beside the old one unless --overwrite."""
     import argparse
 
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -161,16 +179,29 @@ def main(argv: list[str] | None = None) -> None:
 
     cli.quiet_third_party()
     ensure_brax_compat()
-    parser = argparse.ArgumentParser(prog="python -m vian_jax.video")
-    parser.add_argument("run_dir")
-    parser.add_argument("--out", default="rollout.mp4")
+    parser = argparse.ArgumentParser(prog="python -m vian_jax.video", description=(
+        "Renders a run's policy (one unrandomized trial of video_seconds, as training's rollout.mp4) beside the animal's"
+        " keypoints. The run folder's files are checked against its manifest first. A video already there is kept: the"
+        " new one goes beside it (rollout.2.mp4, ...) unless --overwrite."))
+    parser.add_argument("run_dir", help="a run folder written by python -m vian_jax.train")
+    parser.add_argument("--out", default="rollout.mp4", help="the video's file name in the run folder (default rollout.mp4)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the video if it exists")
     args = parser.parse_args(argv)
     run_dir = Path(args.run_dir)
-    cfg = runs.load_config(run_dir)
-    runs.use_compilation_cache(cfg.compilation_cache)
-    reference = runs.load_reference(run_dir)
-    env = runs.make_env(cfg, reference, randomize=False)
-    if rollout_video(run_dir, cfg=cfg, env=env, reference=reference, out_name=args.out) is None:
+    if not (run_dir / "config.yaml").exists():
+        parser.error(f"{run_dir}: no config.yaml (not a vian_jax run folder)")
+    with cli.cli_errors(ValueError, OSError):  # a damaged run file, a changed or missing clip: one line, exit 2
+        cfg = runs.load_config(run_dir)
+        runs.use_compilation_cache(cfg.compilation_cache)
+        reference = runs.load_reference(run_dir)
+        runs.check_clip(run_dir, cfg)
+        out = runs.unused_path(run_dir / args.out, args.overwrite)
+        if out != run_dir / args.out:
+            print(f"[vian_jax] {run_dir / args.out} is kept (pass --overwrite to replace it): the video goes to {out}", flush=True)
+        env = runs.make_env(cfg, reference, randomize=False)
+        runs.load_policy(run_dir, env, cfg)  # its checks here, before rendering (which may run in a child process)
+        written = rollout_video(run_dir, cfg=cfg, env=env, reference=reference, out_name=str(out.relative_to(run_dir)))
+    if written is None:
         raise SystemExit(1)
 
 
