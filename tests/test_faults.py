@@ -456,3 +456,100 @@ def test_a_run_folder_recording_a_field_its_task_has_not_is_refused_by_file_and_
         runs.load_config(tmp_path)
     (tmp_path / "config.yaml").write_text(text)
     assert runs.load_config(tmp_path, ["eval.seed=5"]).eval.seed == 5
+
+
+# ---------------------------------------------------------------------------------------------
+# A run folder's manifest, results that cannot be mislabelled, nothing replaced unasked (the
+# commands on damaged copies of a trained run: tests/test_run_files.py)
+
+
+def test_a_run_folders_manifest_names_the_file_that_changed_and_keeps_its_other_entries(tmp_path):
+    from vian_jax.learn import runs
+
+    (tmp_path / "config.yaml").write_text("seed: 0\n")
+    (tmp_path / "reference.npz").write_bytes(b"\x00" * 64)
+    assert runs.record_files(tmp_path, "config.yaml") is None  # a folder that predates the manifest gets none
+    runs.record_files(tmp_path, "config.yaml", create=True)
+    runs.record_files(tmp_path, "reference.npz")
+    (tmp_path / "eval.json").write_text("{}")  # what the commands add is not the manifest's business
+    assert runs.verify_files(tmp_path, "config.yaml", "reference.npz") is True
+    _flip_bytes(tmp_path / "reference.npz", start=8, count=4)
+    with pytest.raises(runs.RunFileDamaged, match=rf"^{tmp_path}/reference.npz: its SHA-256 differs from the one saved in"):
+        runs.verify_files(tmp_path, "config.yaml", "reference.npz")
+    with pytest.raises(runs.RunFileDamaged, match=rf"^{tmp_path}/policy/params.msgpack: not in {tmp_path}/vian_manifest.json"):
+        runs.verify_files(tmp_path, "policy/params.msgpack")
+
+
+def test_a_folder_without_a_manifest_is_used_unverified_with_a_note(tmp_path, capsys):
+    from vian_jax.learn import runs
+
+    (tmp_path / "config.yaml").write_text("seed: 0\n")
+    assert runs.verify_files(tmp_path, "config.yaml") is False and capsys.readouterr().out == ""
+    assert runs.verify_files(tmp_path, "config.yaml", note=True) is False
+    assert capsys.readouterr().out.count("predates the run folder's manifest (vian_manifest.json)") == 1
+
+
+def test_a_failed_results_write_leaves_the_old_file_and_no_temporary_one(tmp_path, monkeypatch):
+    """A full disk during eval.json's write: the old file stays whole (before: a `.eval.json.tmp` was left)."""
+    from vian_jax.learn import rundir
+
+    path = tmp_path / "eval.json"
+    path.write_text("old results")
+    real = Path.write_text
+
+    def full_disk(self, text, *args, **kwargs):
+        real(self, text[:3], *args, **kwargs)
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        rundir.write_text_atomic(path, "new results")
+    monkeypatch.undo()
+    assert path.read_text() == "old results" and sorted(p.name for p in tmp_path.iterdir()) == ["eval.json"]
+
+
+def test_results_go_beside_a_file_that_exists_unless_overwrite(tmp_path):
+    from vian_jax.learn import runs
+
+    path = tmp_path / "eval.json"
+    assert runs.unused_path(path) == path
+    path.write_text("{}")
+    (tmp_path / "eval.2.json").write_text("{}")
+    assert runs.unused_path(path) == tmp_path / "eval.3.json"
+    assert runs.unused_path(path, overwrite=True) == path
+    assert runs.unused_path(tmp_path / "rollout.mp4") == tmp_path / "rollout.mp4"
+
+
+def test_evaluation_overrides_may_change_how_not_what_was_trained(tmp_path):
+    from vian_jax.learn import runs
+
+    runs.check_eval_overrides(tmp_path, ["eval.seed=5", "env.sim_dt=0.004", "randomize=false", "compilation_cache=null"])
+    with pytest.raises(ValueError, match=r"^clip, seed, ppo.policy_hidden: cannot change for an evaluation: the policy in"):
+        runs.check_eval_overrides(tmp_path, ["clip=dog_trot", "seed=5", "ppo.policy_hidden=[64,64]", "eval.seed=1"])
+
+
+@pytest.mark.parametrize("given, expected", [("0", "'0'"), ("-3", "-3"), ("four", "'four'")])
+def test_evaluate_trials_must_be_a_positive_integer(tmp_path, capfd, given, expected):
+    from vian_jax.learn import evaluate
+
+    (tmp_path / "config.yaml").write_text("")  # a run folder, for the argument check; nothing of it is read
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main([str(tmp_path), "--trials", given])
+    last = capfd.readouterr().err.strip().splitlines()[-1]
+    assert exit_info.value.code == 2 and "--trials" in last and "expected a positive integer" in last, last
+
+
+@pytest.mark.parametrize("cut_after, expected", [("  policy_hid", "not a readable configuration at line"),
+                                                 ("  num_updates_per_batch:", "ppo.num_updates_per_batch: Incompatible value")])
+def test_a_cut_config_yaml_is_one_line_naming_the_file(tmp_path, cut_after, expected):
+    """Before: a yaml ScannerError (or omegaconf's ValidationError) over 64 lines."""
+    from vian_jax import config as config_lib
+    from vian_jax.learn import runs
+
+    text = config_lib.to_yaml(runs.prepare(config_lib.compose(["gait=horse", "preset=smoke"])))
+    path = tmp_path / "config.yaml"
+    path.write_text(text[:text.index(cut_after) + len(cut_after)])
+    with pytest.raises(ValueError) as err:
+        config_lib.from_yaml(path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: ") and expected in message and "\n" not in message, message
