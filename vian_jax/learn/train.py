@@ -433,6 +433,7 @@ def _after_evaluation(step: str, run_dir: Path, failed: dict[str, str], job) -> 
 def _folder_reference(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, figures: LaterFigures):
     """The run's reference: RUN_DIR/reference.npz when there (a resumed run), else built from the clip
     (its figures handed to `figures`) and written whole before it is used."""
+    from vian_jax.learn import distributed
     from vian_jax.motion.reference import save_reference
 
     ref_path = run_dir / "reference.npz"
@@ -442,7 +443,8 @@ def _folder_reference(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, figure
         reference = build_reference(cfg, figures_dir=run_dir / "figures", draw=figures.add)
         partial = save_reference(reference, run_dir / ".reference.tmp.npz")
         partial.replace(ref_path)  # never a half-written reference.npz, even when interrupted
-        runs.record_files(run_dir, "reference.npz", clip=cfg)  # and the clip it was built from
+        if distributed.is_main_process():  # (the run folder's one writer)
+            runs.record_files(run_dir, "reference.npz", clip=cfg)  # and the clip it was built from
     return reference
 
 
@@ -460,7 +462,8 @@ def _train_in_folder(cfg: TrainConfig, run_dir: Path, times: PhaseTimes, env, re
     result, selection = _train_policy(cfg, run_dir, times, env, reference, figures, later_eval)
     with times.phase("save"):
         policy_lib.save_params(run_dir / "policy", result.params, env)
-        runs.record_files(run_dir, *runs.POLICY_FILES)
+        if distributed.is_main_process():
+            runs.record_files(run_dir, *runs.POLICY_FILES)
         if selection is not None:
             policy_lib.save_params(run_dir / "policy_last", result.last_params, env)
             selection.record(run_dir, result.best, result.history[-1].epoch if result.history else result.best["epoch"])
