@@ -15,7 +15,13 @@ that only call their stage module's `main` (importing one does nothing).
 
 from pathlib import Path
 
+from vian_jax.cli import default_gl
+
 __version__ = "0.1.0"
+
+# MuJoCo picks its OpenGL backend when first imported: without a display, EGL, as the commands do,
+# so that a notebook or a script that imports vian_jax before mujoco never gets GLFW's start-up warnings.
+default_gl()
 
 _PACKAGED_MODEL = Path(__file__).resolve().parent / "assets" / "a1_mjcf"
 _REPOSITORY_MODEL = Path(__file__).resolve().parent.parent / "assets" / "a1_mjcf"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
@@ -284,6 +285,21 @@ def clip_stem(clip: str) -> str:
     if path.stem.startswith("CollectedData_") and path.parent.name:
         return path.parent.name
     return path.stem
+
+
+#: The suffix DeepLabCut adds to a video's name in its outputs: DLC_<network>_<project><date>shuffle<k>_<iterations>.
+_DLC_SUFFIX = re.compile(r"DLC_[A-Za-z0-9]+_.*?shuffle\d+_\d+$")
+
+
+def clip_label(clip: str, max_chars: int = 40) -> str:
+    """A clip's name for figure titles and video labels: its `clip_stem` without DeepLabCut's scorer
+    suffix, the middle elided ("...") beyond `max_chars` characters so that it fits whole."""
+    stem = clip_stem(clip)
+    stem = _DLC_SUFFIX.sub("", stem).rstrip("_-") or stem
+    if len(stem) <= max_chars:
+        return stem
+    keep = max_chars - 3
+    return stem[: (keep + 1) // 2] + "..." + stem[len(stem) - keep // 2:]
 
 
 def default_run_dir(cfg: TrainConfig) -> str:

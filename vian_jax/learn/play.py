@@ -177,6 +177,9 @@ def main(argv: list[str] | None = None) -> None:
         if cli.has_display() and not args.video:
             play_viewer(run_dir, args.seconds)
         else:
+            if not args.video:  # say why no window opens
+                print("[vian_jax] play: no display here (DISPLAY and WAYLAND_DISPLAY unset), so no window: it writes a"
+                      " video instead", flush=True)
             play_video(run_dir, args.seconds, args.out)
 
 

@@ -14,7 +14,7 @@ import cv2
 import jax
 import numpy as np
 
-from vian_jax.config import TrainConfig
+from vian_jax.config import TrainConfig, clip_label
 
 PANEL = 360  #: height of each panel [px]
 _BONES = ((0, 1), (0, 2), (0, 3), (1, 4), (1, 5))  # head-rump, head-front feet, rump-hind feet
@@ -123,7 +123,7 @@ def rollout_video(run_dir: str | Path, *, cfg: TrainConfig, env, reference, out_
             frame = int(t * kp.fps)
             frame = frame % n_clip if reference.periodic else min(frame, n_clip - 1)
             cv2.putText(robot, f"A1  t={t:5.2f}s", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1, cv2.LINE_AA)
-            animal = animal_panel(kp.xy[frame], PANEL, PANEL, f"{Path(kp.source).stem} frame {frame}")
+            animal = animal_panel(kp.xy[frame], PANEL, PANEL, f"{clip_label(kp.source, 20)} frame {frame}")
             writer.write(np.concatenate([robot, animal], axis=1))
         writer.release()
         if not partial.is_file() or partial.stat().st_size == 0:

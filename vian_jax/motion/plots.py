@@ -45,7 +45,9 @@ def _foot_labels(ref: Reference) -> list[str]:
 
 def _title(ref: Reference, what: str) -> str:
     m = _meta(ref)
-    src = Path(m.get("source", "?")).name
+    from vian_jax.config import clip_label
+
+    src = clip_label(m.get("source", "?"), 48)
     return f"{what} — {src} ({m.get('variant', '?')})"
 
 

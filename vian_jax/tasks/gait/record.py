@@ -221,7 +221,7 @@ def trials_figure(results: dict, out_png: str | Path) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from vian_jax.config import clip_stem
+    from vian_jax.config import clip_label
 
     proto = results.get("protocol", {})
     corridor, distance = float(proto.get("corridor_m", 1.0)), float(proto.get("distance_m", 10.0))
@@ -247,7 +247,7 @@ def trials_figure(results: dict, out_png: str | Path) -> Path | None:
     engine = results.get("engine", {}).get("name", "mjx")
     ax.set(xlabel="forward x from the start [m]", ylabel="lateral y [m]", xlim=(-0.5, distance + 0.5),
            ylim=(-1.6 * corridor, 1.6 * corridor),
-           title=f"{clip_stem(results.get('clip', ''))} ({results.get('variant', '')}), {engine}: {len(trials)} trials,"
+           title=f"{clip_label(results.get('clip', ''), 48)} ({results.get('variant', '')}), {engine}: {len(trials)} trials,"
                  f" success {results.get('success_rate', float('nan')):.2f}")
     ax.legend(loc="upper left", fontsize=8, ncol=4)
     fig.tight_layout()
