@@ -227,6 +227,11 @@ def _one_error_line(code: int, text: str, *expected: str) -> str:
     ("ppo.num_envs=0", ["ppo.num_envs=0: expected a number > 0"]),
     ("ppo.num_envs=7", ["must be a multiple of ppo.num_envs=7: e.g. ppo.num_envs="]),
     ("reference.index=foo", ["reference.index='foo': expected one of ('cycle', 'time')"]),
+    # counts that go into int32 arrays and loop counters: refused before they overflow at compile
+    ("ppo.episode_length=99999999999", ["ppo.episode_length=99999999999: expected at most 2147483647"]),
+    ("ppo.num_minibatches=2147483648", ["ppo.num_minibatches=2147483648: expected at most 2147483647"]),
+    ("ppo.num_timesteps=1099511627265", ["ppo.num_timesteps=1099511627265:", "2147483648 training steps per epoch",
+                                         "expected at most 1099511627264 (or more ppo.num_epochs)"]),
     ("mapping.hed=nose", ["mapping: unknown roles ['hed']"]),
     # the evaluation's fields are the task's protocol's (Task.eval_class)
     ("eval.num_trails=3", ["eval.num_trails: no such field of task=gait's evaluation (GaitEvalConfig)",

@@ -373,6 +373,11 @@ _POSITIVE = (
     "video_seconds",
 )
 _NON_NEGATIVE = ("ppo.entropy_cost", "select.every")
+#: The largest count JAX holds in its int32 step counters, scan lengths and array sizes.
+INT32_MAX = 2**31 - 1
+#: Counts that become int32 values in the compiled training (episode step counters, scan lengths, shapes).
+_INT32 = ("ppo.num_envs", "ppo.episode_length", "ppo.unroll_length", "ppo.batch_size", "ppo.num_minibatches",
+          "ppo.num_updates_per_batch", "ppo.num_epochs", "ppo.checkpoint_every")
 
 
 def _field(cfg: TrainConfig, name: str):
@@ -390,6 +395,9 @@ def _check_numbers(cfg: TrainConfig) -> None:
     for name in _NON_NEGATIVE:
         if not _field(cfg, name) >= 0:
             raise ValueError(f"{name}={_field(cfg, name)}: expected a number >= 0")
+    for name in _INT32:
+        if _field(cfg, name) > INT32_MAX:
+            raise ValueError(f"{name}={_field(cfg, name)}: expected at most {INT32_MAX} (counted in int32 when compiled)")
     if cfg.fps is not None and not cfg.fps > 0:
         raise ValueError(f"fps={cfg.fps}: expected a frame rate > 0 [Hz] (or leave it unset)")
     if not 0 <= cfg.likelihood_cutoff <= 1:
@@ -423,6 +431,14 @@ def _check_numbers(cfg: TrainConfig) -> None:
             f"ppo.num_timesteps={p.num_timesteps} is less than one training step per epoch: ppo.num_epochs={p.num_epochs}"
             f" x {rollouts * p.unroll_length} env steps (ppo.batch_size*ppo.num_minibatches*ppo.unroll_length);"
             f" expected >= {minimum}, or fewer ppo.num_epochs"
+        )
+    per_step = rollouts * p.unroll_length  # the training steps of an epoch are one int32 scan (ppo.layout)
+    per_epoch = math.ceil(math.ceil(p.num_timesteps / per_step) / p.num_epochs)
+    if per_epoch > INT32_MAX:
+        raise ValueError(
+            f"ppo.num_timesteps={p.num_timesteps}: {per_epoch} training steps per epoch of {per_step} env steps"
+            f" (ppo.num_epochs={p.num_epochs}) overflow int32; expected at most {INT32_MAX * p.num_epochs * per_step}"
+            " (or more ppo.num_epochs)"
         )
 
 
