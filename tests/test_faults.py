@@ -463,6 +463,32 @@ def test_a_run_folder_recording_a_field_its_task_has_not_is_refused_by_file_and_
     assert runs.load_config(tmp_path, ["eval.seed=5"]).eval.seed == 5
 
 
+def test_a_ctrl_c_that_lands_in_a_garbage_collector_callback_still_stops_the_command():
+    """JAX frees device buffers from a gc callback (`_xla_gc_callback`); a SIGINT handled while it runs
+    raises KeyboardInterrupt there, where Python prints "Exception ignored in" and drops it: a sweep's
+    job Ctrl-C'd while compiling trained on. Under `cli.cli_errors` the interrupt is delivered again."""
+    script = """
+import gc, signal, time
+from vian_jax import cli
+
+def like_xla_gc_callback(phase, info):
+    if phase == "stop" and not fired:
+        fired.append(1)
+        signal.raise_signal(signal.SIGINT)  # handled here: KeyboardInterrupt inside the callback
+        sum(range(10))
+
+fired = []
+gc.callbacks.append(like_xla_gc_callback)
+with cli.cli_errors():
+    gc.collect()
+    for _ in range(100):
+        time.sleep(0.05)
+    print("trained on")
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130, (proc.stdout, proc.stderr)
+    assert "trained on" not in proc.stdout and "Exception ignored" not in proc.stderr, proc.stderr
+    assert proc.stderr.startswith("[vian_jax] interrupted"), proc.stderr
 # ---------------------------------------------------------------------------------------------
 # A run folder's manifest, results that cannot be mislabelled, nothing replaced unasked (the
 # commands on damaged copies of a trained run: tests/test_run_files.py)

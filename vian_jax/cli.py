@@ -11,6 +11,7 @@ composed value and the docstring that the dataclass carries under it, the env's 
 
 from __future__ import annotations
 
+import _thread
 import ast
 import contextlib
 import dataclasses
@@ -284,17 +285,35 @@ def one_line_warnings(translate=None, skip=None):
         yield say
 
 
+def _interrupts_delivered_again(previous):
+    """A `sys.unraisablehook` that hands a KeyboardInterrupt Python could not raise (one raised inside a
+    garbage-collector callback, as JAX's `_xla_gc_callback`, or a `__del__`, where Python prints
+    "Exception ignored in" and drops it) back to the main thread as a new SIGINT; others go to `previous`."""
+    def hook(unraisable) -> None:
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            # from another thread: handled where the main thread runs Python next, past this hook
+            _thread.start_new_thread(_thread.interrupt_main, ())
+        else:
+            previous(unraisable)
+    return hook
+
+
 @contextlib.contextmanager
 def cli_errors(*kinds: type[BaseException]):
     """A command line's errors of `kinds` (and Ctrl-C) as one line on stderr with their notes, and exit
     code 2 (:data:`ERROR_EXIT`; 130 for Ctrl-C, the shell's convention for SIGINT); with VIAN_DEBUG=1
-    the traceback instead."""
+    the traceback instead. A Ctrl-C that lands in a garbage-collector callback is not lost
+    (`_interrupts_delivered_again`)."""
+    previous = sys.unraisablehook
+    sys.unraisablehook = _interrupts_delivered_again(previous)
     try:
         yield
     except KeyboardInterrupt as err:
         _exit_line("interrupted", err, 130)
     except kinds as err:
         _exit_line("error", err, ERROR_EXIT)
+    finally:
+        sys.unraisablehook = previous
 
 
 #: The optional extras (pyproject.toml's [project.optional-dependencies]) and the modules each brings.
