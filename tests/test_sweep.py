@@ -3,8 +3,10 @@ project's launcher (two smoke trainings at once, then SWEEP_DIR/table.md)."""
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -174,3 +176,118 @@ def test_runs_started_together_under_one_new_folder_all_pass_the_run_dir_check(t
             errors = [e for e in pool.map(_check, [str(parent / f"job{i}") for i in range(8)]) if e]
             assert errors == [], errors  # (an empty parent may stay where two checks overlapped)
     assert _check(str(tmp_path / "alone" / "runs" / "job")) == "" and not (tmp_path / "alone").exists()
+
+
+def _job(root: Path, name: str, returncode: int | None, log: str = "", failed: str | None = None) -> sweep.Job:
+    job = sweep.Job(overrides=[f"seed={name}"], run_dir=root / name, log=root / "logs" / f"{name}.log", returncode=returncode)
+    job.log.parent.mkdir(parents=True, exist_ok=True)
+    job.log.write_text(log)
+    if failed is not None:
+        job.run_dir.mkdir(parents=True)
+        (job.run_dir / "FAILED").write_text(failed)
+    return job
+
+
+def test_the_table_names_each_job_that_did_not_finish_with_its_one_line_cause(tmp_path):
+    done = _run_folder(tmp_path, "0", seed=0, mjx=0.9, engine=None, seconds=100, epoch=62)
+    jobs = [
+        sweep.Job(overrides=["seed=0"], run_dir=done, log=tmp_path / "logs" / "0.log", returncode=0),
+        _job(tmp_path, "1", 2, failed="2026-12-24T10:00:00: TrainingDivergedError: training produced non-finite parameters\n",
+             log="[vian_jax] error: training produced non-finite parameters; the run folder is kept\n"),
+        _job(tmp_path, "2", 2, log="python -m vian_jax.train seed=2\n[vian_jax] error: clip=x.csv: no such file\n"),
+        _job(tmp_path, "3", 1, log="Traceback (most recent call last):\n  File \"x.py\", line 1\nMemoryError: out of memory\n\n"),
+        _job(tmp_path, "4", -9, log="[vian_jax] epoch   3 ...\n"),
+        _job(tmp_path, "5", 130, log="[vian_jax] interrupted: stopped after epoch 3 (checkpoint at env step 3072);"
+                                     " the run folder R is kept; continue with resume=R\n"),
+        _job(tmp_path, "6", None),
+    ]
+    lines = sweep.not_finished(jobs)
+    assert lines == [
+        f"seed=1: failed: TrainingDivergedError: training produced non-finite parameters (FAILED; log {jobs[1].log})",
+        f"seed=2: failed: clip=x.csv: no such file (log {jobs[2].log})",
+        f"seed=3: failed: MemoryError: out of memory (log {jobs[3].log})",
+        f"seed=4: killed by SIGKILL (log {jobs[4].log})",
+        f"seed=5: stopped: stopped after epoch 3 (checkpoint at env step 3072); the run folder R is kept;"
+        f" continue with resume=R (log {jobs[5].log})",
+        "seed=6: not started",
+    ], lines
+    sweep.write_table([done], tmp_path / "table.md", not_finished=lines)
+    table = (tmp_path / "table.md").read_text()
+    assert "| gait horse_walk vian | 0 |" in table
+    assert "Not finished (6 of the sweep's runs):\n" in table and all(f"- {line}\n" in table for line in lines), table
+    assert json.loads((tmp_path / "table.json").read_text())["not_finished"] == lines
+
+
+#: A sweep of two tiny trainings at once, too long to finish before it is stopped (no selection, no video);
+#: SHORT_EPOCHS of 256 env steps, LONG_EPOCHS of 25600 (about a minute each on 2 CPU cores)
+STOPPABLE = ["gait=horse", "preset=smoke", "select.every=0", "eval.num_trials=2", "seed=0,1", "hydra.launcher.par=2"]
+SHORT_EPOCHS = ["ppo.num_epochs=200", "ppo.num_timesteps=51200"]
+LONG_EPOCHS = ["ppo.num_epochs=20", "ppo.num_timesteps=512000"]
+
+
+def _sweep_signalled(sweep_dir: Path, epochs: list[str], marker: str,
+                     *signals: tuple[int, bool]) -> tuple[subprocess.CompletedProcess, list[int]]:
+    """Starts the STOPPABLE sweep with `epochs` in its own process group, waits until both trainings'
+    logs show `marker`, then sends each (signal, to the whole group?) in turn, 2 s apart; returns the
+    finished command and the trainings' process ids (from their run folders' locks)."""
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "vian_jax.train", "-m", *STOPPABLE, *epochs, f"hydra.sweep.dir={sweep_dir}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 600
+        while not (len(logs := sorted((sweep_dir / "logs").glob("*.log"))) == 2
+                   and all(marker in log.read_text() for log in logs)):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.5)
+        pids = [json.loads((sweep_dir / log.stem / "LOCK").read_text())["pid"] for log in logs]
+        for sig, group in signals:
+            (os.killpg if group else os.kill)(proc.pid, sig)
+            time.sleep(2)
+        out, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), pids
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_a_sweep_stops_each_training_after_its_epoch_then_writes_the_table(tmp_path):
+    sweep_dir = tmp_path / "sweep"
+    # Ctrl-C: the terminal signals the whole group
+    proc, pids = _sweep_signalled(sweep_dir, SHORT_EPOCHS, "epoch   2 ", (signal.SIGINT, True))
+    assert proc.returncode == 130, (proc.stdout[-3000:], proc.stderr[-3000:])
+    assert all(_gone(pid) for pid in pids), pids
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr[-3000:]
+    assert "[vian_jax] sweep: Ctrl-C: stopping the 2 running trainings after their epoch" in proc.stdout, proc.stdout
+    err = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(err) == 1 and err[0].startswith("[vian_jax] interrupted: sweep stopped by Ctrl-C: 0 of 2 runs finished,"
+                                               " 2 stopped"), proc.stderr
+    for path in sorted((sweep_dir / "logs").glob("*.log")):
+        log = path.read_text()
+        assert log.count("Ctrl-C: stopping after this epoch") == 1, log[-3000:]  # one SIGINT each, not two
+        assert "[vian_jax] interrupted: stopped after epoch" in log and "Exception ignored" not in log, log[-3000:]
+        run = sweep_dir / path.stem
+        assert (run / "checkpoints").is_dir() and not (run / "LOCK").exists()
+    table = (sweep_dir / "table.md").read_text()
+    assert "Not finished (2 of the sweep's runs):" in table and "seed=0: stopped: stopped after epoch" in table, table
+
+
+@pytest.mark.slow
+def test_sigterm_to_a_sweep_stops_its_trainings_and_a_second_kills_them_at_once(tmp_path):
+    sweep_dir = tmp_path / "sweep"
+    proc, pids = _sweep_signalled(sweep_dir, LONG_EPOCHS, "compiled the training epoch",
+                                  (signal.SIGTERM, False), (signal.SIGTERM, False))
+    assert proc.returncode == 128 + signal.SIGTERM, (proc.stdout[-3000:], proc.stderr[-3000:])
+    assert all(_gone(pid) for pid in pids), pids
+    assert "[vian_jax] sweep: SIGTERM: stopping the 2 running trainings after their epoch" in proc.stdout, proc.stdout
+    assert "[vian_jax] sweep: SIGTERM again: killing the 2 running trainings" in proc.stdout, proc.stdout
+    assert "[vian_jax] interrupted: sweep stopped by SIGTERM: 0 of 2 runs finished" in proc.stderr, proc.stderr
+    assert "seed=0: killed by SIGKILL" in (sweep_dir / "table.md").read_text()

@@ -67,13 +67,20 @@ class VianParallelLauncher(Launcher):
             jobs.append(sweep.Job(overrides=given, run_dir=sweep_dir / subdir, log=sweep_dir / "logs" / f"{subdir}.log"))
             configs.append(job_cfg)
         print(f"[vian_jax] sweep: {len(jobs)} trainings, {self.par} at a time, in {sweep_dir}", flush=True)
-        sweep.run_jobs(jobs, par=self.par, c_engine=self.c_engine, mem_fraction=self.mem_fraction,
-                       echo=lambda line: print(line, flush=True))
-        finished = [j.run_dir for j in jobs if j.returncode == 0]
-        if finished:
-            summary = sweep.write_table(finished, sweep_dir / "table.md")
-            print(sweep.format_table(summary), end="", flush=True)
-            print(f"[vian_jax] sweep: {sweep_dir / 'table.md'} ({len(finished)} of {len(jobs)} runs)", flush=True)
+        try:
+            sweep.run_jobs(jobs, par=self.par, c_engine=self.c_engine, mem_fraction=self.mem_fraction,
+                           echo=lambda line: print(line, flush=True))
+        except sweep.SweepStopped as stopped:  # every job it started has ended: the table of those that finished
+            self._table(jobs, sweep_dir)
+            done = sum(j.returncode == 0 for j in jobs)
+            halted = sum(j.returncode is not None and (j.returncode == 130 or j.returncode < 0) for j in jobs)
+            failed = sum(j.returncode is not None for j in jobs) - done - halted
+            print(f"[vian_jax] interrupted: sweep stopped by {stopped}: {done} of {len(jobs)} runs finished, {halted}"
+                  " stopped (continue each with resume=RUN_DIR)" + (f", {failed} failed" if failed else "")
+                  + f", {sum(j.returncode is None for j in jobs)} not started; {sweep_dir / 'table.md'}",
+                  file=sys.stderr, flush=True)
+            raise SystemExit(128 + stopped.signum) from None
+        self._table(jobs, sweep_dir)
         failed = [j for j in jobs if j.returncode != 0 or j.c_engine_returncode not in (None, 0)]
         if failed:  # one line, not Hydra's traceback of the first failed job
             print(f"[vian_jax] error: sweep: {len(failed)} of {len(jobs)} runs failed; their logs: "
@@ -82,3 +89,13 @@ class VianParallelLauncher(Launcher):
         return [JobReturn(overrides=job.overrides, cfg=job_cfg, hydra_cfg=job_cfg, working_dir=str(job.run_dir),
                           task_name=str(job_cfg.hydra.job.name), status=JobStatus.COMPLETED, _return_value=str(job.run_dir))
                 for job, job_cfg in zip(jobs, configs)]
+
+    @staticmethod
+    def _table(jobs: Sequence, sweep_dir: Path) -> None:
+        """SWEEP_DIR/table.md of the jobs that finished, naming those that did not with their cause."""
+        from vian_jax.learn import sweep
+
+        finished = [j.run_dir for j in jobs if j.returncode == 0]
+        summary = sweep.write_table(finished, sweep_dir / "table.md", not_finished=sweep.not_finished(jobs))
+        print(sweep.format_table(summary), end="", flush=True)
+        print(f"[vian_jax] sweep: {sweep_dir / 'table.md'} ({len(finished)} of {len(jobs)} runs)", flush=True)

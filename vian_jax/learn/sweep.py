@@ -8,7 +8,9 @@ The first is Hydra's multirun (`-m`) with this project's launcher (`vian_paralle
 ``python -m vian_jax.train`` process, `par` at a time on the one GPU, each with 0.9/`par` of its memory
 (XLA_PYTHON_CLIENT_MEM_FRACTION), its output in the sweep folder's logs/; with `c_engine` each trained
 run is evaluated in the MuJoCo C engine as well (``python -m vian_jax.evaluate RUN engine=mujoco``, on
-the CPU). At the end the sweep folder gets table.md and table.json (`summarize`). The second command
+the CPU). Ctrl-C or SIGTERM stops each running job after its epoch (`run_jobs`). At the end the sweep
+folder gets table.md and table.json (`summarize`; the jobs that did not finish named with their cause,
+`not_finished`). The second command
 writes the same table for run folders that exist (or every run folder under a sweep folder).
 
 A row is a configuration (the runs' settings that differ, the seed left out); its cells are the
@@ -24,9 +26,11 @@ import argparse
 import json
 import os
 import re
+import signal
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -50,19 +54,91 @@ class Job:
     errors: list[str] = field(default_factory=list)
 
 
+class SweepStopped(Exception):
+    """The sweep was stopped by a signal (SIGINT, SIGTERM) once every job it started had ended."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal_name(signum))
+        self.signum = signum
+
+
+def signal_name(signum: int) -> str:
+    """"Ctrl-C" for SIGINT, else the signal's name ("SIGTERM")."""
+    return "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+
+
+class _Stop:
+    """SIGINT and SIGTERM while a sweep runs: the first asks every training started to stop after its
+    epoch (one SIGINT each, a single run's Ctrl-C) and starts no other; a second kills them at once."""
+
+    def __init__(self, echo):
+        self.signum: int | None = None
+        self.killed = False
+        self._echo, self._previous, self._procs, self._stopped = echo, {}, [], set()
+
+    def __enter__(self) -> _Stop:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+
+    def _handle(self, signum, frame) -> None:
+        running = sum(proc.poll() is None for proc in self._procs)
+        if self.signum is None:
+            self.signum = signum
+            self._echo(f"[vian_jax] sweep: {signal_name(signum)}: stopping the {running} running trainings after"
+                       f" their epoch, starting no other ({signal_name(signum)} again kills them at once)")
+        elif not self.killed:
+            self.killed = True
+            self._echo(f"[vian_jax] sweep: {signal_name(signum)} again: killing the {running} running trainings")
+        self.forward(self._procs)
+
+    def forward(self, procs: list[subprocess.Popen]) -> None:
+        """What was asked, to each of `procs` still running: one SIGINT each once stopped, SIGKILL once
+        killed; `procs` are the ones a later signal goes to."""
+        self._procs = procs
+        for proc in procs:
+            if proc.poll() is not None:
+                continue
+            if self.killed:
+                proc.kill()
+            elif self.signum is not None and proc.pid not in self._stopped:
+                self._stopped.add(proc.pid)
+                proc.send_signal(signal.SIGINT)
+
+
 def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_fraction: float = 0.9,
              echo=print) -> list[Job]:
     """Runs each job's ``python -m vian_jax.train OVERRIDES run_dir=RUN_DIR video=false``, `par` at a time
     (each with `mem_fraction`/`par` of the GPU's memory when `par` > 1), then with `c_engine` its
     evaluation in the C engine; the output of both goes to the job's log. Returns the jobs with their
-    exit codes; a failed job is reported and the others go on."""
+    exit codes; a failed job is reported and the others go on.
+
+    The jobs run in their own process group, so that a Ctrl-C at the terminal reaches the sweep alone:
+    SIGINT or SIGTERM to the sweep stops every job started after its epoch (`_Stop`; a second kills
+    them), starts no other, waits for them to end and raises SweepStopped."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     if par > 1 and "XLA_PYTHON_CLIENT_MEM_FRACTION" not in env:
         env["XLA_PYTHON_CLIENT_MEM_FRACTION"] = f"{mem_fraction / par:.3f}"
     pending, running, done = list(jobs), [], []
+    with _Stop(echo) as stop:
+        _run(jobs, pending, running, done, par, c_engine, env, stop, echo)
+    if stop.signum is not None:
+        raise SweepStopped(stop.signum)
+    return list(jobs)
+
+
+def _run(jobs, pending: list[Job], running: list, done: list[Job], par: int, c_engine: bool, env: dict, stop: _Stop,
+         echo) -> None:
+    """`run_jobs`' loop: starts jobs while there are fewer than `par` running (none once `stop` is asked)
+    and records each one's end."""
     t_start = time.perf_counter()
-    while pending or running:
-        while pending and len(running) < par:
+    while (pending and stop.signum is None) or running:
+        while pending and len(running) < par and stop.signum is None:
             job = pending.pop(0)
             job.log.parent.mkdir(parents=True, exist_ok=True)
             job.run_dir.parent.mkdir(parents=True, exist_ok=True)  # jobs started together never race to make it
@@ -73,9 +149,8 @@ def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_frac
             handle.write(" ".join(cmd) + "\n")
             handle.flush()
             echo(f"[vian_jax] sweep: started {' '.join(job.overrides) or '(defaults)'} -> {job.run_dir} (log {job.log})")
-            running.append((job, subprocess.Popen(cmd, stdout=handle, stderr=subprocess.STDOUT, env=env), handle,
-                            time.perf_counter(), "train"))
-        time.sleep(0.5)
+            running.append((job, subprocess.Popen(cmd, stdout=handle, stderr=subprocess.STDOUT, env=env, process_group=0),
+                            handle, time.perf_counter(), "train"))
         for item in list(running):
             job, proc, handle, t0, stage = item
             if proc.poll() is None:
@@ -87,24 +162,84 @@ def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_frac
                 if failed_export is not None:  # the controller's files are not there: nothing to run
                     job.c_engine_skipped = f"export failed ({failed_export}): no C-engine evaluation"
                     handle.write(f"\n[vian_jax] sweep: {job.c_engine_skipped}\n")
-                elif proc.returncode == 0 and c_engine:
+                elif proc.returncode == 0 and c_engine and stop.signum is None:
                     cmd = [sys.executable, "-m", "vian_jax.evaluate", str(job.run_dir), "engine=mujoco"]
                     handle.write("\n" + " ".join(cmd) + "\n")
                     handle.flush()
                     ce_env = {**env, "JAX_PLATFORMS": "cpu"}  # the C engine's measures: no GPU memory taken
-                    running.append((job, subprocess.Popen(cmd, stdout=handle, stderr=subprocess.STDOUT, env=ce_env),
-                                    handle, time.perf_counter(), "c_engine"))
+                    running.append((job, subprocess.Popen(cmd, stdout=handle, stderr=subprocess.STDOUT, env=ce_env,
+                                                          process_group=0), handle, time.perf_counter(), "c_engine"))
                     continue
             else:
                 job.c_engine_returncode = proc.returncode
             handle.close()
-            status = "done" if job.returncode == 0 and job.c_engine_returncode in (None, 0) else "FAILED"
+            status = "done" if job.returncode == 0 and job.c_engine_returncode in (None, 0) else \
+                "stopped" if job.returncode == 130 and stop.signum is not None else "FAILED"
             done.append(job)
             echo(f"[vian_jax] sweep: {status} {' '.join(job.overrides) or '(defaults)'} in {job.seconds:.0f} s"
                  f" ({len(done)}/{len(jobs)}, {time.perf_counter() - t_start:.0f} s so far)"
                  + (f"; {job.c_engine_skipped}" if job.c_engine_skipped else "")
                  + ("" if status == "done" else f"; see {job.log}"))
-    return list(jobs)
+        stop.forward([proc for _, proc, *_ in running])  # (also to a job started as the signal came)
+        if running:
+            time.sleep(0.5)
+
+
+def _last_error_line(log: Path) -> str | None:
+    """The last `[vian_jax] error:` / `interrupted:` line of a log (its message), else the last line
+    that names an exception (a traceback's last line), None when there is neither."""
+    try:
+        lines = [line.strip() for line in log.read_text(errors="replace").splitlines() if line.strip()]
+    except OSError:
+        return None
+    for line in reversed(lines):
+        for prefix in ("[vian_jax] error: ", "[vian_jax] interrupted: "):
+            if line.startswith(prefix):
+                return line[len(prefix):]
+    for line in reversed(lines):
+        if re.match(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt|Exit)\b:?", line):
+            return line
+    return None
+
+
+def failure_cause(job: Job) -> str | None:
+    """What became of a job that did not finish, in one line ('failed: ...', 'stopped: ...', 'killed by
+    SIGKILL', 'not started'), from the run's FAILED record or the last error line of its log; None
+    when it finished."""
+    if job.returncode is None:
+        return "not started"
+    if job.returncode == 0:
+        if job.c_engine_returncode in (None, 0):
+            return None
+        return f"C-engine evaluation failed: {_last_error_line(job.log) or f'exit code {job.c_engine_returncode}'}"
+    if job.returncode < 0:
+        return f"killed by {signal.Signals(-job.returncode).name}"
+    if job.returncode == 130:
+        return f"stopped: {_last_error_line(job.log) or 'interrupted'}"
+    failed = Path(job.run_dir) / "FAILED"
+    if failed.is_file():  # "<time>: <type>: <message>"
+        record = failed.read_text(errors="replace").strip().splitlines()
+        if record:
+            return f"failed: {record[0].split(': ', 1)[-1]} (FAILED)"
+    return f"failed: {_last_error_line(job.log) or f'exit code {job.returncode}'}"
+
+
+def not_finished(jobs: Sequence[Job]) -> list[str]:
+    """One line per job that did not finish: the overrides that tell it from the other jobs, what became
+    of it (`failure_cause`) and its log."""
+    differ = [o for o in dict.fromkeys(o for j in jobs for o in j.overrides) if not all(o in j.overrides for j in jobs)]
+    lines = []
+    for job in jobs:
+        cause = failure_cause(job)
+        if cause is None:
+            continue
+        who = " ".join(o for o in job.overrides if o in differ) or " ".join(job.overrides) or Path(job.run_dir).name
+        if cause.endswith(" (FAILED)"):
+            cause = cause[: -len(" (FAILED)")] + f" (FAILED; log {job.log})"
+        elif cause != "not started":
+            cause += f" (log {job.log})"
+        lines.append(f"{who}: {cause}")
+    return lines
 
 
 def _read_json(path: Path) -> dict | None:
@@ -275,13 +410,17 @@ def format_table(summary: dict) -> str:
     meta = "; ".join(f"{k}: {', '.join(v) or 'not recorded'}" for k, v in
                      (("commit", summary["commit"]), ("card", summary["device"]), ("jax", summary["jax"])))
     common = ", ".join(f"{k} {v}" for k, v in versions["same"].items() if v != "None")
+    unfinished = summary.get("not_finished") or []
     return ("\n".join(lines) + f"\n\nMean (min-max) over seeds; {meta}."
-            + (f"\nVersions of every run: {common}." if common else "") + "\n")
+            + (f"\nVersions of every run: {common}." if common else "") + "\n"
+            + (f"\nNot finished ({len(unfinished)} of the sweep's runs):\n" + "".join(f"- {u}\n" for u in unfinished)
+               if unfinished else ""))
 
 
-def write_table(run_dirs: Sequence[Path], out: Path) -> dict:
-    """`summarize` -> `out` (Markdown) and `out` with suffix .json."""
-    summary = summarize(run_dirs)
+def write_table(run_dirs: Sequence[Path], out: Path, not_finished: Sequence[str] = ()) -> dict:
+    """`summarize` -> `out` (Markdown) and `out` with suffix .json, with the lines of a sweep's jobs that
+    did not finish (`not_finished`) below the table."""
+    summary = {**summarize(run_dirs), "not_finished": list(not_finished)}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(format_table(summary))
     out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
