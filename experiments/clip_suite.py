@@ -162,7 +162,13 @@ def run(out: Path, clips: list[SuiteClip], seeds: list[int], par: int, extra: li
     jobs = [sweep.Job(overrides=[*_overrides(c, out), f"seed={s}", *extra], run_dir=out / "runs" / f"{c.name}_seed-{s}",
                       log=out / "logs" / f"{c.name}_seed-{s}.log")
             for c in clips for s in seeds]
-    sweep.run_jobs(jobs, par=par, c_engine=True)
+    try:
+        sweep.run_jobs(jobs, par=par, c_engine=True)
+    except sweep.SweepStopped as stopped:  # every job it started has ended: the table of those that finished
+        md = write_table(out, clips)
+        print(f"[vian_jax] interrupted: suite stopped by {stopped}; {md} (continue a run with resume=RUN_DIR)",
+              file=sys.stderr, flush=True)
+        raise SystemExit(128 + stopped.signum) from None
     return write_table(out, clips)
 
 
