@@ -27,22 +27,79 @@ from vian_jax.motion.keypoints.errors import KeypointsError
 #: exchanging their labels would shrink below `SWAP_RATIO` of itself, is a label swap.
 SWAP_MIN_FRACTION = 0.15
 SWAP_RATIO = 0.4
+#: Frames over which a lasting swap must hold (longer than the 1-2 frame flickers `fix_pair_swaps` undoes).
+SWAP_WINDOW = 4
+#: The prediction of a frame reaches back at most this many frames (a short gap, e.g. an occluded
+#: far-side foot, is bridged).
+SWAP_LOOKBACK = 8
 #: Body travel toward the rump in more than this fraction of the frames that move: head and rump swapped.
 MAX_BACKWARD_FRACTION = 0.65
 #: Fore feet behind the hind feet by more than this fraction of the body length: fore and hind swapped.
 FORE_HIND_MARGIN = 0.1
 
 
-def swap_events(xy: np.ndarray, a: int, b: int, min_px: float, ratio: float = SWAP_RATIO) -> np.ndarray:
-    """Frames t where keypoints a and b (T, K, 2) exchange labels: from the constant-velocity
-    prediction of frames t-2, t-1, keeping the labels moves both far (more than `min_px` together)
-    and exchanging them would bring both near (below `ratio` times that)."""
-    p = 2.0 * xy[1:-1] - xy[:-2]  # prediction of frames 2..T-1
-    now = xy[2:]
-    straight = np.linalg.norm(now[:, a] - p[:, a], axis=-1) + np.linalg.norm(now[:, b] - p[:, b], axis=-1)
-    crossed = np.linalg.norm(now[:, b] - p[:, a], axis=-1) + np.linalg.norm(now[:, a] - p[:, b], axis=-1)
-    hit = np.isfinite(straight) & np.isfinite(crossed) & (straight > min_px) & (crossed < ratio * straight)
-    return np.flatnonzero(hit) + 2
+def _last_present(present: np.ndarray) -> np.ndarray:
+    """(T,) index of the last frame <= t where `present` is True; -1 before the first."""
+    idx = np.where(present, np.arange(present.shape[0]), -1)
+    return np.maximum.accumulate(idx)
+
+
+def _predicted(x: np.ndarray, t: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity predictions (N, window, 2) of point track `x` (T, 2) at frames t .. t+window-1
+    from its last two present frames before each t (gaps skipped), and the lookback (N,): t minus the
+    earlier of those frames (a large number where there are not two)."""
+    last = _last_present(np.isfinite(x).all(axis=-1))
+    p1 = np.where(t >= 1, last[np.maximum(t - 1, 0)], -1)
+    p2 = np.where(p1 >= 1, last[np.maximum(p1 - 1, 0)], -1)
+    ok = p2 >= 0
+    i1, i2 = np.maximum(p1, 0), np.maximum(p2, 0)
+    v = (x[i1] - x[i2]) / np.maximum(i1 - i2, 1)[:, None]
+    ahead = (t[:, None] + np.arange(window)[None, :] - i1[:, None]).astype(np.float64)
+    pred = x[i1][:, None, :] + ahead[..., None] * v[:, None, :]
+    return pred, np.where(ok, t - p2, np.iinfo(np.int64).max)
+
+
+def swap_events(
+    xy: np.ndarray, a: int, b: int, min_px: float, ratio: float = SWAP_RATIO, window: int = SWAP_WINDOW
+) -> np.ndarray:
+    """Frames t where keypoints a and b (T, K, 2) exchange labels for good (not a flicker).
+
+    Each point is predicted at frames t .. t+window-1 at constant velocity from its last two present
+    frames before t (a gap of a few frames in between is skipped: `SWAP_LOOKBACK`). Keeping the labels
+    must leave both far from the prediction (more than `min_px` together per frame) and exchanging
+    them must bring both near (below `ratio` times that), summed over the window's frames where both
+    are present: a flicker of 1-2 frames, whose labels come back inside the window, does not count
+    (`clean.fix_pair_swaps` undoes those). Of adjacent frames that qualify, the best is kept."""
+    T = xy.shape[0]
+    t = np.arange(2, T)
+    if t.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    pa, la = _predicted(xy[:, a], t, window)
+    pb, lb = _predicted(xy[:, b], t, window)
+    frames = np.minimum(t[:, None] + np.arange(window)[None, :], T - 1)
+    inside = (t[:, None] + np.arange(window)[None, :]) < T
+    oa, ob = xy[frames, a], xy[frames, b]
+    both = inside & np.isfinite(oa).all(-1) & np.isfinite(ob).all(-1)
+    with np.errstate(invalid="ignore"):
+        keep = np.linalg.norm(oa - pa, axis=-1) + np.linalg.norm(ob - pb, axis=-1)
+        cross = np.linalg.norm(ob - pa, axis=-1) + np.linalg.norm(oa - pb, axis=-1)
+    n = both.sum(axis=1)
+    straight = np.where(both, keep, 0.0).sum(axis=1)
+    crossed = np.where(both, cross, 0.0).sum(axis=1)
+    ok = both[:, 0] & (n >= min(2, window)) & (np.maximum(la, lb) <= SWAP_LOOKBACK)
+    score = np.where(ok & (straight > min_px * np.maximum(n, 1)), crossed / np.where(straight > 0, straight, 1.0), np.inf)
+    hit = score < ratio
+    events = []
+    for s, e in _hit_runs(hit):
+        events.append(int(t[s + int(np.argmin(score[s:e]))]))
+    return np.asarray(events, dtype=np.int64)
+
+
+def _hit_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of the True runs of a 1-D bool array."""
+    m = np.concatenate([[False], mask.astype(bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
 def undo_lasting_swaps(
@@ -65,16 +122,36 @@ def undo_lasting_swaps(
         for k in np.flatnonzero(parity != keep):
             s, e = bounds[k], bounds[k + 1]
             xy[s:e, a], xy[s:e, b] = xy[s:e, b].copy(), xy[s:e, a].copy()
-            swaps.append(Swap((roles[a], roles[b]), s, e))
-            undone.append(f"[{s}:{e}]")
-        notes.append(
-            f"{roles[a]}/{roles[b]} labels exchanged at frame(s) {', '.join(map(str, events.tolist()))} (both feet "
-            f"jump to where the other was heading); swapped back in frames {', '.join(undone)} to match the "
-            f"other {int(sizes[parity == keep].sum())} frames. If those are the wrong ones, exchange mapping.{roles[a]} "
-            f"and mapping.{roles[b]}, or pick the frames with frames=START:STOP"
-        )
+            undone.append(Swap((roles[a], roles[b]), s, e))
+        swaps += undone
+        notes.append(lasting_swap_note(undone, T))
     swaps.sort(key=lambda s: (s.start, s.roles))
     return xy, tuple(swaps), tuple(notes)
+
+
+def lasting_swap_note(swaps: Sequence[Swap], n_frames: int) -> str:
+    """The warning for one pair's undone swaps (`Swap`s of the same two roles, in frame order): where the
+    labels change, the frames swapped back and how many frames kept their labels; "" for none. Runs of
+    at most 2 frames are flickers (`clean.fix_pair_swaps`) and are left out of it, and runs at most 2
+    frames apart are one (a flicker inside a lasting swap)."""
+    merged: list[Swap] = []
+    for s in swaps:  # a flicker inside a lasting swap leaves 1-2 frames between its runs
+        if merged and s.start - merged[-1].stop <= 2:
+            merged[-1] = Swap(s.roles, merged[-1].start, s.stop)
+        else:
+            merged.append(s)
+    runs = [s for s in merged if s.stop - s.start > 2]
+    if not runs:
+        return ""
+    a, b = runs[0].roles
+    at = sorted({f for s in runs for f in (s.start, s.stop) if 0 < f < n_frames})
+    kept = n_frames - sum(s.stop - s.start for s in runs)
+    return (
+        f"{a}/{b} labels exchanged at frame(s) {', '.join(map(str, at))} (both feet jump to where the other was "
+        f"heading); swapped back in frames {', '.join(f'[{s.start}:{s.stop}]' for s in runs)} to match the other "
+        f"{kept} frames. If those are the wrong ones, exchange mapping.{a} and mapping.{b}, or pick the frames "
+        "with frames=START:STOP"
+    )
 
 
 def _lowest_foot_speed(xy: np.ndarray, feet: Sequence[int]) -> np.ndarray:

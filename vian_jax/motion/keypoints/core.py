@@ -425,19 +425,39 @@ def _flip_reference(
 
 
 def _undo_swaps(xy: np.ndarray, mapped: np.ndarray, fix_swaps: bool) -> tuple[np.ndarray, tuple[Swap, ...], tuple[str, ...]]:
-    """`xy` with brief and lasting left/right swaps of the mapped foot pairs undone (`fix_pair_swaps`,
-    `checks.undo_lasting_swaps`; thresholds a fraction of the head-rump length), the swaps in order and
-    the checks' notes. Nothing is undone without `fix_swaps` or a head-rump length."""
-    swaps: tuple[Swap, ...] = ()
+    """`xy` with lasting and brief left/right swaps of the mapped foot pairs undone, the swaps in order
+    (the frames whose labels end up exchanged, one `Swap` per run) and the checks' notes; thresholds a
+    fraction of the head-rump length. Lasting swaps are looked for first (`checks.undo_lasting_swaps`),
+    so that the flicker repair (`fix_pair_swaps`) cannot take a lasting swap's first frame for a flicker
+    and hide where it starts; then the flickers; then lasting swaps again (a flicker next to one hides
+    it). Nothing is undone without `fix_swaps` or a head-rump length."""
     notes: tuple[str, ...] = ()
     pairs = tuple(p for p in FOOT_PAIRS if mapped[list(p)].all())
     head_rump = np.linalg.norm(xy[:, 0] - xy[:, 1], axis=-1)
     length = float(np.nanmedian(head_rump)) if np.isfinite(head_rump).any() else 0.0
-    if fix_swaps and length > 0:
-        xy, swaps = fix_pair_swaps(xy, pairs, min_px=0.1 * length, roles=ROLES)
-        xy, lasting, notes = checks.undo_lasting_swaps(xy, pairs, checks.SWAP_MIN_FRACTION * length, ROLES)
-        swaps = tuple(sorted(swaps + lasting, key=lambda g: (g.start, g.roles)))
-    return xy, swaps, notes
+    if not (fix_swaps and length > 0 and pairs):
+        return xy, (), notes
+    before = np.array(xy, copy=True)
+    min_lasting = checks.SWAP_MIN_FRACTION * length
+    xy, first, _ = checks.undo_lasting_swaps(xy, pairs, min_lasting, ROLES)
+    xy, _ = fix_pair_swaps(xy, pairs, min_px=0.1 * length, roles=ROLES)
+    xy, again, _ = checks.undo_lasting_swaps(xy, pairs, min_lasting, ROLES)
+    swaps = _net_swaps(before, xy, pairs)
+    lasting = {s.roles for s in first + again}
+    notes = tuple(checks.lasting_swap_note([s for s in swaps if s.roles == r], xy.shape[0]) for r in sorted(lasting, key=lambda r: ROLES.index(r[0])))
+    return xy, swaps, tuple(n for n in notes if n)
+
+
+def _net_swaps(before: np.ndarray, after: np.ndarray, pairs: Sequence[tuple[int, int]]) -> tuple[Swap, ...]:
+    """The runs of frames where each pair's two points of `after` are those of `before` exchanged."""
+    swaps: list[Swap] = []
+    for a, b in pairs:
+        exchanged = (np.isfinite(before[:, a]).all(-1) | np.isfinite(before[:, b]).all(-1)) & (
+            np.all((after[:, a] == before[:, b]) | (np.isnan(after[:, a]) & np.isnan(before[:, b])), axis=-1)
+            & np.all((after[:, b] == before[:, a]) | (np.isnan(after[:, b]) & np.isnan(before[:, a])), axis=-1)
+        ) & ~np.all((before[:, a] == before[:, b]) | (np.isnan(before[:, a]) & np.isnan(before[:, b])), axis=-1)
+        swaps += [Swap((ROLES[a], ROLES[b]), s, e) for s, e in checks._hit_runs(exchanged)]
+    return tuple(sorted(swaps, key=lambda g: (g.start, g.roles)))
 
 
 def _gaps_and_swaps_kept(
