@@ -64,3 +64,75 @@ def test_a_fore_foot_swap_to_the_end_is_undone_wherever_it_starts(tmp_path, clea
     assert f"FR/FL labels exchanged at frame(s) {start} " in kp.summary()
     feet = kp.xy[:, 2:4] if start >= 90 else kp.xy[:, [3, 2]]
     np.testing.assert_allclose(feet, clean.xy[:, 2:4], atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------- #
+# Frozen points and jumps
+
+
+def _gait(kp):
+    from vian_jax.motion import reference as R
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return R.gait_summary(R.build_reference(kp))
+
+
+def _circ(a, b) -> float:
+    d = np.mod(np.asarray(a, float) - np.asarray(b, float), 1.0)
+    return float(np.minimum(d, 1.0 - d).max())
+
+
+def test_a_foot_frozen_for_the_whole_clip_is_refused_naming_it(tmp_path):
+    """Before: exit 0 and a reference whose FR was a fixed pixel swept through the body frame."""
+    xy, lik = horse()
+    xy[:, 2], lik[:, 2] = xy[50, 2], 0.99
+    with pytest.raises(KeypointsError, match=r"walk\.csv: FR \(front_right_foot\) missing in 100% of frames \(tracker glitches read "
+                       r"as missing: FR \(front_right_foot\) frozen frames 0\.\.179 \(still at \(\d+, \d+\) px while the ground under the other feet moved"):
+        quiet_load(horse_table(tmp_path, xy, lik))
+
+
+def test_a_foot_frozen_for_a_stretch_becomes_a_gap_and_is_named(tmp_path, clean):
+    xy, lik = horse()
+    xy[40:100, 2], lik[40:100, 2] = xy[40, 2], 0.99
+    with pytest.warns(KeypointsWarning, match=r"tracker glitch\(es\) read as missing .*FR \(front_right_foot\) frozen frames 40\.\.99"):
+        kp = load_keypoints(horse_table(tmp_path, xy, lik))
+    assert not np.isfinite(kp.xy[41:99, 2]).any() and "FR (front_right_foot) frozen frames 40..99" in kp.summary()
+    assert np.array_equal(kp.xy[:, 3:], clean.xy[:, 3:], equal_nan=True)
+
+
+def test_a_foot_that_jumps_400_px_for_12_frames_becomes_a_gap(tmp_path, clean):
+    """Before: read as the foot's motion, FR's duty factor and phases off, no word of it."""
+    xy, lik = horse()
+    xy[60:72, 2, 0] += 400.0
+    lik[60:72, 2] = 0.99
+    with pytest.warns(KeypointsWarning, match=r"FR \(front_right_foot\) jump frames 60\.\.71 \(4\d\d px in one frame, 3\d body lengths per second; at most 25\)"):
+        kp = load_keypoints(horse_table(tmp_path, xy, lik))
+    assert not np.isfinite(kp.xy[60:72, 2]).any()
+    got, want = _gait(kp), _gait(clean)
+    assert np.abs(got.duty - want.duty).max() < 0.05 and _circ(got.offsets, want.offsets) < 0.05
+
+
+def test_spikes_every_15th_frame_are_gaps_filled_and_named_in_one_line(tmp_path, clean):
+    """Before: FL read 0.98 of a cycle after FR instead of 0.5, RR 0.45 instead of 0.75."""
+    xy, lik = horse()
+    xy[::15, 2, 0] += 500.0
+    lik[::15, 2] = 0.99
+    with pytest.warns(KeypointsWarning) as caught:
+        kp = load_keypoints(horse_table(tmp_path, xy, lik))
+    line = next(str(w.message) for w in caught if "tracker glitch" in str(w.message))
+    assert "12 tracker glitch(es) read as missing" in line
+    assert "FR (front_right_foot) jump at frames 0, 15, 30, 45, 60, 75, 90, 105, 120, 135, 150, 165" in line, line
+    assert {g.start for g in kp.glitches} == set(range(0, 180, 15))
+    got, want = _gait(kp), _gait(clean)
+    assert np.abs(got.duty - want.duty).max() < 0.05 and _circ(got.offsets, want.offsets) < 0.05
+
+
+def test_a_jump_that_never_comes_back_is_refused_in_one_line(tmp_path):
+    xy, lik = horse()
+    xy[90:, 2, 0] += 400.0
+    lik[90:, 2] = 0.99
+    with pytest.raises(KeypointsError, match=r"walk\.csv: FR \(front_right_foot\) jumps 4\d\d px at frame 90 \(3\d body lengths per second at "
+                       r"30 fps; an animal moves at most 25\) and does not jump back.*frames=START:STOP") as err:
+        quiet_load(horse_table(tmp_path, xy, lik))
+    assert "\n" not in str(err.value)

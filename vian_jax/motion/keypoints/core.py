@@ -23,6 +23,7 @@ from vian_jax.motion.keypoints.clean import (
 from vian_jax.motion.keypoints.dlc import choose_individual, DlcTable, read_dlc, read_sidecar
 from vian_jax.motion.keypoints.errors import KeypointsError, KeypointsWarning
 from vian_jax.motion.keypoints import checks
+from vian_jax.motion.keypoints.glitches import describe as describe_glitches, find_glitches, Glitch
 from vian_jax.motion.keypoints.frames import choose_frames, FrameChoice, parse_frames
 from vian_jax.motion.keypoints.mapping import far_side_roles, resolve_mapping, ROLES
 from vian_jax.motion.keypoints.nearside import build_far_side
@@ -79,6 +80,8 @@ class Keypoints:
     """Left/right label swaps that were undone."""
     outliers: tuple[Outlier, ...] = ()
     """Points whose coordinates no image holds (clean.drop_outliers), read as missing."""
+    glitches: tuple[Glitch, ...] = ()
+    """Frozen points and jumps (`vian_jax.motion.keypoints.glitches`), read as missing; file frame numbers."""
     mapping_name: str = "custom"
     """The built-in mapping used (or "custom")."""
     likelihood_cutoff: float = 0.6
@@ -184,6 +187,8 @@ class Keypoints:
         if self.outliers:
             shown = ", ".join(str(o) for o in self.outliers[:10]) + (", ..." if len(self.outliers) > 10 else "")
             lines.append(f"  implausible coordinates read as missing ({len(self.outliers)}): {shown}")
+        if self.glitches:
+            lines.append(f"  tracker glitches read as missing ({len(self.glitches)}): " + describe_glitches(self.glitches))
         if self.gaps:
             lines.append("  unfilled gaps: " + ", ".join(f"{g.role}[{g.start}:{g.stop}]" for g in self.gaps))
         if self.swaps:
@@ -290,15 +295,17 @@ def load_keypoints(
     xy = mask_non_finite(apply_likelihood_cutoff(xy_raw, lik, likelihood_cutoff))
     y_ref = _flip_reference(xy, image_height, side, image_size, likelihood_cutoff, src)
     xy, swaps, notes = _undo_swaps(xy, mapped, fix_swaps)
+    first, n_grid = int(table.frames[0]), xy.shape[0]
+    names = [f"{r} ({chosen.get(r, 'not mapped')})" for r in ROLES]
+    xy, glitches = find_glitches(xy, mapped, names, fps, first, max_gap, src)
     xy, filled, _ = interpolate_gaps(xy, max_gap, roles=ROLES)
     xy = flip_y(xy, y_ref)
 
-    first, n_grid = int(table.frames[0]), xy.shape[0]
     choice = choose_frames(xy, mapped, fps, first, parse_frames(frames), src, ROLES)
     sl = slice(choice.start, choice.stop)
     xy, lik, filled, in_file = xy[sl], lik[sl], filled[sl], in_file[sl]
     gaps, swaps = _gaps_and_swaps_kept(xy, mapped, swaps, choice, max_gap)
-    _check_frames_used(xy, mapped, chosen, src, min_frames, max_missing, likelihood_cutoff, max_gap, choice)
+    _check_frames_used(xy, mapped, chosen, src, min_frames, max_missing, likelihood_cutoff, max_gap, choice, glitches)
     far = far_side_roles(list(chosen))
     xy, inferred_note = _far_side(xy, far, fps, src, period)
 
@@ -315,6 +322,7 @@ def load_keypoints(
         gaps=gaps,
         swaps=swaps,
         outliers=outliers,
+        glitches=glitches,
         mapping_name=name,
         likelihood_cutoff=float(likelihood_cutoff),
         max_gap=int(max_gap),
@@ -333,7 +341,7 @@ def load_keypoints(
         layout=table.layout,
         notes=notes,
     )
-    _warn_loaded(src, notes, table.skipped_lines, gaps, max_gap)
+    _warn_loaded(src, notes, table.skipped_lines, gaps, max_gap, glitches)
     return kp
 
 
@@ -474,7 +482,7 @@ def _gaps_and_swaps_kept(
 
 def _check_frames_used(
     xy: np.ndarray, mapped: np.ndarray, chosen: Mapping[str, str], src: str, min_frames: int, max_missing: float,
-    cutoff: float, max_gap: int, choice: FrameChoice,
+    cutoff: float, max_gap: int, choice: FrameChoice, glitches: tuple[Glitch, ...] = (),
 ) -> None:
     """KeypointsError when the frames kept are too few, a mapped role is missing in most of them
     (`_check_missing`), or the motion contradicts the mapping (head and rump, fore and hind: `checks`)."""
@@ -483,7 +491,7 @@ def _check_frames_used(
             f"{src}: too few frames: {xy.shape[0]} used (expected at least {min_frames}); left out: "
             + "; ".join(choice.left_out)
         )
-    _check_missing(xy, mapped, chosen, src, max_missing, cutoff, max_gap, choice)
+    _check_missing(xy, mapped, chosen, src, max_missing, cutoff, max_gap, choice, glitches)
     feet = [k for k in range(2, 6) if mapped[k]]
     checks.check_head_rump(xy, feet, chosen, src)
     checks.check_fore_hind(xy, [ROLES[k] for k in feet], chosen, src, ROLES)
@@ -500,11 +508,21 @@ def _far_side(
     return xy, built.describe()
 
 
-def _warn_loaded(src: str, notes: tuple[str, ...], skipped_lines: tuple[int, ...], gaps: tuple[Gap, ...], max_gap: int) -> None:
+def _warn_loaded(
+    src: str, notes: tuple[str, ...], skipped_lines: tuple[int, ...], gaps: tuple[Gap, ...], max_gap: int,
+    glitches: tuple[Glitch, ...] = (),
+) -> None:
     """The `KeypointsWarning`s of a loaded clip, at `load_keypoints`' caller: the mapping checks' notes, the
-    rows skipped for their cell count, the gaps left unfilled."""
+    tracker glitches read as missing, the rows skipped for their cell count, the gaps left unfilled."""
     for message in notes:
         warnings.warn(f"{src}: {message}", KeypointsWarning, stacklevel=3)
+    if glitches:
+        warnings.warn(
+            f"{src}: {len(glitches)} tracker glitch(es) read as missing (gaps up to {max_gap} frames are filled): "
+            + describe_glitches(glitches),
+            KeypointsWarning,
+            stacklevel=3,
+        )
     if skipped_lines:
         warnings.warn(
             f"{src}: skipped {len(skipped_lines)} row(s) whose cell count differs from the header "
@@ -529,13 +547,19 @@ def _absent(table: DlcTable) -> tuple[np.ndarray, np.ndarray]:
 
 def _check_missing(
     xy: np.ndarray, mapped: np.ndarray, chosen: Mapping[str, str], src: str, max_missing: float,
-    cutoff: float, max_gap: int, choice,
+    cutoff: float, max_gap: int, choice, glitches: tuple[Glitch, ...] = (),
 ) -> None:
-    """A mapped role missing in more than `max_missing` of the frames used is an error."""
+    """A mapped role missing in more than `max_missing` of the frames used is an error (naming the
+    tracker glitches read as missing in it)."""
     miss = ~np.isfinite(xy).all(axis=-1)
     bad = {r: float(miss[:, k].mean()) for k, r in enumerate(ROLES) if mapped[k] and miss[:, k].mean() > max_missing}
     if bad:
-        detail = ", ".join(f"{r} ({chosen[r]}) missing in {f:.0%} of frames" for r, f in bad.items())
+        detail = ", ".join(
+            f"{r} ({chosen[r]}) missing in {f:.0%} of frames"
+            + (f" (tracker glitches read as missing: {describe_glitches(mine)})"
+               if (mine := [g for g in glitches if g.role.split(" ")[0] == r]) else "")
+            for r, f in bad.items()
+        )
         used = "" if choice.how == "auto" else f" of frames {choice.how}"
         raise KeypointsError(
             f"{src}: {detail}{used} after cleaning (likelihood cutoff {cutoff}, gaps up to "
