@@ -136,3 +136,29 @@ def test_a_jump_that_never_comes_back_is_refused_in_one_line(tmp_path):
                        r"30 fps; an animal moves at most 25\) and does not jump back.*frames=START:STOP") as err:
         quiet_load(horse_table(tmp_path, xy, lik))
     assert "\n" not in str(err.value)
+
+
+# ---------------------------------------------------------------------------------------------- #
+# An animal that does not walk
+
+
+@pytest.mark.parametrize("motion", [0.0, 0.1])
+def test_a_standing_or_swaying_animal_is_refused_with_no_period_to_pass(tmp_path, capfd, motion):
+    """The horse standing still (its first frame, 1.2 px of tracking noise), or swaying in place at a
+    tenth of its walk's motion. Before: "pass period=0.315", and with that period a gait of noise."""
+    from vian_jax.motion import reference as R
+    from vian_jax.motion.reference_cli import main as reference_main
+
+    xy, lik = horse()
+    rng = np.random.default_rng(0)
+    still = xy[0] + motion * (xy - xy[0]) + rng.normal(0.0, 1.2, xy.shape)
+    kp = quiet_load(horse_table(tmp_path, still, lik))
+    expected = (r"walk\.csv: the animal does not walk in the clip: its body moves over the ground at 0\.0\d\d body lengths "
+                r"per second .*no gait period can be measured or given")
+    for period in (None, 0.315):
+        with pytest.raises(R.ReferenceBuildError, match=expected) as err:
+            R.build_reference(kp, period=period)
+        assert "pass period" not in str(err.value) and "\n" not in str(err.value)
+    assert reference_main([str(kp.source), "--period", "0.315"]) != 0
+    lines = capfd.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "does not walk in the clip" in lines[0], lines

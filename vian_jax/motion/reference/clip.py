@@ -99,6 +99,29 @@ def _body_span(track: Any, source: str) -> tuple[Any, tuple[int, int]]:
     return _longest_span(track, ok, source, "head and rump", "head or rump missing", "the longest span with both")
 
 
+def ground_speed(track: Any, window_s: float = 0.5) -> float:
+    """The body's speed over the ground [body lengths per second]: the median magnitude, over windows of
+    `window_s`, of the body origin's forward velocity minus that of the lowest foot (which stands, so a
+    panning camera cancels); tracking noise averages out in the window. NaN without a foot."""
+    w = world_feet(track)
+    y = w[..., 1]
+    if not np.isfinite(y).any():
+        return float("nan")
+    floor = np.nanpercentile(np.where(np.isfinite(y), y, np.nan), 10, axis=0)
+    h = np.where(np.isfinite(y), y - floor, np.inf)[:-1]
+    vx = np.diff(w[..., 0], axis=0)
+    lowest = vx[np.arange(vx.shape[0]), np.argmin(h, axis=1)]
+    travel = np.diff(np.asarray(track.origin, dtype=np.float64)[:, 0]) - lowest
+    ok = np.isfinite(travel)
+    if not ok.any():
+        return float("nan")
+    n = max(1, int(round(window_s * float(track.fps))))
+    num = scipy.ndimage.uniform_filter1d(np.where(ok, travel, 0.0), n, mode="nearest")
+    den = scipy.ndimage.uniform_filter1d(ok.astype(np.float64), n, mode="nearest")
+    smooth = np.where(den > 0.5, num / np.maximum(den, 1e-9), np.nan)
+    return float(np.nanmedian(np.abs(smooth))) * float(track.fps) / float(track.body_length)
+
+
 def world_feet(track: Any) -> np.ndarray:
     """(T, 4, 2) feet back in the (facing-corrected) image frame, y up [px]: origin + R(beta) foot."""
     b = np.asarray(track.beta, dtype=np.float64)[:, None]

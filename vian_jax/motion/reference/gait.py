@@ -9,7 +9,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from vian_jax.motion.reference.checks import GaitWarning
-from vian_jax.motion.reference.clip import _as_track, _body_span, gait_series, ground_line, GROUNDS
+from vian_jax.motion.reference.clip import _as_track, _body_span, gait_series, ground_line, ground_speed, GROUNDS
 from vian_jax.motion.reference.contact import (
     contact_from_height,
     contact_from_stance,
@@ -50,6 +50,10 @@ DEFAULT_GRID = 100
 DEFAULT_SEASONAL_MA = "s3x5"
 #: X-11 extreme-value limits (X-13's default).
 DEFAULT_SIGMA_LIMITS = (1.5, 2.5)
+#: Slowest body speed over the ground of a gait [body lengths per second]: the slowest clip we hold,
+#: a mouse on a beam, moves 1.15; a standing animal's tracking noise reads 0.02, one swaying in place
+#: at a tenth of the horse walk's motion 0.07.
+MIN_WALK_SPEED = 0.2
 
 
 def build_reference(
@@ -110,6 +114,7 @@ def build_reference(
     fps = float(track.fps)
     raw = gait_series(track, frame)
     _check_gait_options(source, grid, ground, contact)
+    _check_walks(track, source)
     near = [i for i, f in enumerate(FOOT_NAMES) if f not in inferred]
     est = _gait_period(raw[:, near], fps, period, source)  # built feet hold nothing the near ones do not
     p = est.frames
@@ -151,6 +156,19 @@ def _check_gait_options(source: str, grid: int, ground: str, contact: str) -> No
         raise ValueError(f"ground = {ground!r}; expected one of {GROUNDS}")
     if contact not in CONTACTS:
         raise ValueError(f"contact = {contact!r}; expected one of {CONTACTS}")
+
+
+def _check_walks(track: Any, source: str) -> None:
+    """ReferenceBuildError when the body barely moves over the ground (`MIN_WALK_SPEED`): the feet's
+    motion is then tracking noise, and a period measured or given would fold noise into a gait."""
+    speed = ground_speed(track)
+    if np.isfinite(speed) and speed < MIN_WALK_SPEED:
+        raise ReferenceBuildError(
+            f"{source}: the animal does not walk in the clip: its body moves over the ground at {speed:.3f} body "
+            f"lengths per second (median over 0.5 s; a gait moves at least {MIN_WALK_SPEED:g}, a horse's walk about "
+            "1), so its feet show tracking noise, not steps: no gait period can be measured or given; use a clip "
+            "(or frames=START:STOP) in which the animal walks"
+        )
 
 
 def _gait_period(raw: np.ndarray, fps: float, period: float | None, source: str) -> Any:
