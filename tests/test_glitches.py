@@ -162,3 +162,20 @@ def test_a_standing_or_swaying_animal_is_refused_with_no_period_to_pass(tmp_path
     assert reference_main([str(kp.source), "--period", "0.315"]) != 0
     lines = capfd.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "does not walk in the clip" in lines[0], lines
+
+
+# ---------------------------------------------------------------------------------------------- #
+# A role mapped to the wrong body part
+
+
+def test_head_and_a_foot_exchanged_in_the_mapping_is_an_error_naming_both(tmp_path):
+    """Before: exit 0, duty factors 0.44 0.25 0.50 0.22 and only general gait warnings."""
+    xy, lik = horse()
+    path = horse_table(tmp_path, xy, lik)
+    wrong = dict(zip(ROLES, VIAN_PARTS)) | {"head": "front_right_foot", "FR": "head"}
+    with pytest.raises(KeypointsError, match=r"walk\.csv: FR \(head\) never stands still on the ground \(in 0% of the frames, the feet "
+                       r"in \d+%\): it moves like a body point.*head \(front_right_foot\) stands still on the ground in \d+% of the "
+                       r"frames, as a foot does.*swap them: mapping\.head=head mapping\.FR=front_right_foot") as err:
+        quiet_load(path, wrong)
+    assert "\n" not in str(err.value)
+    quiet_load(path, dict(zip(ROLES, VIAN_PARTS)))  # the right mapping passes

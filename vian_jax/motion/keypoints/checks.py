@@ -9,6 +9,9 @@ Run by `load_keypoints` on the cleaned track (y up), in this order:
 - `check_head_rump`: the head leads the motion. Over the ground (taken as the lowest foot, which
   stands, so a panning camera cancels) the body travels toward the head; travel toward the rump
   means head and rump are exchanged (the animal would walk backwards): an error naming the fix.
+- `check_roles_move_as_named`: in a gait the feet stand still on the ground part of the time (stance)
+  and head and rump never do; a foot that never stands together with a head or rump that stands like
+  a foot are exchanged: an error naming both roles and body parts and the mapping to pass.
 - `check_fore_hind`: the fore feet lie nearer the head than the hind feet (in the body frame, on
   average over the clip); otherwise fore and hind are exchanged: an error naming the fix.
 """
@@ -18,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 from vian_jax.motion.keypoints.body import body_angle, body_origin, to_body_frame
 from vian_jax.motion.keypoints.clean import Swap
@@ -36,6 +40,17 @@ SWAP_LOOKBACK = 8
 MAX_BACKWARD_FRACTION = 0.65
 #: Fore feet behind the hind feet by more than this fraction of the body length: fore and hind swapped.
 FORE_HIND_MARGIN = 0.1
+#: A point stands still over the ground in a frame when it moves slower than this fraction of the
+#: body's speed over the ground (smoothed over `STILL_WINDOW_S`).
+STILL_SPEED = 0.25
+STILL_WINDOW_S = 0.05
+#: The feet of a gait stand in at least this fraction of the frames (median over the mapped feet; the
+#: clips we hold: 0.34-0.69; a backflip 0.11-0.2 is no gait and is not checked).
+GAIT_STILL = 0.25
+#: A foot standing in fewer frames than this moves like a body point (the head: 0.00); a head or rump
+#: standing in more stands like a foot (a foot mapped as the head: 0.51; real heads 0.00-0.13).
+FOOT_MIN_STILL = 0.05
+BODY_MAX_STILL = 0.3
 
 
 def _last_present(present: np.ndarray) -> np.ndarray:
@@ -184,6 +199,55 @@ def check_head_rump(xy: np.ndarray, feet: Sequence[int], mapping: Mapping[str, s
             f"({mapping.get('head')}) and rump ({mapping.get('rump')}) look exchanged (the animal would walk "
             f"backwards); swap them: mapping.head={mapping.get('rump')} mapping.rump={mapping.get('head')}"
         )
+
+
+def still_fractions(xy: np.ndarray, points: Sequence[int], feet: Sequence[int], fps: float) -> dict[int, float]:
+    """Point -> the fraction of frames in which it stands still over the ground (`STILL_SPEED`): its x
+    velocity against that of the lowest of the other `feet` (which stands on the ground, so a panning
+    camera cancels), relative to the body's speed over the ground. `xy` (T, K, 2) y up, ROLES order."""
+    n = max(1, int(round(STILL_WINDOW_S * fps)))
+    vx = uniform_filter1d(np.nan_to_num(np.diff(xy[..., 0], axis=0)), n, axis=0, mode="nearest")
+    y = xy[:-1, :, 1]
+    floor = np.full(y.shape[1], np.nan)
+    floor[list(feet)] = np.nanpercentile(y[:, list(feet)], 10, axis=0)
+    body = 0.5 * (vx[:, 0] + vx[:, 1])
+    rows = np.arange(vx.shape[0])
+    out = {}
+    for k in points:
+        others = [f for f in feet if f != k]
+        if not others:
+            continue
+        h = np.where(np.isfinite(y[:, others]), y[:, others] - floor[others], np.inf)
+        ground = vx[rows, np.asarray(others)[np.argmin(h, axis=1)]]
+        speed = np.nanmedian(np.abs(body - ground))
+        if speed > 0:
+            out[k] = float(np.mean(np.abs(vx[:, k] - ground) < STILL_SPEED * speed))
+    return out
+
+
+def check_roles_move_as_named(xy: np.ndarray, feet: Sequence[int], mapping: Mapping[str, str], source: str,
+                              roles: Sequence[str], fps: float) -> None:
+    """Raise if, in a gait (the mapped feet stand still over the ground in at least `GAIT_STILL` of the
+    frames), a foot never stands (it moves like a body point) while the head or rump stands like a foot:
+    the two are exchanged; names both roles, their body parts and the mapping to pass."""
+    if len(feet) < 2:
+        return
+    still = still_fractions(xy, [0, 1, *feet], feet, fps)
+    on_feet = [still[f] for f in feet if f in still]
+    if not on_feet or np.median(on_feet) < GAIT_STILL:
+        return
+    typical = float(np.median(on_feet))
+    moving = [f for f in feet if still.get(f, 1.0) < FOOT_MIN_STILL]
+    standing = [k for k in (0, 1) if still.get(k, 0.0) > BODY_MAX_STILL]
+    if not moving or not standing:
+        return  # one alone may be an odd gait; together they are a foot and a body point exchanged
+    f, k = moving[0], standing[0]
+    raise KeypointsError(
+        f"{source}: {roles[f]} ({mapping.get(roles[f])}) never stands still on the ground (in {still[f]:.0%} of the "
+        f"frames, the feet in {typical:.0%}): it moves like a body point, not a foot in stance and swing; {roles[k]} "
+        f"({mapping.get(roles[k])}) stands still on the ground in {still[k]:.0%} of the frames, as a foot does: they "
+        f"look exchanged; swap them: mapping.{roles[k]}={mapping.get(roles[f])} mapping.{roles[f]}={mapping.get(roles[k])}"
+    )
 
 
 def check_fore_hind(xy: np.ndarray, mapped: Sequence[str], mapping: Mapping[str, str], source: str, roles: Sequence[str]) -> None:

@@ -305,7 +305,7 @@ def load_keypoints(
     sl = slice(choice.start, choice.stop)
     xy, lik, filled, in_file = xy[sl], lik[sl], filled[sl], in_file[sl]
     gaps, swaps = _gaps_and_swaps_kept(xy, mapped, swaps, choice, max_gap)
-    _check_frames_used(xy, mapped, chosen, src, min_frames, max_missing, likelihood_cutoff, max_gap, choice, glitches)
+    _check_frames_used(xy, mapped, chosen, src, min_frames, max_missing, likelihood_cutoff, max_gap, choice, glitches, fps)
     far = far_side_roles(list(chosen))
     xy, inferred_note = _far_side(xy, far, fps, src, period)
 
@@ -482,10 +482,11 @@ def _gaps_and_swaps_kept(
 
 def _check_frames_used(
     xy: np.ndarray, mapped: np.ndarray, chosen: Mapping[str, str], src: str, min_frames: int, max_missing: float,
-    cutoff: float, max_gap: int, choice: FrameChoice, glitches: tuple[Glitch, ...] = (),
+    cutoff: float, max_gap: int, choice: FrameChoice, glitches: tuple[Glitch, ...] = (), fps: float = 30.0,
 ) -> None:
     """KeypointsError when the frames kept are too few, a mapped role is missing in most of them
-    (`_check_missing`), or the motion contradicts the mapping (head and rump, fore and hind: `checks`)."""
+    (`_check_missing`), or the motion contradicts the mapping (a foot that never stands, head and rump,
+    fore and hind: `checks`)."""
     if xy.shape[0] < min_frames:
         raise KeypointsError(
             f"{src}: too few frames: {xy.shape[0]} used (expected at least {min_frames}); left out: "
@@ -493,6 +494,7 @@ def _check_frames_used(
         )
     _check_missing(xy, mapped, chosen, src, max_missing, cutoff, max_gap, choice, glitches)
     feet = [k for k in range(2, 6) if mapped[k]]
+    checks.check_roles_move_as_named(xy, feet, chosen, src, ROLES, fps)
     checks.check_head_rump(xy, feet, chosen, src)
     checks.check_fore_hind(xy, [ROLES[k] for k in feet], chosen, src, ROLES)
 
