@@ -15,7 +15,7 @@ from vian_jax import examples
 from vian_jax.motion.keypoints import KeypointsError, KeypointsWarning, ROLES, load_keypoints, read_dlc
 
 from test_keypoints import VIAN_PARTS
-from test_keypoints_real import _write_flat
+from test_keypoints_real import MOCAP, MOUSE15, MOUSE17, MOUSE_FPS, _write_flat, needs_mocap, needs_mouse
 
 
 def horse() -> tuple[np.ndarray, np.ndarray]:
@@ -179,3 +179,48 @@ def test_head_and_a_foot_exchanged_in_the_mapping_is_an_error_naming_both(tmp_pa
         quiet_load(path, wrong)
     assert "\n" not in str(err.value)
     quiet_load(path, dict(zip(ROLES, VIAN_PARTS)))  # the right mapping passes
+
+
+# ---------------------------------------------------------------------------------------------- #
+# The swap repair on clean real files changes nothing
+
+
+def _unrepaired(path, mapping=None, **kw):
+    """The file loaded with and without the swap repair."""
+    return quiet_load(path, mapping, **kw), quiet_load(path, mapping, fix_swaps=False, **kw)
+
+
+@needs_mocap
+@pytest.mark.parametrize("take", [f"dog_walk0{i}_joint_pos.txt" for i in range(5)])
+def test_the_swap_repair_changes_nothing_on_the_dog_walks_filmed_without_swaps(tmp_path, take):
+    """The dog mocap walks (the steadiest stretch of each take) through the virtual side camera, with
+    1 px noise and a panning camera, and no swap injected: no swap is found and no point moves."""
+    from vian_jax.examples.damage import damage, load_scene, preset
+
+    scene = load_scene(MOCAP / take)
+    path = damage(scene, *preset("panning", scene)).write(tmp_path / "dog.csv")
+    kp, plain = _unrepaired(path, "vian")
+    assert kp.swaps == () and kp.glitches == ()
+    assert np.array_equal(kp.xy, plain.xy, equal_nan=True)
+
+
+@needs_mouse
+@pytest.mark.parametrize("path", [MOUSE15, MOUSE17], ids=["Mouse15", "Mouse17"])
+def test_the_swap_repair_finds_no_swap_between_real_mouse_points(path):
+    """The real mouse clips have no left/right pairs (the near side only), so the repair is run on the
+    pairs of tracked points that lie nearest each other and never trade labels: each paw with the
+    joint above it (front paw and wrist, hind paw and ankle). Nothing is exchanged and no glitch found."""
+    from vian_jax.motion.keypoints import core
+
+    parts = {"head": "Nose", "rump": "Tail base", "FR": "Front paw tao", "FL": "Wrist", "RR": "Hind paw tao", "RL": "Ankle"}
+    table = core.read_table(path)
+    xy, lik, _ = core._read_roles(table, None, parts, str(path))
+    from vian_jax.motion.keypoints import apply_likelihood_cutoff
+
+    xy = apply_likelihood_cutoff(xy, lik, 0.6)
+    repaired, swaps, notes = core._undo_swaps(xy, np.ones(6, bool), True)
+    assert swaps == () and notes == ()
+    assert np.array_equal(repaired, xy, equal_nan=True)
+    for side in ("R", "L"):
+        kp, plain = _unrepaired(path, {"head": "Nose", "rump": "Tail base", f"F{side}": "Front paw tao", f"R{side}": "Hind paw tao"}, fps=MOUSE_FPS)
+        assert kp.swaps == () and kp.glitches == () and np.array_equal(kp.xy, plain.xy, equal_nan=True)

@@ -4,7 +4,7 @@ Read DeepLabCut output or a flat keypoint table (`load_keypoints`), keep the fra
 (`choose_frames`: ``frames=START:STOP`` or the longest stretch in view), map its body parts onto six roles (`ROLES`: head, rump
 and the feet FR, FL, RR, RL; the far-side feet of a near-side-only clip are built by
 `build_far_side`), check that the motion agrees with the mapping, clean the tracks (likelihood cut-off, NaN as missing, left/right swap
-repair, gap interpolation, y flipped to point up), and express the feet in the animal's body frame
+repair, frozen points and jumps read as missing (`glitches`), gap interpolation, y flipped to point up), and express the feet in the animal's body frame
 (`body_frame`, the paper's beta and x_body / y_body equations). `write_overlay` draws the result on
 the video; `write_dlc_csv` writes DeepLabCut-style CSVs (the example clips and the mocap projection
 use it). See docs/keypoints.md.
@@ -34,6 +34,7 @@ from vian_jax.motion.keypoints.core import FOOT_PAIRS, FPS_RANGE, GAIT_PERIOD_RA
 from vian_jax.motion.keypoints.dlc import DEFAULT_SCORER, DlcTable, read_dlc, read_sidecar, sidecar_path, write_dlc_csv
 from vian_jax.motion.keypoints.errors import KeypointsError, KeypointsWarning
 from vian_jax.motion.keypoints.frames import FrameChoice, choose_frames, parse_frames
+from vian_jax.motion.keypoints.glitches import Glitch, find_glitches
 from vian_jax.motion.keypoints.nearside import build_far_side
 from vian_jax.motion.keypoints.mapping import (
     BUILTIN_MAPPINGS,
@@ -57,6 +58,7 @@ __all__ = [
     "FPS_RANGE",
     "GAIT_PERIOD_RANGE_S",
     "Gap",
+    "Glitch",
     "Keypoints",
     "KeypointsError",
     "KeypointsWarning",
@@ -72,6 +74,7 @@ __all__ = [
     "draw_keypoints",
     "drop_outliers",
     "facing_direction",
+    "find_glitches",
     "fix_pair_swaps",
     "flip_y",
     "guess_mapping",

@@ -2,7 +2,8 @@
 
 Arrays: `xy` (T, K, 2) pixel coordinates, `likelihood` (T, K). A point is missing when either
 coordinate is NaN. `load_keypoints` applies, in this order: `drop_outliers`, `apply_likelihood_cutoff`,
-`mask_non_finite`, `fix_pair_swaps`, `interpolate_gaps`, `flip_y`.
+`mask_non_finite`, `fix_pair_swaps` (between two passes of `checks.undo_lasting_swaps`),
+`glitches.find_glitches`, `interpolate_gaps`, `flip_y`.
 """
 
 from __future__ import annotations
