@@ -178,6 +178,19 @@ def test_runs_started_together_under_one_new_folder_all_pass_the_run_dir_check(t
     assert _check(str(tmp_path / "alone" / "runs" / "job")) == "" and not (tmp_path / "alone").exists()
 
 
+@pytest.mark.slow
+def test_a_run_with_no_trained_policy_skips_its_c_engine_evaluation(tmp_path, monkeypatch):
+    """variant=x11 plays its reference open loop and writes no policy: with c_engine the job ends done,
+    its C-engine evaluation skipped with the reason, not run and failed for want of a policy.onnx."""
+    job = sweep.Job(overrides=["gait=horse", "variant=x11", "preset=smoke"], run_dir=tmp_path / "x11",
+                    log=tmp_path / "logs" / "x11.log")
+    lines = []
+    monkeypatch.setenv("JAX_PLATFORMS", "cpu")
+    sweep.run_jobs([job], c_engine=True, echo=lines.append)
+    assert job.returncode == 0, job.log.read_text()[-3000:]
+    assert job.c_engine_returncode is None and "no trained policy" in job.c_engine_skipped
+    assert (job.run_dir / "eval.json").is_file() and not (job.run_dir / "eval_engine-mujoco.json").exists()
+    assert "engine=mujoco" not in job.log.read_text() and lines[-1].startswith("[vian_jax] sweep: done ")
 def _job(root: Path, name: str, returncode: int | None, log: str = "", failed: str | None = None) -> sweep.Job:
     job = sweep.Job(overrides=[f"seed={name}"], run_dir=root / name, log=root / "logs" / f"{name}.log", returncode=returncode)
     job.log.parent.mkdir(parents=True, exist_ok=True)

@@ -49,7 +49,7 @@ class Job:
     log: Path
     returncode: int | None = None
     c_engine_returncode: int | None = None
-    c_engine_skipped: str | None = None  # why the C-engine evaluation did not run (an export that failed)
+    c_engine_skipped: str | None = None  # why the C-engine evaluation did not run (no policy, an export that failed)
     seconds: float = 0.0
     errors: list[str] = field(default_factory=list)
 
@@ -116,7 +116,8 @@ def run_jobs(jobs: Sequence[Job], par: int = 1, c_engine: bool = False, mem_frac
     """Runs each job's ``python -m vian_jax.train OVERRIDES run_dir=RUN_DIR video=false``, `par` at a time
     (each with `mem_fraction`/`par` of the GPU's memory when `par` > 1), then with `c_engine` its
     evaluation in the C engine; the output of both goes to the job's log. Returns the jobs with their
-    exit codes; a failed job is reported and the others go on.
+    exit codes; a failed job is reported and the others go on. A run with no trained policy (variant=x11)
+    has nothing to deploy: its C-engine evaluation is skipped (`Job.c_engine_skipped`).
 
     The jobs run in their own process group, so that a Ctrl-C at the terminal reaches the sweep alone:
     SIGINT or SIGTERM to the sweep stops every job started after its epoch (`_Stop`; a second kills
@@ -159,7 +160,10 @@ def _run(jobs, pending: list[Job], running: list, done: list[Job], par: int, c_e
             if stage == "train":
                 job.returncode, job.seconds = proc.returncode, time.perf_counter() - t0
                 failed_export = export_failure(job.run_dir) if proc.returncode == 0 and c_engine else None
-                if failed_export is not None:  # the controller's files are not there: nothing to run
+                if proc.returncode == 0 and c_engine and not (job.run_dir / "policy").is_dir():
+                    job.c_engine_skipped = "no trained policy (variant=x11 plays its reference open loop): no C-engine evaluation"
+                    handle.write(f"\n[vian_jax] sweep: {job.c_engine_skipped}\n")
+                elif failed_export is not None:  # the controller's files are not there: nothing to run
                     job.c_engine_skipped = f"export failed ({failed_export}): no C-engine evaluation"
                     handle.write(f"\n[vian_jax] sweep: {job.c_engine_skipped}\n")
                 elif proc.returncode == 0 and c_engine and stop.signum is None:
