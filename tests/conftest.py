@@ -31,7 +31,8 @@ _OWNED = "VIAN_TEST_JIT_CACHE_OWNED"
 
 #: test files of a minute or more on 2 CPU cores, longest first (the sums of `python -m pytest --durations=0`
 #: per file, 2026-12-17): test_train.py leads, as it trains the shared smoke runs
-SLOW_FIRST = ("test_train.py", "test_randomize.py", "test_wrappers.py", "test_rundir.py", "test_sweep.py", "test_x11.py", "test_rollout.py",
+SLOW_FIRST = ("test_train.py", "test_randomize.py", "test_wrappers.py", "test_rundir.py", "test_sweep.py", "test_paper_table.py",
+              "test_x11.py", "test_rollout.py",
               "test_envs.py", "test_reference_time.py", "test_sim2sim.py", "test_x11_oracle.py", "test_deploy.py",
               "test_backflip.py", "test_notebook.py", "test_ppo.py", "test_bench_env.py", "test_gait_real.py",
               "test_model.py", "test_packaging.py", "test_reference.py", "test_distributed.py")

@@ -16,7 +16,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from experiments_util import experiment_path, load_experiment
 
 from vian_jax import config as config_lib
 from vian_jax.learn import runs
@@ -238,52 +237,6 @@ def test_a_run_folder_without_the_reference_field_is_refused(tmp_path):
         config_lib.from_yaml(tmp_path / "config.yaml")
     (tmp_path / "config.yaml").write_text(text)
     assert config_lib.from_yaml(tmp_path / "config.yaml").reference.index == "time"
-
-
-def _paper_table():
-    return load_experiment("paper_table")
-
-
-def test_paper_table_rows_and_cells():
-    pt = _paper_table()
-    assert pt.parse_row("vian:horse:time") == ("vian", "horse", "time")
-    assert pt.parse_row("rl:real_clips/dog_pace.csv") == ("rl", "real_clips/dog_pace.csv", None)
-    for bad in ("vian", "ppo:horse", "vian:horse:phase"):
-        with pytest.raises(ValueError, match="VARIANT:CLIP"):
-            pt.parse_row(bad)
-    assert pt.clip_overrides("dog") == ["gait=dog"] and pt.clip_overrides("a/b.csv") == ["clip=a/b.csv"]
-    # mean and sample std: 0.9, 1.0, 0.8 -> 0.9 +- 0.1; one run: its value alone
-    assert pt.format_cell([0.9, 1.0, 0.8], 0.55, 2) == "0.90 ± 0.10 (0.55)"
-    assert pt.format_cell([0.4567], None, 3) == "0.457"
-    runs = [{"row": ["vian", "horse", "time"], "seed": s} for s in (0, 1)] + [{"row": ["rl", "dog", "time"], "seed": 0}]
-    groups = pt.group_rows(runs)
-    assert [g[0] for g in groups] == [("rl", "dog", "time"), ("vian", "horse", "time")] and len(groups[1][1]) == 2
-
-
-def test_paper_table_groups_stored_runs_by_row(tmp_path):
-    """--from-runs --stored: each folder's own eval.json, seeds of one row as mean ± std."""
-    runs = []
-    for seed, success, speed in ((0, 1.0, 0.40), (1, 0.8, 0.50)):
-        run = tmp_path / f"rl_horse_s{seed}"
-        run.mkdir()
-        cfg = config_lib.compose(["gait=horse", "variant=rl", f"seed={seed}", "env.sim_dt=0.005"])
-        from vian_jax.learn import runs as runs_lib
-
-        (run / "config.yaml").write_text(config_lib.to_yaml(runs_lib.prepare(cfg)))  # as training writes it
-        (run / "eval.json").write_text(json.dumps({"success_rate": success, "mean_speed": speed,
-                                                   "mean_stamp_consistency": 0.5, "mean_movement_consistency": 0.6}))
-        runs.append(str(run))
-    out = tmp_path / "table.md"
-    script = str(experiment_path("paper_table"))
-    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    proc = subprocess.run([sys.executable, script, "--out", str(out), "--from-runs", *runs, "--stored"],
-                          capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    # success 1.0, 0.8: mean 0.90, sample std 0.14; speed 0.40, 0.50: 0.450 +- 0.071
-    assert "| RL(horse) | time | 2 | 0.90 ± 0.14 (0.55) | 0.450 ± 0.071 (0.42) | 0.500 ± 0.000 (0.06) |" in out.read_text()
-    assert [r["seed"] for r in json.loads(out.with_suffix(".json").read_text())["rl:horse:time"]] == [0, 1]
-    bad = subprocess.run([sys.executable, script, "--stored"], capture_output=True, text=True, timeout=300, env=env)
-    assert bad.returncode != 0 and "needs --from-runs" in bad.stderr
 
 
 # --------------------------------------------------------------------------------------------- #

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from experiments_util import experiment_path
 from smoke_run import GAIT_ARGS, smoke_run_dir, smoke_run_output
 
 from vian_jax import config as config_lib
@@ -302,25 +301,6 @@ def test_two_videos_in_a_process_without_gl(smoke_run, tmp_path):
     assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
     for name in ("a.mp4", "b.mp4"):
         assert (run_dir / name).stat().st_size > 10_000, name
-
-
-def test_paper_table_from_existing_runs(smoke_run, tmp_path):
-    run_dir, _ = smoke_run
-    out = tmp_path / "table.md"
-    script = experiment_path("paper_table")
-    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    own = (run_dir / "eval.json").read_text()
-    proc = subprocess.run([sys.executable, str(script), "--out", str(out), "--from-runs", str(run_dir)],
-                          capture_output=True, text=True, timeout=900, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert (run_dir / "eval.json").read_text() == own and (run_dir / "eval_paper_table.json").is_file()
-    text = out.read_text()
-    results = json.loads(out.with_suffix(".json").read_text())["vian:horse:cycle"][0]
-    assert f"| VIAN(horse) | cycle | 1 | {results['success_rate']:.2f} (0.75) |" in text
-    assert results["num_trials"] == config_lib.from_yaml(run_dir / "config.yaml").eval["num_trials"]
-    bad = subprocess.run([sys.executable, str(script), "--from-runs", str(tmp_path)], capture_output=True, text=True,
-                         timeout=300, env=env)
-    assert bad.returncode != 0 and "config.yaml not found" in bad.stderr
 
 
 def test_the_terrain_curriculum_grows_the_steps_on_its_schedule(tmp_path):
