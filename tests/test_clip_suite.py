@@ -13,9 +13,13 @@ from vian_jax.motion.reference import build_reference, gait_summary
 
 suite = load_experiment("clip_suite")
 SYNTHETIC = [name for name, _ in suite._synthetic_params().items()]
-#: Known misreadings, measured at the commit that added the suite: the speed rule reads the duty factors
-#: of the fast trot 0.50-0.55 (truth 0.43-0.45), the pace 0.57 (0.50) and the slowest walk 0.68-0.70
-#: (0.72-0.75). Each is checked to be still there: a fix makes its case fail, then remove it here.
+#: Known misreadings, measured at the commit that added the suite, against the generator's truth (the
+#: foot exactly still on the ground): the speed rule reads the duty factors of the fast trot 0.50-0.55
+#: (truth 0.43-0.45), the pace 0.57 (0.50) and the slowest walk 0.68-0.70 (0.72-0.75). Two causes: the
+#: rule calls a foot in stance below 0.3 of the body speed, so the swing's slow ends count (about +0.1
+#: at duty 0.45: a difference of definition, as the mocap truth uses the rule's); and its velocity fit
+#: over 0.15 of a cycle widens the swings of slow cycles (about -0.08 on the 1.6 s walk at 30 fps).
+#: Each case is checked to be still there: a fix makes it fail, then remove it here.
 DUTY_MISREAD = {"fast_trot", "pace", "slowest_walk_ls"}
 
 
