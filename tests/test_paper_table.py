@@ -211,6 +211,9 @@ def _row_copy(src: Path, dst: Path, *, variant: str, seed: int, successes: list[
     if variant == "rl":
         cfg = cfg.replace("  index: cycle\n", "  index: time\n")
     (dst / "config.yaml").write_text(cfg)
+    from vian_jax.learn import runs
+
+    runs.record_files(dst, "config.yaml")  # the copy stands for a run trained so: its manifest says so too
     if successes is not None:
         res = json.loads((dst / "eval.json").read_text())
         for trial, ok in zip(res["trials"], successes, strict=True):

@@ -155,9 +155,10 @@ def test_a_cut_config_of_an_older_folder_is_one_line(smoke, tmp_path):
 def test_an_override_of_what_the_policy_was_trained_on_is_refused(smoke, tmp_path, override):
     """Before: the horse's policy evaluated under the other label, in a new eval file."""
     run = _copy(smoke, tmp_path)
+    before = sorted(p.name for p in run.glob("eval*.json"))  # (other tests' evaluations of the shared run may be there)
     proc = _cli("vian_jax.evaluate", str(run), override)
     _one_error_line(proc, f"{override.split('=')[0]}: cannot change for an evaluation", "eval.*, env.*")
-    assert sorted(p.name for p in run.glob("eval*.json")) == ["eval.json"]
+    assert sorted(p.name for p in run.glob("eval*.json")) == before  # nothing written
 
 
 @pytest.mark.parametrize("trials", ["0", "-3", "four"])

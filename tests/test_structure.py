@@ -186,7 +186,7 @@ def test_the_checker_finds_local_relative_and_from_imports(tmp_path):
 #: The stage folders in pipeline order: a module of one may import the earlier ones, never a later one.
 STAGES = ("motion", "sim", "learn")
 #: Top-level modules any stage may use (the configuration object, the CLI helpers, the built-in clips).
-SHARED = ("_compat", "_lazy", "cli", "config", "conf", "examples")
+SHARED = ("_compat", "_gl", "_lazy", "cli", "config", "conf", "examples")
 #: The task folders, vian_jax/tasks/<task>/: each module's stage is its role's, by its file name (the
 #: env and the deployed controller read the simulation; the record, the task's commands, the
 #: registry `vian_jax.tasks` and `vian_jax.tasks.base` read the learning).

@@ -15,7 +15,7 @@ that only call their stage module's `main` (importing one does nothing).
 
 from pathlib import Path
 
-from vian_jax.cli import default_gl
+from vian_jax._gl import default_gl
 
 __version__ = "0.1.0"
 

@@ -25,6 +25,8 @@ import textwrap
 import typing
 from typing import Any
 
+from vian_jax._gl import default_gl, has_display  # noqa: F401  (cli.has_display, cli.default_gl)
+
 #: Exit code of a command that stops with its one `[vian_jax] error: ...` line (argparse's code for a
 #: usage error; Python's own uncaught exceptions exit 1).
 ERROR_EXIT = 2
@@ -47,20 +49,6 @@ class _RootInfoFilter(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
         path = record.pathname.replace("\\", "/")
         return record.levelno >= logging.WARNING or not any(source in path for source in ROOT_INFO_SOURCES)
-
-
-def has_display() -> bool:
-    """Whether a window can be opened here (an X11 or Wayland display is set)."""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def default_gl() -> None:
-    """Where no display exists and MUJOCO_GL is unset, MuJoCo renders through EGL (as training's
-    video does) instead of GLFW, which needs a display and prints "DISPLAY environment variable is
-    missing" and "GLFW library is not initialized" before failing. MuJoCo reads MUJOCO_GL when first
-    imported, so this runs before that (in :func:`quiet_third_party`)."""
-    if not has_display() and "mujoco" not in sys.modules:
-        os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def positive_int(text: str) -> int:

@@ -305,9 +305,9 @@ def _quote(name: str) -> str:
 
 def mapping_overrides(guess: Mapping[str, str]) -> str:
     """The guess as ready-to-paste arguments of both command lines ('?' for a role not guessed; a
-    near-side guess, head, rump and one fore and one hind foot, leaves the far-side feet out)."""
-    near = {"head", "rump"} <= set(guess) and any(f in guess for f in ("FR", "FL")) and any(
-        f in guess for f in ("RR", "RL"))
+    near-side guess, head, rump and the fore and hind foot of one side, leaves the far-side feet out)."""
+    feet = {f for f in ("FR", "FL", "RR", "RL") if f in guess}
+    near = {"head", "rump"} <= set(guess) and feet in ({"FR", "RR"}, {"FL", "RL"})  # one side's feet only
     roles = [r for r in ROLES if r in guess] if near else list(ROLES)
     full = {r: guess.get(r, "?") for r in roles}
     hydra = " ".join(f"mapping.{r}={_quote(p)}" for r, p in full.items())
