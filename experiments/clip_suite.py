@@ -214,6 +214,11 @@ def _failures(f: dict | None) -> str:
     return ",".join(f"{short[k]} {v}" for k, v in f.items() if v)
 
 
+def _at_target(row: dict) -> bool:
+    """Whether every seed of a table row reached TARGET in MJX and in the C engine."""
+    return all(r.get(k) and (r[k].get("success") or 0) >= TARGET for r in row["runs"].values() for k in ("mjx", "c_engine"))
+
+
 def write_table(out: Path, clips: list[SuiteClip]) -> Path:
     """OUT/table.md and OUT/table.json from the run folders OUT/runs/<clip>_seed-<s>."""
     rows = []
@@ -232,23 +237,20 @@ def write_table(out: Path, clips: list[SuiteClip]) -> Path:
         period += f" / {first['period']:.3f}" if first.get("period") else " / -"
         duty = " ".join(f"{x:.2f}" for x in first["duty"]) if first.get("duty") else "-"
         speed = f"{first['ref_speed']:.2f}" if first.get("ref_speed") else "-"
-        cells, ok = [], True
+        cells = []
         for s, r in runs.items():
             parts = []
             for key in ("mjx", "c_engine"):
                 e = r.get(key)
                 if e is None or e.get("success") is None:
                     parts.append("-")
-                    ok = False
                     continue
                 fail = _failures(e.get("failures"))
                 parts.append(f"{e['success']:.2f}" + (f" ({fail})" if fail else ""))
-                ok &= e["success"] >= TARGET
             cells.append(f"{s}: {' / '.join(parts)}" + (f" FAILED: {r['failed']}" if r.get("failed") else ""))
         lines.append(f"| {c['name']} | {c['source']} | {c['gait']} | {period} | {duty} | {speed} | {'; '.join(cells)} |"
-                     f" {'yes' if ok else 'no'} |")
-    passed = sum(all(r.get(k) and (r[k].get('success') or 0) >= TARGET for r in row["runs"].values() for k in ("mjx", "c_engine"))
-                 for row in rows)
+                     f" {'yes' if _at_target(row) else 'no'} |")
+    passed = sum(_at_target(row) for row in rows)
     lines += ["", f"{passed} of {len(rows)} clips at {TARGET} or better on every seed in both engines."]
     md = out / "table.md"
     md.write_text("\n".join(lines) + "\n")
@@ -293,8 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [c for c in clips if not names or c.name in names]
     md = run(args.out, chosen, [int(s) for s in args.seeds.split(",")], args.par, args.overrides)
     rows = json.loads((args.out / "table.json").read_text())
-    bad = [row["clip"]["name"] for row in rows if not all(
-        r.get(k) and (r[k].get("success") or 0) >= TARGET for r in row["runs"].values() for k in ("mjx", "c_engine"))]
+    bad = [row["clip"]["name"] for row in rows if not _at_target(row)]
     print(f"[vian_jax] suite: {md}; " + (f"below {TARGET} on some seed: {', '.join(bad)}" if bad else f"every clip at {TARGET} or better"))
     return 1 if bad else 0
 

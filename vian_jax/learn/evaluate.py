@@ -23,7 +23,7 @@ import argparse
 from pathlib import Path
 
 from vian_jax.config import TrainConfig
-from vian_jax.learn import rundir, runs
+from vian_jax.learn import runs
 
 # Importing this module loads neither JAX nor MJX (the task registry is read when a function needs it):
 # `main` silences the libraries' start-up lines first, and a worker process of the C-engine evaluation,

@@ -324,7 +324,7 @@ def evaluate(run_dir: str | Path, *, cfg: TrainConfig, num_trials: int | None = 
     `CEngine`: the gait's 10 m walk, the backflip's flip); writes and returns the results.
 
     ``duration`` [s] replaces the protocol's trial length (default: the MJX evaluation's)."""
-    from vian_jax.learn import export, rundir, runs
+    from vian_jax.learn import export, runs
 
     cfg = runs.prepare(cfg)  # a config.yaml read as it is stored, too
     task, protocol = c_engine_protocol(cfg, run_dir)

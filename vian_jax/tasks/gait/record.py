@@ -48,6 +48,9 @@ def gait_trace(first, nxt) -> dict:
 #: A trial's outcomes: it succeeded, or why it did not (fell: terminated by a fall; left the corridor:
 #: |y| beyond the corridor; out of time: still walking at the time limit, short of the distance).
 OUTCOMES = ("success", "fell", "left_corridor", "out_of_time")
+#: How the printed line and the figure name each outcome.
+OUTCOME_WORDS = {"success": "reached the distance", "fell": "fell", "left_corridor": "left the corridor",
+                 "out_of_time": "out of time"}
 #: Seconds between two points of a trial's recorded path (eval.json's "path", the paths figure).
 PATH_INTERVAL_S = 0.25
 
@@ -81,20 +84,19 @@ def trial_metrics(traj: dict, dt: float, distance: float, corridor: float) -> di
         live = alive[: stop + 1, j]
         w = traj["motion_weight"][: stop + 1, j] * live
         motion = traj["motion"][: stop + 1, j]
-        out.append(
-            {
-                "success": bool(success),
-                "distance": float(x[stop, j]),
-                "time": float(elapsed),
-                "speed": float(x[stop, j] / elapsed),
-                "fell": bool(terminated and not left),
-                "left_corridor": bool(left),
-                "outcome": "success" if success else "left_corridor" if left else "fell" if terminated else "out_of_time",
-                "path": trial_path(traj["xy"][:, j], stop, dt),
-                "stamp_consistency": float(np.nanmean(traj["stamp"][: stop + 1, j][live])),
-                "movement_consistency": float(np.nansum(motion * w) / max(np.sum(w), 1e-9)),
-            }
-        )
+        trial = {
+            "success": bool(success),
+            "distance": float(x[stop, j]),
+            "time": float(elapsed),
+            "speed": float(x[stop, j] / elapsed),
+            "fell": bool(terminated and not left),
+            "left_corridor": bool(left),
+            "path": trial_path(traj["xy"][:, j], stop, dt),
+            "stamp_consistency": float(np.nanmean(traj["stamp"][: stop + 1, j][live])),
+            "movement_consistency": float(np.nansum(motion * w) / max(np.sum(w), 1e-9)),
+        }
+        trial["outcome"] = outcome_of(trial)  # from the flags above
+        out.append(trial)
     return out
 
 
@@ -129,9 +131,9 @@ def summarize(trials: list[dict]) -> dict:
 def failures_line(results: dict) -> str:
     """One line of an eval file's failed trials by cause, with the forward distances where each ended,
     e.g. "failures: fell 2 (at 2.7, 4.4 m), left the corridor 4 (at 2.7-4.9 m), out of time 0"."""
-    words = {"fell": "fell", "left_corridor": "left the corridor", "out_of_time": "out of time"}
     parts = []
-    for cause, word in words.items():
+    for cause in OUTCOMES[1:]:
+        word = OUTCOME_WORDS[cause]
         at = sorted(t["distance"] for t in results.get("trials", []) if outcome_of(t) == cause)
         where = ""
         if at:
@@ -226,7 +228,6 @@ def trials_figure(results: dict, out_png: str | Path) -> Path | None:
     proto = results.get("protocol", {})
     corridor, distance = float(proto.get("corridor_m", 1.0)), float(proto.get("distance_m", 10.0))
     colors = {"success": "tab:green", "fell": "tab:red", "left_corridor": "tab:orange", "out_of_time": "tab:purple"}
-    words = {"success": "reached the distance", "fell": "fell", "left_corridor": "left the corridor", "out_of_time": "out of time"}
     fig, ax = plt.subplots(figsize=(10, 3.2))
     ax.axhspan(-corridor, corridor, color="0.93", zorder=0)
     for y in (-corridor, corridor):
@@ -239,7 +240,7 @@ def trials_figure(results: dict, out_png: str | Path) -> Path | None:
     for t in trials:
         cause = outcome_of(t)
         xy = np.asarray(t["path"])
-        label = None if cause in seen else f"{words[cause]} ({sum(outcome_of(u) == cause for u in trials)})"
+        label = None if cause in seen else f"{OUTCOME_WORDS[cause]} ({sum(outcome_of(u) == cause for u in trials)})"
         seen.add(cause)
         ax.plot(xy[:, 0], xy[:, 1], color=colors[cause], lw=1.0, alpha=0.8, label=label)
         if cause != "success":
