@@ -193,9 +193,8 @@ def _read(run_dir: Path) -> dict:
         from vian_jax.motion.reference import gait_summary, load_reference
 
         reference = load_reference(ref)
-        d = np.load(ref)
-        stance = d["contact"] > 0.5
-        rec["ref_speed"] = float(-d["foot_vel"][..., 0][stance].mean()) if stance.any() else None
+        stance = np.asarray(reference.contact) > 0.5
+        rec["ref_speed"] = float(-np.asarray(reference.foot_vel)[..., 0][stance].mean()) if stance.any() else None
         rec["period"] = float(reference.period)
         try:
             rec["duty"] = [round(float(x), 2) for x in gait_summary(reference).duty]

@@ -185,10 +185,10 @@ class PhaseTimes:
 
     def write(self, path: str | Path, **extra) -> Path:
         """timings.json: {"phases_s": {...}, "jit_s": {...}, "total_s": ..., **extra}."""
+        from vian_jax.learn import rundir
+
         path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps({"phases_s": {k: round(v, 3) for k, v in self.seconds.items()},
-                                    "jit_s": {k: round(v, 3) for k, v in self.jit.items()},
-                                    "total_s": round(self.total(), 3), **extra}, indent=2) + "\n")
-        tmp.replace(path)
+        rundir.write_text_atomic(path, json.dumps({"phases_s": {k: round(v, 3) for k, v in self.seconds.items()},
+                                                   "jit_s": {k: round(v, 3) for k, v in self.jit.items()},
+                                                   "total_s": round(self.total(), 3), **extra}, indent=2) + "\n")
         return path

@@ -413,8 +413,8 @@ def _after_evaluation(step: str, run_dir: Path, failed: dict[str, str], job) -> 
     except Exception as err:  # noqa: BLE001 - the trained policy and eval.json are kept whatever failed here
         text = str(err).strip().splitlines()
         cause = f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
-        hint = getattr(err, "install_hint", None)
-        if isinstance(err, ImportError):
+        hint = None
+        if isinstance(err, ImportError):  # a missing extra: its install line
             from vian_jax import cli
 
             hint = cli.install_hint(err) or None
